@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# One-time (idempotent) set-up of a fresh machine for lagvae:
+#   1. Debian packages for off-screen EGL rendering (Mesa) and the build,
+#   2. MuJoCo 3.17.0 shared library + headers from the PyPI wheel into third_party/,
+#   3. the release build of the `lagvae` binary.
+# Re-running it skips whatever is already in place.
+set -euo pipefail
+
+MUJOCO_VERSION=3.17.0
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+dest="$root/third_party/mujoco"
+
+say() { printf '[setup] %s\n' "$*"; }
+
+# --- 1. system packages ------------------------------------------------------
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri python3 python3-pip ca-certificates)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+# python3/pip may come from elsewhere (pyenv); only insist on the Debian ones if absent.
+if command -v python3 >/dev/null 2>&1; then
+  filtered=()
+  for p in "${missing[@]}"; do
+    case "$p" in python3|python3-pip) ;; *) filtered+=("$p") ;; esac
+  done
+  missing=("${filtered[@]}")
+fi
+if ((${#missing[@]})); then
+  say "installing Debian packages: ${missing[*]}"
+  sudo_cmd=""
+  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}"
+else
+  say "Debian packages present"
+fi
+
+# --- 2. MuJoCo from the PyPI wheel --------------------------------------------
+if [ -f "$dest/lib/libmujoco.so.$MUJOCO_VERSION" ] && [ -L "$dest/lib/libmujoco.so" ] \
+   && [ -f "$dest/include/mujoco/mujoco.h" ]; then
+  say "MuJoCo $MUJOCO_VERSION present in third_party/mujoco"
+else
+  say "fetching MuJoCo $MUJOCO_VERSION from PyPI"
+  tmp="$(mktemp -d)"
+  trap 'rm -rf "$tmp"' EXIT
+  python3 -m pip download --quiet --no-deps --only-binary=:all: "mujoco==$MUJOCO_VERSION" -d "$tmp"
+  wheel="$(ls "$tmp"/mujoco-*.whl | head -n1)"
+  python3 -m zipfile -e "$wheel" "$tmp/x"
+  stage="$dest.partial"
+  rm -rf "$stage"
+  mkdir -p "$stage/lib" "$stage/include"
+  cp "$tmp/x/mujoco/libmujoco.so.$MUJOCO_VERSION" "$stage/lib/"
+  ln -s "libmujoco.so.$MUJOCO_VERSION" "$stage/lib/libmujoco.so"
+  cp -r "$tmp/x/mujoco/include/mujoco" "$stage/include/"
+  rm -rf "$dest"
+  mv "$stage" "$dest"   # appears whole or not at all
+  say "MuJoCo installed in $dest"
+fi
+
+# --- 3. build ------------------------------------------------------------------
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "[setup] cargo not found: install Rust (https://rustup.rs) and re-run" >&2
+  exit 1
+fi
+say "building the release binary"
+cd "$root"
+cargo build --release --locked
+say "done: $root/target/release/lagvae"

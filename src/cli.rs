@@ -1,0 +1,236 @@
+//! The `lagvae` command line: one subcommand per stage of the method.
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use lagvae::data::{self, generate::total_frames, GenerateOptions};
+use lagvae::figures::save_frame_png;
+use lagvae::sim::{FrameRenderer, Simulator};
+use lagvae::system::{parse_vector, SystemKind, DT};
+use std::path::{Path, PathBuf};
+
+/// Learn interpretable Lagrangian dynamics from images (Zhong & Leonard, 2020).
+#[derive(Debug, Parser)]
+#[command(name = "lagvae", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulate and render a data set: DIR/train.safetensors and DIR/test.safetensors.
+    Generate(GenerateArgs),
+    /// Render one frame of a state to a PNG (upscaled for viewing).
+    Render(RenderArgs),
+    /// Simulate from a state under a constant control; print the states as JSON.
+    Simulate(SimulateArgs),
+    /// Print the shapes and metadata of a data set file (validating it).
+    Inspect(InspectArgs),
+}
+
+#[derive(Debug, Args)]
+struct GenerateArgs {
+    /// pendulum, cartpole or acrobot.
+    #[arg(long)]
+    system: String,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// Initial conditions in all, split into train and test; each is run under every control.
+    #[arg(long, default_value_t = 512)]
+    trajectories: usize,
+    /// Frames per trajectory, the initial one included.
+    #[arg(long, default_value_t = 20)]
+    steps: usize,
+    /// Seed of the initial conditions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Share of the initial conditions held out as the test split.
+    #[arg(long, default_value_t = 0.5)]
+    test_fraction: f64,
+    /// Worker threads (default: available cores); the output does not depend on it.
+    #[arg(long)]
+    workers: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+struct RenderArgs {
+    /// pendulum, cartpole or acrobot.
+    #[arg(long)]
+    system: String,
+    /// Comma-separated state [q, qdot], or just q (e.g. 0.5 or 0.5,0).
+    #[arg(long, allow_hyphen_values = true)]
+    state: String,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Each pixel becomes a K x K block.
+    #[arg(long, default_value_t = 8)]
+    scale: usize,
+}
+
+#[derive(Debug, Args)]
+struct SimulateArgs {
+    /// pendulum, cartpole or acrobot.
+    #[arg(long)]
+    system: String,
+    /// Comma-separated initial state [q, qdot].
+    #[arg(long, allow_hyphen_values = true)]
+    state: String,
+    /// Comma-separated constant control (default: zeros).
+    #[arg(long, allow_hyphen_values = true)]
+    control: Option<String>,
+    /// Frames to print, the initial state included (as in a data set).
+    #[arg(long, default_value_t = 20)]
+    steps: usize,
+}
+
+#[derive(Debug, Args)]
+struct InspectArgs {
+    /// A train.safetensors or test.safetensors file.
+    file: PathBuf,
+}
+
+impl Cli {
+    /// Runs the chosen subcommand.
+    pub fn run(self) -> Result<()> {
+        match self.command {
+            Command::Generate(a) => generate(a),
+            Command::Render(a) => render(a),
+            Command::Simulate(a) => simulate(a),
+            Command::Inspect(a) => inspect(a),
+        }
+    }
+}
+
+fn system(name: &str) -> Result<SystemKind> {
+    Ok(name.parse::<SystemKind>()?)
+}
+
+/// Creates `dir` if needed and proves it writable before any long work.
+fn ensure_writable_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create output folder {}", dir.display()))?;
+    let probe = dir.join(format!(".lagvae-write-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("output folder {} is not writable", dir.display()))?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+fn generate(a: GenerateArgs) -> Result<()> {
+    let kind = system(&a.system)?;
+    let mut opts = GenerateOptions::paper(kind);
+    opts.trajectories = a.trajectories;
+    opts.frames = a.steps;
+    opts.seed = a.seed;
+    opts.test_fraction = a.test_fraction;
+    if let Some(w) = a.workers {
+        opts.workers = w;
+    }
+    opts.split_sizes()?;
+    ensure_writable_dir(&a.out)?;
+    let bar = indicatif::ProgressBar::new(total_frames(&opts));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} frames {per_sec} ETA {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{kind}"));
+    let start = std::time::Instant::now();
+    let (train, test) = data::generate(&opts, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    let (tr, te) = (
+        a.out.join("train.safetensors"),
+        a.out.join("test.safetensors"),
+    );
+    data::save_datasets(&[(&tr, &train), (&te, &test)])?;
+    let secs = start.elapsed().as_secs_f64();
+    let frames = total_frames(&opts);
+    eprintln!(
+        "{kind}: {} train + {} test trajectories x {} controls x {} frames -> {} ({frames} frames in {secs:.1} s, {:.0} frames/s, {} workers)",
+        train.n_traj,
+        test.n_traj,
+        train.n_controls,
+        train.n_frames,
+        a.out.display(),
+        frames as f64 / secs,
+        opts.workers
+    );
+    Ok(())
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let kind = system(&a.system)?;
+    let spec = kind.spec();
+    let mut state = parse_vector("--state", &a.state)?;
+    if state.len() == spec.nq() {
+        state.resize(spec.state_dim(), 0.0);
+    } else if state.len() != spec.state_dim() {
+        anyhow::bail!(
+            "invalid --state: {} expects {} values [{}] or {} positions, got {}",
+            spec.name,
+            spec.state_dim(),
+            spec.state_names().join(", "),
+            spec.nq(),
+            state.len()
+        );
+    }
+    spec.check_state("--state", &state)?;
+    if a.scale == 0 || a.scale > 64 {
+        anyhow::bail!("invalid --scale: {} is not in 1..=64", a.scale);
+    }
+    let mut sim = Simulator::new(spec)?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    let frame = renderer.render_state(&mut sim, &state)?;
+    save_frame_png(&a.out, &frame, spec.image, a.scale)?;
+    Ok(())
+}
+
+fn simulate(a: SimulateArgs) -> Result<()> {
+    let kind = system(&a.system)?;
+    let spec = kind.spec();
+    let state = parse_vector("--state", &a.state)?;
+    spec.check_state("--state", &state)?;
+    let control = match &a.control {
+        Some(c) => parse_vector("--control", c)?,
+        None => vec![0.0; spec.control_dim()],
+    };
+    spec.check_control("--control", &control)?;
+    if a.steps == 0 {
+        anyhow::bail!("invalid --steps: must be at least 1");
+    }
+    let mut sim = Simulator::new(spec)?;
+    let states = sim.rollout(&state, &control, a.steps)?;
+    let time: Vec<f64> = (0..a.steps).map(|i| i as f64 * DT).collect();
+    let out = serde_json::json!({
+        "system": spec.name,
+        "dt": DT,
+        "state_layout": spec.state_names(),
+        "control_layout": spec.control_names,
+        "control": control,
+        "time": time,
+        "states": states,
+    });
+    println!("{}", serde_json::to_string(&out)?);
+    Ok(())
+}
+
+fn inspect(a: InspectArgs) -> Result<()> {
+    let ds = data::load_dataset(&a.file)?;
+    let out = serde_json::json!({
+        "system": ds.spec().name,
+        "split": ds.meta.split,
+        "seed": ds.meta.seed,
+        "dt": ds.meta.dt,
+        "generator": ds.meta.generator,
+        "mjcf_sha256": ds.meta.mjcf_sha256,
+        "images": ds.images_shape(),
+        "states": ds.states_shape(),
+        "controls": ds.controls.chunks(ds.spec().control_dim()).collect::<Vec<_>>(),
+        "state_layout": ds.spec().state_names(),
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}

@@ -1,0 +1,6 @@
+//! Data sets: generating rendered trajectories and storing them as safetensors.
+pub mod generate;
+pub mod store;
+
+pub use generate::{generate, GenerateOptions};
+pub use store::{load_dataset, save_dataset, save_datasets, DataMeta, DataSet};

@@ -1,0 +1,63 @@
+//! The library's error type: every failure names what the user got wrong or
+//! what the machine could not do, so the CLI can print it on one line.
+use std::path::PathBuf;
+
+/// Anything that can go wrong in lagvae's library code.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A system name that is not one of the three.
+    #[error("unknown system '{0}' (expected one of: pendulum, cartpole, acrobot)")]
+    UnknownSystem(String),
+    /// A command-line or config value that is out of its domain.
+    #[error("invalid {what}: {why}")]
+    Invalid {
+        /// Which value (flag, key or field).
+        what: String,
+        /// Why it was refused.
+        why: String,
+    },
+    /// MuJoCo refused a model or produced a non-finite state.
+    #[error("MuJoCo: {0}")]
+    Mujoco(String),
+    /// The off-screen renderer could not be created or failed to draw.
+    #[error("rendering: {0}")]
+    Render(String),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder concerned.
+        path: PathBuf,
+        /// The operating-system error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A data set file exists but is not what lagvae wrote.
+    #[error("{path}: not a valid lagvae data set: {why}")]
+    BadDataSet {
+        /// The file concerned.
+        path: PathBuf,
+        /// What is wrong with it.
+        why: String,
+    },
+}
+
+/// Result with the library's error type.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// Shorthand for [`Error::Invalid`].
+    pub fn invalid(what: impl Into<String>, why: impl Into<String>) -> Self {
+        Error::Invalid {
+            what: what.into(),
+            why: why.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Io`].
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

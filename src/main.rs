@@ -1,0 +1,20 @@
+//! `lagvae` binary: parse arguments, run, and turn any error into one line on
+//! stderr with exit code 2.
+mod cli;
+
+use clap::Parser;
+
+fn main() {
+    // Mesa's llvmpipe spawns its own raster threads per context; our workers
+    // already use every core, and measured single-context speed is best with
+    // none (notes/mujoco-egl.md). Set before any thread or EGL context exists.
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        std::env::set_var("LP_NUM_THREADS", "0");
+    }
+    let cli = cli::Cli::parse();
+    if let Err(e) = cli.run() {
+        let msg = format!("{e:#}").replace('\n', " ");
+        eprintln!("error: {msg}");
+        std::process::exit(2);
+    }
+}

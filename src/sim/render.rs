@@ -1,0 +1,99 @@
+//! Off-screen flat-colour renders through EGL, in the paper's image format.
+//!
+//! Each object is drawn alone (its MJCF geom group) and lands in its own
+//! channel, so where objects overlap both channels are lit, as in the
+//! reference's additive drawing; MuJoCo's depth test would hide one of them.
+use crate::error::{Error, Result};
+use crate::sim::Simulator;
+use crate::system::SystemSpec;
+use mujoco_rs::prelude::*;
+use mujoco_rs::renderer::MjRenderer;
+
+/// A renderer for one system, created once per worker thread and reused.
+pub struct FrameRenderer {
+    spec: &'static SystemSpec,
+    renderer: MjRenderer,
+}
+
+impl FrameRenderer {
+    /// Creates the EGL context and MuJoCo scene for `sim`'s model.
+    pub fn new(sim: &Simulator) -> Result<Self> {
+        let spec = sim.spec();
+        let model = sim.model();
+        let cam = model
+            .name_to_id(MjtObjBase::mjOBJ_CAMERA, "front")
+            .ok_or_else(|| Error::Render(format!("{} model has no camera 'front'", spec.name)))?;
+        let renderer = MjRenderer::builder()
+            .width(spec.image.width as u32)
+            .height(spec.image.height as u32)
+            .rgb(true)
+            .depth(false)
+            .camera(MjvCamera::new_fixed(cam))
+            .build(model)
+            .map_err(|e| Error::Render(explain_gl_error(&e.to_string())))?;
+        Ok(Self { spec, renderer })
+    }
+
+    /// Bytes of one frame (channels x height x width).
+    pub fn frame_len(&self) -> usize {
+        self.spec.image.len()
+    }
+
+    /// Draws the simulator's current configuration into `out`, channel first
+    /// (C x H x W, rows top-down), every byte written.
+    pub fn render_into(&mut self, sim: &mut Simulator, out: &mut [u8]) -> Result<()> {
+        let img = self.spec.image;
+        let plane = img.height * img.width;
+        if out.len() != img.len() {
+            return Err(Error::Render(format!(
+                "frame buffer holds {} bytes, a {} frame needs {}",
+                out.len(),
+                self.spec.name,
+                img.len()
+            )));
+        }
+        out.fill(0);
+        for obj in self.spec.objects {
+            let groups = &mut self.renderer.opts_mut().geomgroup;
+            groups.fill(0);
+            groups[obj.geom_group] = 1;
+            self.renderer
+                .sync_data(sim.data_mut())
+                .map_err(|e| Error::Render(e.to_string()))?;
+            self.renderer
+                .render()
+                .map_err(|e| Error::Render(e.to_string()))?;
+            let rgb = self
+                .renderer
+                .rgb_flat()
+                .ok_or_else(|| Error::Render("RGB output is disabled".into()))?;
+            let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
+            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
+                *d = px[obj.channel.min(2)];
+            }
+        }
+        Ok(())
+    }
+
+    /// Renders `state` (velocities ignored) into a new frame.
+    pub fn render_state(&mut self, sim: &mut Simulator, state: &[f64]) -> Result<Vec<u8>> {
+        let zero = vec![0.0; self.spec.control_dim()];
+        sim.set(state, &zero)?;
+        let mut out = vec![0; self.frame_len()];
+        self.render_into(sim, &mut out)?;
+        Ok(out)
+    }
+}
+
+/// Turns the two EGL failures of a bare machine into the package to install.
+fn explain_gl_error(msg: &str) -> String {
+    if msg.contains("Enumerating devices is not supported") {
+        format!(
+            "{msg}: the Mesa EGL driver is missing (install libegl-mesa0, or run scripts/setup.sh)"
+        )
+    } else if msg.contains("swrast") || msg.contains("InitializationFailed") {
+        format!("{msg}: Mesa's software rasteriser is missing (install libgl1-mesa-dri, or run scripts/setup.sh)")
+    } else {
+        format!("cannot create the off-screen EGL renderer: {msg}")
+    }
+}

@@ -1,0 +1,374 @@
+//! What each of the paper's three systems is, as data: coordinates, state and
+//! control layouts, image format, objects and their colour channels, the data
+//! distribution and its rejection rules. Code elsewhere reads these tables
+//! instead of matching on the system by name.
+use crate::error::{Error, Result};
+use std::fmt;
+use std::str::FromStr;
+
+/// Length of one frame in seconds (paper-facts section 1).
+pub const DT: f64 = 0.05;
+
+/// The three systems of the paper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum SystemKind {
+    /// A uniform rod on a pivot, one torque.
+    Pendulum,
+    /// A cart on a rail with a pole, force on the cart and torque at the hinge.
+    Cartpole,
+    /// Two links, torques at both joints.
+    Acrobot,
+}
+
+/// How a generalised coordinate lives: on the circle or on the line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoordKind {
+    /// An angle in radians (S^1).
+    Angle,
+    /// A translation in metres (R).
+    Position,
+}
+
+/// One generalised coordinate.
+#[derive(Debug, Clone, Copy)]
+pub struct Coordinate {
+    /// Name used in JSON and plots (e.g. `phi`).
+    pub name: &'static str,
+    /// Circle or line.
+    pub kind: CoordKind,
+}
+
+/// One rigid object of the picture: drawn in its own colour channel.
+#[derive(Debug, Clone, Copy)]
+pub struct ObjectSpec {
+    /// Name of the MJCF geom that draws it.
+    pub name: &'static str,
+    /// MJCF geom group holding only this object (rendered on its own).
+    pub geom_group: usize,
+    /// Image channel that holds the object (also the channel of its colour).
+    pub channel: usize,
+}
+
+/// Size of one frame, channel first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageSpec {
+    /// Colour channels (1 grey, 3 RGB).
+    pub channels: usize,
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+    /// World size of the square view, metres.
+    pub view_m: f64,
+}
+
+impl ImageSpec {
+    /// Bytes in one frame.
+    pub fn len(&self) -> usize {
+        self.channels * self.height * self.width
+    }
+
+    /// Whether the frame is empty (never, for the systems here).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Everything lagvae knows about one system.
+#[derive(Debug)]
+pub struct SystemSpec {
+    /// Which system.
+    pub kind: SystemKind,
+    /// Lower-case name used on the command line and in files.
+    pub name: &'static str,
+    /// The MJCF model, embedded so the binary runs from anywhere.
+    pub mjcf: &'static str,
+    /// Generalised coordinates q; the state is [q, qdot].
+    pub coordinates: &'static [Coordinate],
+    /// Names of the control inputs.
+    pub control_names: &'static [&'static str],
+    /// Symmetric actuator range: |u_i| <= this (the MJCF's ctrlrange).
+    pub control_limit: f64,
+    /// The paper's constant controls of the data set.
+    pub control_set: &'static [&'static [f64]],
+    /// Frame format.
+    pub image: ImageSpec,
+    /// Objects, one per channel used.
+    pub objects: &'static [ObjectSpec],
+    /// Initial state distribution: independent uniform ranges per state entry.
+    pub initial_ranges: &'static [(f64, f64)],
+    /// Rejection rule: a trajectory is dropped when some frame has
+    /// |state[i]| >= bound[i] (the reference's rules).
+    pub state_bounds: &'static [Option<f64>],
+}
+
+const PI: f64 = std::f64::consts::PI;
+
+static PENDULUM: SystemSpec = SystemSpec {
+    kind: SystemKind::Pendulum,
+    name: "pendulum",
+    mjcf: include_str!("../models/pendulum.xml"),
+    coordinates: &[Coordinate {
+        name: "phi",
+        kind: CoordKind::Angle,
+    }],
+    control_names: &["torque"],
+    control_limit: 30.0,
+    control_set: &[&[0.0], &[-1.0], &[1.0], &[-2.0], &[2.0]],
+    image: ImageSpec {
+        channels: 1,
+        height: 32,
+        width: 32,
+        view_m: 4.4,
+    },
+    objects: &[ObjectSpec {
+        name: "rod",
+        geom_group: 1,
+        channel: 0,
+    }],
+    initial_ranges: &[(-PI, PI), (-0.5, 0.5)],
+    state_bounds: &[None, None],
+};
+
+static CARTPOLE: SystemSpec = SystemSpec {
+    kind: SystemKind::Cartpole,
+    name: "cartpole",
+    mjcf: include_str!("../models/cartpole.xml"),
+    coordinates: &[
+        Coordinate {
+            name: "r",
+            kind: CoordKind::Position,
+        },
+        Coordinate {
+            name: "phi",
+            kind: CoordKind::Angle,
+        },
+    ],
+    control_names: &["cart_force", "hinge_input"],
+    control_limit: 30.0,
+    control_set: &[
+        &[0.0, 0.0],
+        &[0.0, 1.0],
+        &[0.0, -1.0],
+        &[0.0, 2.0],
+        &[0.0, -2.0],
+        &[1.0, 0.0],
+        &[-1.0, 0.0],
+        &[2.0, 0.0],
+        &[-2.0, 0.0],
+    ],
+    image: ImageSpec {
+        channels: 3,
+        height: 64,
+        width: 64,
+        view_m: 4.8,
+    },
+    objects: &[
+        ObjectSpec {
+            name: "cart",
+            geom_group: 1,
+            channel: 0,
+        },
+        ObjectSpec {
+            name: "pole",
+            geom_group: 2,
+            channel: 1,
+        },
+    ],
+    initial_ranges: &[(-2.2, 2.2), (-3.14, 3.14), (-0.1, 0.1), (-0.2, 0.2)],
+    // The reference keeps a trajectory only while the cart centre stays in view.
+    state_bounds: &[Some(2.4 - 0.001), None, None, None],
+};
+
+static ACROBOT: SystemSpec = SystemSpec {
+    kind: SystemKind::Acrobot,
+    name: "acrobot",
+    mjcf: include_str!("../models/acrobot.xml"),
+    coordinates: &[
+        Coordinate {
+            name: "phi1",
+            kind: CoordKind::Angle,
+        },
+        Coordinate {
+            name: "phi2",
+            kind: CoordKind::Angle,
+        },
+    ],
+    control_names: &["shoulder_torque", "elbow_torque"],
+    control_limit: 30.0,
+    control_set: &[
+        &[0.0, 0.0],
+        &[0.0, 1.0],
+        &[0.0, -1.0],
+        &[0.0, 2.0],
+        &[0.0, -2.0],
+        &[1.0, 0.0],
+        &[-1.0, 0.0],
+        &[2.0, 0.0],
+        &[-2.0, 0.0],
+    ],
+    image: ImageSpec {
+        channels: 3,
+        height: 64,
+        width: 64,
+        view_m: 4.4,
+    },
+    objects: &[
+        ObjectSpec {
+            name: "link1",
+            geom_group: 1,
+            channel: 0,
+        },
+        ObjectSpec {
+            name: "link2",
+            geom_group: 2,
+            channel: 1,
+        },
+    ],
+    initial_ranges: &[(-3.14, 3.14), (-3.14, 3.14), (-3.14, 3.14), (-3.14, 3.14)],
+    state_bounds: &[None, None, Some(4.0 * PI), Some(9.0 * PI)],
+};
+
+impl SystemKind {
+    /// All systems, in the paper's order.
+    pub const ALL: [SystemKind; 3] = [
+        SystemKind::Pendulum,
+        SystemKind::Cartpole,
+        SystemKind::Acrobot,
+    ];
+
+    /// The system's description.
+    pub fn spec(self) -> &'static SystemSpec {
+        match self {
+            SystemKind::Pendulum => &PENDULUM,
+            SystemKind::Cartpole => &CARTPOLE,
+            SystemKind::Acrobot => &ACROBOT,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        self.spec().name
+    }
+}
+
+impl fmt::Display for SystemKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for SystemKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        SystemKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| Error::UnknownSystem(s.to_string()))
+    }
+}
+
+impl SystemSpec {
+    /// Number of generalised coordinates.
+    pub fn nq(&self) -> usize {
+        self.coordinates.len()
+    }
+
+    /// Length of the state [q, qdot].
+    pub fn state_dim(&self) -> usize {
+        2 * self.nq()
+    }
+
+    /// Number of control inputs.
+    pub fn control_dim(&self) -> usize {
+        self.control_names.len()
+    }
+
+    /// Names of the state entries, e.g. `[phi, phidot]`.
+    pub fn state_names(&self) -> Vec<String> {
+        let q = self.coordinates.iter().map(|c| c.name.to_string());
+        let qd = self.coordinates.iter().map(|c| format!("{}dot", c.name));
+        q.chain(qd).collect()
+    }
+
+    /// SHA-256 of the embedded MJCF, hex: identifies the physics and drawing.
+    pub fn mjcf_sha256(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let digest = Sha256::digest(self.mjcf.as_bytes());
+        digest.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// Checks a full state: right length, finite entries.
+    pub fn check_state(&self, what: &str, state: &[f64]) -> Result<()> {
+        if state.len() != self.state_dim() {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} expects {} values [{}], got {}",
+                    self.name,
+                    self.state_dim(),
+                    self.state_names().join(", "),
+                    state.len()
+                ),
+            ));
+        }
+        check_finite(what, state)
+    }
+
+    /// Checks a control: right length, finite, inside the actuator range.
+    pub fn check_control(&self, what: &str, u: &[f64]) -> Result<()> {
+        if u.len() != self.control_dim() {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} expects {} values [{}], got {}",
+                    self.name,
+                    self.control_dim(),
+                    self.control_names.join(", "),
+                    u.len()
+                ),
+            ));
+        }
+        check_finite(what, u)?;
+        if let Some(x) = u.iter().find(|x| x.abs() > self.control_limit) {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{x} is outside the actuator range [-{0}, {0}]",
+                    self.control_limit
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Whether a trajectory passes the reference's rejection rules.
+    pub fn accepts(&self, states: &[Vec<f64>]) -> bool {
+        states.iter().all(|s| {
+            s.iter()
+                .zip(self.state_bounds)
+                .all(|(x, b)| x.is_finite() && b.is_none_or(|b| x.abs() < b))
+        })
+    }
+}
+
+fn check_finite(what: &str, xs: &[f64]) -> Result<()> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(Error::invalid(
+            what,
+            format!("entry {i} is {} (values must be finite)", xs[i]),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Parses a comma-separated list of numbers, e.g. `--state 3.14,0`.
+pub fn parse_vector(what: &str, text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|s| {
+            let s = s.trim();
+            s.parse::<f64>()
+                .map_err(|_| Error::invalid(what, format!("'{s}' is not a number (in '{text}')")))
+        })
+        .collect()
+}
