@@ -4,7 +4,7 @@ use clap::{Args, Parser, Subcommand};
 use lagvae::data::{self, generate::total_frames, GenerateOptions};
 use lagvae::figures::save_frame_png;
 use lagvae::sim::{FrameRenderer, Simulator};
-use lagvae::system::{parse_vector, SystemKind, DT};
+use lagvae::system::{frame_time, parse_vector, SystemKind, DT};
 use std::path::{Path, PathBuf};
 
 /// Learn interpretable Lagrangian dynamics from images (Zhong & Leonard, 2020).
@@ -203,7 +203,7 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     }
     let mut sim = Simulator::new(spec)?;
     let states = sim.rollout(&state, &control, a.steps)?;
-    let time: Vec<f64> = (0..a.steps).map(|i| i as f64 * DT).collect();
+    let time: Vec<f64> = (0..a.steps).map(frame_time).collect();
     let out = serde_json::json!({
         "system": spec.name,
         "dt": DT,

@@ -9,6 +9,12 @@ use std::str::FromStr;
 /// Length of one frame in seconds (paper-facts section 1).
 pub const DT: f64 = 0.05;
 
+/// Time of frame `i` in seconds; divides by the frame rate so that printed
+/// times read 0.15, not 0.15000000000000002.
+pub fn frame_time(i: usize) -> f64 {
+    i as f64 / (1.0 / DT).round()
+}
+
 /// The three systems of the paper.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum SystemKind {
@@ -103,6 +109,9 @@ pub struct SystemSpec {
 }
 
 const PI: f64 = std::f64::consts::PI;
+/// The reference samples angles in +-3.14, not +-pi: kept as it is.
+#[allow(clippy::approx_constant)]
+const REF_PI: f64 = 3.14;
 
 static PENDULUM: SystemSpec = SystemSpec {
     kind: SystemKind::Pendulum,
@@ -175,7 +184,7 @@ static CARTPOLE: SystemSpec = SystemSpec {
             channel: 1,
         },
     ],
-    initial_ranges: &[(-2.2, 2.2), (-3.14, 3.14), (-0.1, 0.1), (-0.2, 0.2)],
+    initial_ranges: &[(-2.2, 2.2), (-REF_PI, REF_PI), (-0.1, 0.1), (-0.2, 0.2)],
     // The reference keeps a trajectory only while the cart centre stays in view.
     state_bounds: &[Some(2.4 - 0.001), None, None, None],
 };
@@ -225,7 +234,7 @@ static ACROBOT: SystemSpec = SystemSpec {
             channel: 1,
         },
     ],
-    initial_ranges: &[(-3.14, 3.14), (-3.14, 3.14), (-3.14, 3.14), (-3.14, 3.14)],
+    initial_ranges: &[(-REF_PI, REF_PI), (-REF_PI, REF_PI), (-REF_PI, REF_PI), (-REF_PI, REF_PI)],
     state_bounds: &[None, None, Some(4.0 * PI), Some(9.0 * PI)],
 };
 

@@ -8,7 +8,7 @@
 use crate::data::store::{DataMeta, DataSet};
 use crate::error::{Error, Result};
 use crate::sim::{FrameRenderer, Simulator};
-use crate::system::{SystemKind, SystemSpec, DT};
+use crate::system::{frame_time, SystemKind, SystemSpec, DT};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -257,7 +257,7 @@ pub fn generate(
 
     let test_images = images.split_off(nu * n_train * traj_len);
     let controls_f32: Vec<f32> = controls.iter().flatten().map(|&x| x as f32).collect();
-    let time: Vec<f32> = (0..t).map(|i| (i as f64 * DT) as f32).collect();
+    let time: Vec<f32> = (0..t).map(|i| frame_time(i) as f32).collect();
     let make = |split: &str, range: (usize, usize), images: Vec<u8>| {
         let states: Vec<f32> = (0..nu)
             .flat_map(|u| (range.0..range.1).map(move |n| (u, n)))

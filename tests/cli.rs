@@ -1,0 +1,294 @@
+//! The `lagvae` binary: happy paths write what they promise; bad input gives
+//! one clear line on stderr and exit code 2, never a panic or a stray file.
+#![allow(clippy::approx_constant)] // the reference samples angles in +-3.14
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn lagvae(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lagvae"))
+        .args(args)
+        .output()
+        .expect("run lagvae")
+}
+
+/// Asserts a clean failure: exit 2, one line starting with `error:` that
+/// contains `needle`, no panic.
+fn fails_with(args: &[&str], needle: &str) {
+    let out = lagvae(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: stderr {err}");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    let lines: Vec<_> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one line, got {err}");
+    assert!(lines[0].starts_with("error: "), "{args:?}: {err}");
+    assert!(
+        lines[0].contains(needle),
+        "{args:?}: '{needle}' not in {err}"
+    );
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn generate_writes_both_splits_and_inspect_reads_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pend");
+    let o = lagvae(&[
+        "generate",
+        "--system",
+        "pendulum",
+        "--out",
+        out.to_str().unwrap(),
+        "--trajectories",
+        "4",
+        "--steps",
+        "6",
+        "--seed",
+        "3",
+        "--workers",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(files_in(&out), ["test.safetensors", "train.safetensors"]);
+    let o = lagvae(&["inspect", out.join("test.safetensors").to_str().unwrap()]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["images"], serde_json::json!([5, 2, 6, 1, 32, 32]));
+    assert_eq!(v["split"], "test");
+    assert_eq!(v["seed"], 3);
+}
+
+#[test]
+fn render_writes_an_upscaled_png() {
+    let dir = tempfile::tempdir().unwrap();
+    for (system, state, size, color) in [
+        ("pendulum", "0.5", 32, image::ColorType::L8),
+        ("cartpole", "0.5,-1,0,0", 64, image::ColorType::Rgb8),
+        ("acrobot", "-1,0.5", 64, image::ColorType::Rgb8),
+    ] {
+        let p = dir.path().join(format!("{system}.png"));
+        let o = lagvae(&[
+            "render",
+            "--system",
+            system,
+            "--state",
+            state,
+            "--out",
+            p.to_str().unwrap(),
+            "--scale",
+            "3",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let img = image::open(&p).unwrap();
+        assert_eq!((img.width(), img.height()), (3 * size, 3 * size));
+        assert_eq!(img.color(), color);
+    }
+}
+
+#[test]
+fn simulate_prints_the_trajectory() {
+    let o = lagvae(&[
+        "simulate",
+        "--system",
+        "cartpole",
+        "--state",
+        "0,3.14,0,0",
+        "--control",
+        "1,-2",
+        "--steps",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let states = v["states"].as_array().unwrap();
+    assert_eq!(states.len(), 4);
+    assert_eq!(states[0], serde_json::json!([0.0, 3.14, 0.0, 0.0]));
+    assert_eq!(v["time"], serde_json::json!([0.0, 0.05, 0.1, 0.15]));
+    assert_eq!(
+        v["state_layout"],
+        serde_json::json!(["r", "phi", "rdot", "phidot"])
+    );
+    // The cart force pushes toward +r.
+    assert!(states[3][0].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let png = d.join("x.png");
+    let png = png.to_str().unwrap();
+    fails_with(
+        &[
+            "render",
+            "--system",
+            "double-pendulum",
+            "--state",
+            "0",
+            "--out",
+            png,
+        ],
+        "unknown system 'double-pendulum'",
+    );
+    fails_with(
+        &[
+            "render", "--system", "acrobot", "--state", "1,2,3", "--out", png,
+        ],
+        "expects 4 values",
+    );
+    fails_with(
+        &[
+            "render", "--system", "pendulum", "--state", "nan", "--out", png,
+        ],
+        "finite",
+    );
+    fails_with(
+        &[
+            "render", "--system", "pendulum", "--state", "abc", "--out", png,
+        ],
+        "'abc' is not a number",
+    );
+    fails_with(
+        &[
+            "render", "--system", "pendulum", "--state", "0", "--out", png, "--scale", "0",
+        ],
+        "--scale",
+    );
+    fails_with(
+        &["simulate", "--system", "pendulum", "--state", "0,inf"],
+        "finite",
+    );
+    fails_with(
+        &[
+            "simulate",
+            "--system",
+            "pendulum",
+            "--state",
+            "0,0",
+            "--control",
+            "1,2",
+        ],
+        "expects 1 values",
+    );
+    fails_with(
+        &[
+            "simulate",
+            "--system",
+            "pendulum",
+            "--state",
+            "0,0",
+            "--control",
+            "99",
+        ],
+        "actuator range",
+    );
+    fails_with(
+        &["simulate", "--system", "cartpole", "--state", "0,0"],
+        "expects 4 values",
+    );
+    fails_with(
+        &[
+            "generate",
+            "--system",
+            "nope",
+            "--out",
+            d.join("o").to_str().unwrap(),
+        ],
+        "unknown system",
+    );
+    fails_with(
+        &[
+            "generate",
+            "--system",
+            "pendulum",
+            "--out",
+            d.join("o").to_str().unwrap(),
+            "--test-fraction",
+            "1.5",
+        ],
+        "--test-fraction",
+    );
+    // An output folder below a regular file cannot exist.
+    let blocker = d.join("blocker");
+    std::fs::write(&blocker, b"").unwrap();
+    let out = blocker.join("data");
+    fails_with(
+        &[
+            "generate",
+            "--system",
+            "pendulum",
+            "--out",
+            out.to_str().unwrap(),
+            "--trajectories",
+            "2",
+            "--steps",
+            "2",
+        ],
+        "cannot create output folder",
+    );
+    fails_with(
+        &[
+            "render",
+            "--system",
+            "pendulum",
+            "--state",
+            "0",
+            "--out",
+            out.join("f.png").to_str().unwrap(),
+        ],
+        "f.png",
+    );
+
+    // Truncated and foreign data set files.
+    let good = d.join("good");
+    assert!(lagvae(&[
+        "generate",
+        "--system",
+        "pendulum",
+        "--out",
+        good.to_str().unwrap(),
+        "--trajectories",
+        "2",
+        "--steps",
+        "2"
+    ])
+    .status
+    .success());
+    let bytes = std::fs::read(good.join("train.safetensors")).unwrap();
+    let cut = d.join("cut.safetensors");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    fails_with(
+        &["inspect", cut.to_str().unwrap()],
+        "not a safetensors file",
+    );
+    let foreign = d.join("foreign.safetensors");
+    std::fs::write(
+        &foreign,
+        b"\x10\x00\x00\x00\x00\x00\x00\x00{\"a\":1}        ",
+    )
+    .unwrap();
+    fails_with(
+        &["inspect", foreign.to_str().unwrap()],
+        "foreign.safetensors",
+    );
+    fails_with(
+        &["inspect", d.join("absent.safetensors").to_str().unwrap()],
+        "absent.safetensors",
+    );
+
+    // None of the failures left a file (or temp file) behind.
+    assert_eq!(
+        files_in(d),
+        ["blocker", "cut.safetensors", "foreign.safetensors", "good"]
+    );
+    assert_eq!(files_in(&good), ["test.safetensors", "train.safetensors"]);
+}

@@ -1,0 +1,68 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+use lagvae::system::ImageSpec;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A seeded RNG, so failures reproduce.
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// Uniform vector in [-a, a]^n.
+pub fn uniform(rng: &mut ChaCha8Rng, n: usize, a: f64) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(-a..a)).collect()
+}
+
+/// Centroid (world x, world z) and pixel count of one channel of a frame,
+/// for a camera centred on the origin.
+pub fn centroid(frame: &[u8], img: ImageSpec, channel: usize) -> Option<(f64, f64, usize)> {
+    let plane = img.height * img.width;
+    let px = img.view_m / img.width as f64;
+    let (mut sx, mut sz, mut n) = (0.0, 0.0, 0usize);
+    for r in 0..img.height {
+        for c in 0..img.width {
+            if frame[channel * plane + r * img.width + c] > 127 {
+                sx += (c as f64 + 0.5 - img.width as f64 / 2.0) * px;
+                sz += (img.height as f64 / 2.0 - r as f64 - 0.5) * px;
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| (sx / n as f64, sz / n as f64, n))
+}
+
+/// Direction (radians, modulo pi, measured from world +x toward +z) of the
+/// principal axis of one channel's lit pixels: the long axis of a rod.
+pub fn axis_angle(frame: &[u8], img: ImageSpec, channel: usize) -> f64 {
+    let (mx, mz, _) = centroid(frame, img, channel).expect("channel is empty");
+    let plane = img.height * img.width;
+    let px = img.view_m / img.width as f64;
+    let (mut sxx, mut szz, mut sxz) = (0.0, 0.0, 0.0);
+    for r in 0..img.height {
+        for c in 0..img.width {
+            if frame[channel * plane + r * img.width + c] > 127 {
+                let x = (c as f64 + 0.5 - img.width as f64 / 2.0) * px - mx;
+                let z = (img.height as f64 / 2.0 - r as f64 - 0.5) * px - mz;
+                sxx += x * x;
+                szz += z * z;
+                sxz += x * z;
+            }
+        }
+    }
+    0.5 * (2.0 * sxz).atan2(sxx - szz)
+}
+
+/// Distance between two directions modulo pi.
+pub fn axis_error(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d)
+}
+
+/// Value of one pixel at world (x, z).
+pub fn pixel_at(frame: &[u8], img: ImageSpec, channel: usize, x: f64, z: f64) -> u8 {
+    let px = img.view_m / img.width as f64;
+    let c = ((x / px) + img.width as f64 / 2.0).floor() as usize;
+    let r = (img.height as f64 / 2.0 - z / px).floor() as usize;
+    frame[channel * img.height * img.width + r * img.width + c]
+}
