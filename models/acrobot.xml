@@ -12,7 +12,7 @@
   <statistic center="0 0 0" extent="2.2"/>
   <visual>
     <global offwidth="64" offheight="64"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="4" numquads="1"/>
     <headlight active="1" ambient="1 1 1" diffuse="0 0 0" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>
   </visual>
@@ -27,8 +27,10 @@
       <body name="link2" pos="0 0 -1">
         <joint name="elbow" type="hinge" axis="0 -1 0" pos="0 0 0" limited="false" damping="0" armature="0" frictionloss="0"/>
         <inertial pos="0 0 -0.5" mass="1" diaginertia="1 1 1"/>
-        <!-- Group 2 = green channel. -->
-        <geom name="link2" type="box" pos="0 0 -0.5" size="0.1 0.01 0.5" rgba="0 1 0 1"
+        <!-- Group 2 = green channel. Half transparent and nearer the camera than
+             link 1, so one render pass keeps both colours where they overlap
+             (src/sim/render.rs). -->
+        <geom name="link2" type="box" pos="0 -0.05 -0.5" size="0.1 0.01 0.5" rgba="0 1 0 0.5"
               group="2" contype="0" conaffinity="0"/>
       </body>
     </body>

@@ -12,7 +12,7 @@
   <statistic center="0 0 0" extent="2.4"/>
   <visual>
     <global offwidth="64" offheight="64"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="4" numquads="1"/>
     <headlight active="1" ambient="1 1 1" diffuse="0 0 0" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>
   </visual>
@@ -29,8 +29,10 @@
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" limited="false" damping="0" armature="0" frictionloss="0"/>
         <!-- I_com = 0.5 * 1.4^2 / 12 about the hinge axis. -->
         <inertial pos="0 0 0.7" mass="0.5" diaginertia="0.0816666666666667 0.0816666666666667 0.001"/>
-        <!-- 2l = 1.4 m long, 0.225 m (about 3 px) wide. Group 2 = green channel. -->
-        <geom name="pole" type="box" pos="0 0 0.7" size="0.1125 0.01 0.7" rgba="0 1 0 1"
+        <!-- 2l = 1.4 m long, 0.225 m (about 3 px) wide. Group 2 = green channel.
+             Half transparent and nearer the camera than the cart, so one render
+             pass keeps both colours where they overlap (src/sim/render.rs). -->
+        <geom name="pole" type="box" pos="0 -0.05 0.7" size="0.1125 0.01 0.7" rgba="0 1 0 0.5"
               group="2" contype="0" conaffinity="0"/>
       </body>
     </body>

@@ -139,24 +139,33 @@ fn generate(a: GenerateArgs) -> Result<()> {
     );
     bar.set_message(format!("{kind}"));
     let start = std::time::Instant::now();
-    let (train, test) = data::generate(&opts, &|n| bar.inc(n))?;
+    let g = data::generate(&opts, &|n| bar.inc(n))?;
     bar.finish_and_clear();
+    let (train, test) = (&g.train, &g.test);
     let (tr, te) = (
         a.out.join("train.safetensors"),
         a.out.join("test.safetensors"),
     );
-    data::save_datasets(&[(&tr, &train), (&te, &test)])?;
+    let t_write = std::time::Instant::now();
+    data::save_datasets(&[(&tr, train), (&te, test)])?;
+    let write_s = t_write.elapsed().as_secs_f64();
     let secs = start.elapsed().as_secs_f64();
     let frames = total_frames(&opts);
     eprintln!(
-        "{kind}: {} train + {} test trajectories x {} controls x {} frames -> {} ({frames} frames in {secs:.1} s, {:.0} frames/s, {} workers)",
+        "{kind}: {} train + {} test trajectories x {} controls x {} frames -> {}",
         train.n_traj,
         test.n_traj,
         train.n_controls,
         train.n_frames,
         a.out.display(),
+    );
+    eprintln!(
+        "{frames} frames in {secs:.1} s ({:.0} frames/s, {} workers): {} candidates simulated in {:.1} s, rendered in {:.1} s, written in {write_s:.1} s",
         frames as f64 / secs,
-        opts.workers
+        opts.workers,
+        g.candidates,
+        g.sample_seconds,
+        g.render_seconds,
     );
     Ok(())
 }

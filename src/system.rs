@@ -234,7 +234,12 @@ static ACROBOT: SystemSpec = SystemSpec {
             channel: 1,
         },
     ],
-    initial_ranges: &[(-REF_PI, REF_PI), (-REF_PI, REF_PI), (-REF_PI, REF_PI), (-REF_PI, REF_PI)],
+    initial_ranges: &[
+        (-REF_PI, REF_PI),
+        (-REF_PI, REF_PI),
+        (-REF_PI, REF_PI),
+        (-REF_PI, REF_PI),
+    ],
     state_bounds: &[None, None, Some(4.0 * PI), Some(9.0 * PI)],
 };
 
@@ -351,13 +356,16 @@ impl SystemSpec {
         Ok(())
     }
 
-    /// Whether a trajectory passes the reference's rejection rules.
+    /// Whether one state passes the reference's rejection rules.
+    pub fn accepts_state(&self, s: &[f64]) -> bool {
+        s.iter()
+            .zip(self.state_bounds)
+            .all(|(x, b)| x.is_finite() && b.is_none_or(|b| x.abs() < b))
+    }
+
+    /// Whether a whole trajectory passes the reference's rejection rules.
     pub fn accepts(&self, states: &[Vec<f64>]) -> bool {
-        states.iter().all(|s| {
-            s.iter()
-                .zip(self.state_bounds)
-                .all(|(x, b)| x.is_finite() && b.is_none_or(|b| x.abs() < b))
-        })
+        states.iter().all(|s| self.accepts_state(s))
     }
 }
 

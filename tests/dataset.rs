@@ -20,7 +20,9 @@ fn small(kind: SystemKind, workers: usize) -> GenerateOptions {
 }
 
 fn gen(opts: &GenerateOptions) -> (DataSet, DataSet) {
-    data::generate(opts, &|_| {}).unwrap()
+    let g = data::generate(opts, &|_| {}).unwrap();
+    assert!(g.candidates >= opts.trajectories as u64);
+    (g.train, g.test)
 }
 
 #[test]
@@ -127,7 +129,7 @@ fn seeds_change_the_data_and_splits_are_disjoint() {
         &|_| {},
     )
     .unwrap();
-    assert_ne!(train.states, other.0.states);
+    assert_ne!(train.states, other.train.states);
 }
 
 #[test]

@@ -214,3 +214,27 @@ fn one_renderer_draws_many_frames_and_is_deterministic() {
     let mut short = vec![0u8; 10];
     assert!(r.render_into(&mut sim, &mut short).is_err());
 }
+
+#[test]
+fn the_one_pass_render_equals_drawing_each_object_alone() {
+    let mut rng = common::rng(13);
+    for kind in SystemKind::ALL {
+        let (spec, mut sim, mut r) = setup(kind);
+        let mut alone = vec![0u8; r.frame_len()];
+        for i in 0..400 {
+            let mut q = common::uniform(&mut rng, spec.nq(), 3.2);
+            if kind == SystemKind::Cartpole {
+                q[0] *= 0.8;
+            }
+            if i % 10 == 0 && spec.nq() == 2 && kind == SystemKind::Acrobot {
+                q[1] = std::f64::consts::PI; // folded: link 2 on top of link 1
+            }
+            let fast = r.render_state(&mut sim, &state_of(spec, &q)).unwrap();
+            r.render_each_alone_into(&mut sim, &mut alone).unwrap();
+            assert!(
+                fast == alone,
+                "{kind} at {q:?}: one-pass render differs from per-object renders"
+            );
+        }
+    }
+}

@@ -3,14 +3,18 @@
 //! control, render every frame, split into train and test.
 //!
 //! The output depends only on the options and the seed, never on the number of
-//! workers: candidate k draws from its own random stream, candidates are
-//! accepted in index order, and workers fill disjoint slices of one buffer.
+//! workers or their timing: candidate k draws from its own random stream,
+//! candidates are accepted in index order, and workers fill disjoint slices of
+//! one buffer.
 use crate::data::store::{DataMeta, DataSet};
 use crate::error::{Error, Result};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{frame_time, SystemKind, SystemSpec, DT};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
 /// Version string stored in every data set's metadata.
 pub const GENERATOR: &str = concat!("lagvae ", env!("CARGO_PKG_VERSION"));
@@ -124,31 +128,53 @@ pub fn candidate_state(spec: &SystemSpec, seed: u64, k: u64) -> Vec<f64> {
         .collect()
 }
 
-/// Runs `f` on `items` split into `workers` contiguous chunks, one thread
-/// each, with a per-thread context made by `init`; results keep their order.
-fn par_chunks<T: Sync, R: Send, C>(
-    items: &[T],
+/// Runs `f` on the items of a shared queue with `workers` threads, each with
+/// its own context made once by `init` (a simulator, a renderer). Threads pull
+/// the next item when done with the last, so a slow core never holds the
+/// others back. `f` returns `false` to stop everyone; the first error stops
+/// everyone and is returned.
+fn work_queue<I, C>(
     workers: usize,
+    items: I,
     init: impl Fn() -> Result<C> + Sync,
-    f: impl Fn(&mut C, &T) -> Result<R> + Sync,
-) -> Result<Vec<R>> {
-    let chunk = items.len().div_ceil(workers.max(1)).max(1);
+    f: impl Fn(&mut C, I::Item) -> Result<bool> + Sync,
+) -> Result<()>
+where
+    I: Iterator + Send,
+    I::Item: Send,
+{
+    let queue = Mutex::new(items);
+    let stop = AtomicBool::new(false);
     std::thread::scope(|s| {
-        let handles: Vec<_> = items
-            .chunks(chunk)
-            .map(|part| {
-                let (init, f) = (&init, &f);
-                s.spawn(move || -> Result<Vec<R>> {
-                    let mut ctx = init()?;
-                    part.iter().map(|it| f(&mut ctx, it)).collect()
+        let handles: Vec<_> = (0..workers.max(1))
+            .map(|_| {
+                let (queue, stop, init, f) = (&queue, &stop, &init, &f);
+                s.spawn(move || -> Result<()> {
+                    let run = || -> Result<()> {
+                        let mut ctx = init()?;
+                        while !stop.load(Ordering::Relaxed) {
+                            let Some(item) = queue.lock().expect("queue lock").next() else {
+                                break;
+                            };
+                            if !f(&mut ctx, item)? {
+                                stop.store(true, Ordering::Relaxed);
+                            }
+                        }
+                        Ok(())
+                    };
+                    let r = run();
+                    if r.is_err() {
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                    r
                 })
             })
             .collect();
-        let mut out = Vec::with_capacity(items.len());
-        for h in handles {
-            out.extend(h.join().expect("data-set worker panicked")?);
-        }
-        Ok(out)
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("data-set worker panicked"))
+            .collect::<Result<Vec<()>>>()
+            .map(|_| ())
     })
 }
 
@@ -156,65 +182,116 @@ fn par_chunks<T: Sync, R: Send, C>(
 /// `[n][u][t]` states.
 type Accepted = Vec<Vec<Vec<Vec<f64>>>>;
 
-fn sample_trajectories(opts: &GenerateOptions, controls: &[Vec<f64>]) -> Result<Accepted> {
+/// Candidates evaluated so far, and the accepted ones among the contiguous
+/// prefix 0..frontier (the only ones that may be used: that keeps the choice
+/// independent of which thread finished first).
+struct Sampled {
+    results: BTreeMap<u64, Option<Vec<Vec<Vec<f64>>>>>,
+    frontier: u64,
+    accepted: usize,
+    /// Index just past the last accepted candidate kept.
+    drawn: u64,
+}
+
+/// The first `opts.trajectories` accepted candidates, and how many were drawn.
+fn sample_trajectories(opts: &GenerateOptions, controls: &[Vec<f64>]) -> Result<(Accepted, u64)> {
     let spec = opts.system.spec();
     let need = opts.trajectories;
-    let round = (16 * opts.workers).max(64);
     let max_candidates = 1000 * need as u64 + 10_000;
-    let mut accepted = Vec::with_capacity(need);
-    let mut next = 0u64;
-    while accepted.len() < need {
-        if next >= max_candidates {
-            return Err(Error::invalid(
-                "initial conditions",
-                format!(
-                    "only {} of {next} candidates passed the rejection rules of {}",
-                    accepted.len(),
-                    spec.name
-                ),
-            ));
-        }
-        let ks: Vec<u64> = (next..next + round as u64).collect();
-        next += round as u64;
-        let results = par_chunks(
-            &ks,
-            opts.workers,
-            || Simulator::new(spec),
-            |sim, &k| -> Result<Option<Vec<Vec<Vec<f64>>>>> {
-                let s0 = candidate_state(spec, opts.seed, k);
-                let mut per_u = Vec::with_capacity(controls.len());
-                for u in controls {
-                    let traj = match sim.rollout(&s0, u, opts.frames) {
-                        Ok(t) => t,
-                        Err(Error::Mujoco(_)) => return Ok(None),
-                        Err(e) => return Err(e),
-                    };
-                    // The same initial condition serves every control, so
-                    // it must pass the rules under all of them.
-                    if !spec.accepts(&traj) {
-                        return Ok(None);
+    let norm = |u: &[f64]| u.iter().map(|x| x * x).sum::<f64>();
+    let mut by_strength: Vec<usize> = (0..controls.len()).collect();
+    by_strength.sort_by(|&a, &b| norm(&controls[b]).total_cmp(&norm(&controls[a])));
+    let state = Mutex::new(Sampled {
+        results: BTreeMap::new(),
+        frontier: 0,
+        accepted: 0,
+        drawn: 0,
+    });
+    work_queue(
+        opts.workers,
+        0..max_candidates,
+        || Simulator::new(spec),
+        |sim, k| {
+            let s0 = candidate_state(spec, opts.seed, k);
+            let mut per_u = Some(vec![Vec::new(); controls.len()]);
+            // The same initial condition serves every control, so it must
+            // pass the rules under all of them; the strongest pushes break
+            // them first, so try those first (same outcome, sooner).
+            for &ui in &by_strength {
+                match sim.rollout_while(&s0, &controls[ui], opts.frames, |s| spec.accepts_state(s))
+                {
+                    Ok(Some(traj)) => per_u.as_mut().expect("still accepted")[ui] = traj,
+                    Ok(None) | Err(Error::Mujoco(_)) => {
+                        per_u = None;
+                        break;
                     }
-                    per_u.push(traj);
+                    Err(e) => return Err(e),
                 }
-                Ok(Some(per_u))
-            },
-        )?;
-        accepted.extend(results.into_iter().flatten().take(need - accepted.len()));
+            }
+            let mut st = state.lock().expect("sample lock");
+            st.results.insert(k, per_u);
+            while st.accepted < need {
+                let f = st.frontier;
+                match st.results.get(&f) {
+                    None => break,
+                    Some(r) => {
+                        if r.is_some() {
+                            st.accepted += 1;
+                            st.drawn = f + 1;
+                        }
+                        st.frontier += 1;
+                    }
+                }
+            }
+            Ok(st.accepted < need)
+        },
+    )?;
+    let st = state.into_inner().expect("sample lock");
+    if st.accepted < need {
+        return Err(Error::invalid(
+            "initial conditions",
+            format!(
+                "only {} of {max_candidates} candidates passed the rejection rules of {}",
+                st.accepted, spec.name
+            ),
+        ));
     }
-    Ok(accepted)
+    let accepted: Accepted = st
+        .results
+        .into_iter()
+        .take_while(|(k, _)| *k < st.drawn)
+        .filter_map(|(_, r)| r)
+        .collect();
+    debug_assert_eq!(accepted.len(), need);
+    Ok((accepted, st.drawn))
+}
+
+/// The two splits and how they were made.
+#[derive(Debug)]
+pub struct Generated {
+    /// Training split.
+    pub train: DataSet,
+    /// Test split (other initial conditions).
+    pub test: DataSet,
+    /// Initial conditions drawn to find the accepted ones.
+    pub candidates: u64,
+    /// Wall time of sampling and simulating, seconds.
+    pub sample_seconds: f64,
+    /// Wall time of rendering, seconds.
+    pub render_seconds: f64,
 }
 
 /// Generates the train and test splits. `progress` is called with the number
 /// of frames rendered since its last call.
-pub fn generate(
-    opts: &GenerateOptions,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<(DataSet, DataSet)> {
+pub fn generate(opts: &GenerateOptions, progress: &(dyn Fn(u64) + Sync)) -> Result<Generated> {
     opts.validate()?;
     let spec = opts.system.spec();
     let controls = opts.controls();
     let (n_train, n_test) = opts.split_sizes()?;
-    let accepted = sample_trajectories(opts, &controls)?;
+    let t0 = std::time::Instant::now();
+    let (accepted, candidates) = sample_trajectories(opts, &controls)?;
+    let sample_seconds = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
     let (nu, t) = (controls.len(), opts.frames);
     let frame_len = spec.image.len();
 
@@ -227,34 +304,31 @@ pub fn generate(
         .collect();
     let traj_len = t * frame_len;
     let mut images = vec![0u8; jobs.len() * traj_len];
-    let chunk_jobs = jobs.len().div_ceil(opts.workers).max(1);
-    std::thread::scope(|s| -> Result<()> {
-        let handles: Vec<_> = images
-            .chunks_mut(chunk_jobs * traj_len)
-            .zip(jobs.chunks(chunk_jobs))
-            .map(|(buf, my_jobs)| {
-                let accepted = &accepted;
-                s.spawn(move || -> Result<()> {
-                    let mut sim = Simulator::new(spec)?;
-                    let mut renderer = FrameRenderer::new(&sim)?;
-                    let zero = vec![0.0; spec.control_dim()];
-                    for (traj_buf, &(u, n)) in buf.chunks_mut(traj_len).zip(my_jobs) {
-                        for (frame, state) in traj_buf.chunks_mut(frame_len).zip(&accepted[n][u]) {
-                            sim.set(state, &zero)?;
-                            renderer.render_into(&mut sim, frame)?;
-                        }
-                        progress(t as u64);
-                    }
-                    Ok(())
-                })
-            })
-            .collect();
-        for h in handles {
-            h.join().expect("render worker panicked")?;
-        }
-        Ok(())
-    })?;
-
+    // Small batches of trajectories, handed out as workers free up; each
+    // batch is a disjoint slice of the one image buffer.
+    const BATCH: usize = 8;
+    let batches = images.chunks_mut(BATCH * traj_len).zip(jobs.chunks(BATCH));
+    let zero = vec![0.0; spec.control_dim()];
+    work_queue(
+        opts.workers,
+        batches,
+        || {
+            let sim = Simulator::new(spec)?;
+            let renderer = FrameRenderer::new(&sim)?;
+            Ok((sim, renderer))
+        },
+        |(sim, renderer), (buf, batch)| {
+            for (traj_buf, &(u, n)) in buf.chunks_mut(traj_len).zip(batch) {
+                for (frame, state) in traj_buf.chunks_mut(frame_len).zip(&accepted[n][u]) {
+                    sim.set(state, &zero)?;
+                    renderer.render_into(sim, frame)?;
+                }
+                progress(t as u64);
+            }
+            Ok(true)
+        },
+    )?;
+    let render_seconds = t1.elapsed().as_secs_f64();
     let test_images = images.split_off(nu * n_train * traj_len);
     let controls_f32: Vec<f32> = controls.iter().flatten().map(|&x| x as f32).collect();
     let time: Vec<f32> = (0..t).map(|i| frame_time(i) as f32).collect();
@@ -281,10 +355,13 @@ pub fn generate(
             time: time.clone(),
         }
     };
-    Ok((
-        make("train", splits[0], images),
-        make("test", splits[1], test_images),
-    ))
+    Ok(Generated {
+        train: make("train", splits[0], images),
+        test: make("test", splits[1], test_images),
+        candidates,
+        sample_seconds,
+        render_seconds,
+    })
 }
 
 /// Total frames `generate` will render with these options.

@@ -2,5 +2,5 @@
 pub mod generate;
 pub mod store;
 
-pub use generate::{generate, GenerateOptions};
+pub use generate::{generate, GenerateOptions, Generated};
 pub use store::{load_dataset, save_dataset, save_datasets, DataMeta, DataSet};

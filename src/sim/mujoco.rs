@@ -107,14 +107,31 @@ impl Simulator {
     /// `frames` states starting at `state` (included), one per [`DT`], under a
     /// constant control.
     pub fn rollout(&mut self, state: &[f64], u: &[f64], frames: usize) -> Result<Vec<Vec<f64>>> {
+        let all = self.rollout_while(state, u, frames, |_| true)?;
+        Ok(all.expect("a rollout that keeps every state is never cut short"))
+    }
+
+    /// Like [`Simulator::rollout`], but stops and returns `None` as soon as
+    /// `keep` refuses a state (rejection sampling needs no more frames).
+    pub fn rollout_while(
+        &mut self,
+        state: &[f64],
+        u: &[f64],
+        frames: usize,
+        keep: impl Fn(&[f64]) -> bool,
+    ) -> Result<Option<Vec<Vec<f64>>>> {
         self.set(state, u)?;
         let mut out = Vec::with_capacity(frames);
         for i in 0..frames {
             if i > 0 {
                 self.step_frame()?;
             }
-            out.push(self.state());
+            let s = self.state();
+            if !keep(&s) {
+                return Ok(None);
+            }
+            out.push(s);
         }
-        Ok(out)
+        Ok(Some(out))
     }
 }

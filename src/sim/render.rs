@@ -1,8 +1,11 @@
 //! Off-screen flat-colour renders through EGL, in the paper's image format.
 //!
-//! Each object is drawn alone (its MJCF geom group) and lands in its own
-//! channel, so where objects overlap both channels are lit, as in the
-//! reference's additive drawing; MuJoCo's depth test would hide one of them.
+//! Each object lands in its own channel and, where objects overlap, both
+//! channels are lit, as in the reference's additive drawing. A plain MuJoCo
+//! render would hide one object behind the other; drawing each object alone
+//! (its geom group) avoids that at twice the cost. The fast path draws all in
+//! one pass with the later objects half transparent and nearer the camera, and
+//! thresholds each channel; the tests check it equals drawing them alone.
 use crate::error::{Error, Result};
 use crate::sim::Simulator;
 use crate::system::SystemSpec;
@@ -42,35 +45,78 @@ impl FrameRenderer {
     /// Draws the simulator's current configuration into `out`, channel first
     /// (C x H x W, rows top-down), every byte written.
     pub fn render_into(&mut self, sim: &mut Simulator, out: &mut [u8]) -> Result<()> {
+        self.check_len(out)?;
         let img = self.spec.image;
         let plane = img.height * img.width;
-        if out.len() != img.len() {
+        self.draw(sim, None)?;
+        let rgb = self.rgb()?;
+        // Frames have no anti-aliasing, so "channel > 0" is exactly "object
+        // present", whether it was drawn opaque or blended.
+        for obj in self.spec.objects {
+            let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
+            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
+                *d = if px[obj.channel.min(2)] > 0 { 255 } else { 0 };
+            }
+        }
+        for ch in 0..img.channels {
+            if !self.spec.objects.iter().any(|o| o.channel == ch) {
+                out[ch * plane..(ch + 1) * plane].fill(0);
+            }
+        }
+        Ok(())
+    }
+
+    /// The slow reference path: draws each object alone (only its geom group
+    /// shown) and copies its channel. Same output as [`Self::render_into`].
+    pub fn render_each_alone_into(&mut self, sim: &mut Simulator, out: &mut [u8]) -> Result<()> {
+        self.check_len(out)?;
+        let plane = self.spec.image.height * self.spec.image.width;
+        out.fill(0);
+        for obj in self.spec.objects {
+            self.draw(sim, Some(obj.geom_group))?;
+            let rgb = self.rgb()?;
+            let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
+            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
+                *d = if px[obj.channel.min(2)] > 0 { 255 } else { 0 };
+            }
+        }
+        Ok(())
+    }
+
+    /// Draws the scene with every object's group shown, or only `group`.
+    fn draw(&mut self, sim: &mut Simulator, group: Option<usize>) -> Result<()> {
+        let groups = &mut self.renderer.opts_mut().geomgroup;
+        groups.fill(0);
+        match group {
+            Some(g) => groups[g] = 1,
+            None => self
+                .spec
+                .objects
+                .iter()
+                .for_each(|o| groups[o.geom_group] = 1),
+        }
+        self.renderer
+            .sync_data(sim.data_mut())
+            .map_err(|e| Error::Render(e.to_string()))?;
+        self.renderer
+            .render()
+            .map_err(|e| Error::Render(e.to_string()))
+    }
+
+    fn rgb(&self) -> Result<&[u8]> {
+        self.renderer
+            .rgb_flat()
+            .ok_or_else(|| Error::Render("RGB output is disabled".into()))
+    }
+
+    fn check_len(&self, out: &[u8]) -> Result<()> {
+        if out.len() != self.spec.image.len() {
             return Err(Error::Render(format!(
                 "frame buffer holds {} bytes, a {} frame needs {}",
                 out.len(),
                 self.spec.name,
-                img.len()
+                self.spec.image.len()
             )));
-        }
-        out.fill(0);
-        for obj in self.spec.objects {
-            let groups = &mut self.renderer.opts_mut().geomgroup;
-            groups.fill(0);
-            groups[obj.geom_group] = 1;
-            self.renderer
-                .sync_data(sim.data_mut())
-                .map_err(|e| Error::Render(e.to_string()))?;
-            self.renderer
-                .render()
-                .map_err(|e| Error::Render(e.to_string()))?;
-            let rgb = self
-                .renderer
-                .rgb_flat()
-                .ok_or_else(|| Error::Render("RGB output is disabled".into()))?;
-            let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
-            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
-                *d = px[obj.channel.min(2)];
-            }
         }
         Ok(())
     }

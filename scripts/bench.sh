@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# Benchmarks that compare lagvae against a baseline measured in the same run.
+#
+#   scripts/bench.sh generate [SYSTEM]
+#     Times `lagvae generate` on the default SYSTEM data set (cartpole unless
+#     given; 512 initial conditions x 9 controls x 20 frames) with all cores and
+#     with one worker, and benches/mujoco_reference.py (official `mujoco`
+#     Python package 3.17.0, MUJOCO_GL=egl, one process) doing the same
+#     simulate-and-render loop on the same MJCF; prints frames/s and ratios,
+#     then times all three default data sets back to back. Writes
+#     results/bench_generate.json and results/bench_generate.md.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+what="${1:-}"
+case "$what" in
+  generate) ;;
+  *) echo "usage: scripts/bench.sh generate [pendulum|cartpole|acrobot]" >&2; exit 2 ;;
+esac
+system="${2:-cartpole}"
+
+cargo build --release --locked --quiet
+bin="$root/target/release/lagvae"
+venv="$root/third_party/bench-venv"
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import mujoco; assert mujoco.__version__ == '3.17.0'" 2>/dev/null; then
+  echo "[bench] installing the Python baseline (mujoco==3.17.0) into third_party/bench-venv"
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet "mujoco==3.17.0"
+fi
+
+# Both sides get the same Mesa settings.
+export LP_NUM_THREADS=0 MUJOCO_GL=egl
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+cores="$(nproc)"
+
+time_generate() { # workers system -> nanoseconds of the whole command
+  local start end
+  start=$(date +%s%N)
+  "$bin" generate --system "$2" --out "$tmp/$2-$1" --workers "$1" 2> "$tmp/log" || { cat "$tmp/log" >&2; exit 1; }
+  end=$(date +%s%N)
+  tail -n 1 "$tmp/log" >&2
+  rm -rf "$tmp/$2-$1"
+  echo $((end - start))
+}
+
+case "$system" in pendulum) frames=$((512 * 20 * 5)) ;; *) frames=$((512 * 20 * 9)) ;; esac
+
+echo "[bench] lagvae generate --system $system ($frames frames), $cores workers"
+t_all=$(time_generate "$cores" "$system")
+echo "[bench] lagvae generate --system $system, 1 worker"
+t_one=$(time_generate 1 "$system")
+echo "[bench] benches/mujoco_reference.py --system $system"
+py_json=$("$venv/bin/python" benches/mujoco_reference.py --system "$system")
+echo "$py_json"
+t_py=$(python3 -c "import json,sys; print(int(json.loads(sys.argv[1])['seconds'] * 1e9))" "$py_json")
+
+echo "[bench] all three default data sets, $cores workers"
+t_three=0
+for s in pendulum cartpole acrobot; do
+  t=$(time_generate "$cores" "$s")
+  t_three=$((t_three + t))
+done
+
+python3 - "$system" "$frames" "$cores" "$t_all" "$t_one" "$t_py" "$t_three" <<'PY'
+import json, platform, subprocess, sys, datetime
+system, frames, cores = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+t_all, t_one, t_py, t_three = (int(x) / 1e9 for x in sys.argv[4:8])
+cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+res = {
+    "command": f"scripts/bench.sh generate {system}",
+    "date": datetime.date.today().isoformat(),
+    "machine": f"{cores} cores, {cpu}",
+    "system": system,
+    "frames": frames,
+    "lagvae_all_cores_s": round(t_all, 2),
+    "lagvae_one_worker_s": round(t_one, 2),
+    "python_mujoco_s": round(t_py, 2),
+    "lagvae_all_cores_frames_per_s": round(frames / t_all),
+    "lagvae_one_worker_frames_per_s": round(frames / t_one),
+    "python_mujoco_frames_per_s": round(frames / t_py),
+    "ratio_all_cores_vs_python": round(t_py / t_all, 2),
+    "ratio_one_worker_vs_python": round(t_py / t_one, 2),
+    "three_default_data_sets_s": round(t_three, 1),
+    "note": "lagvae times are whole commands (simulate, render, write both safetensors files with fsync); the Python baseline only simulates and renders into memory.",
+}
+print(json.dumps(res, indent=2))
+with open("results/bench_generate.json", "w") as f:
+    json.dump(res, f, indent=2); f.write("\n")
+with open("results/bench_generate.md", "w") as f:
+    f.write(f"""# Data-set generation benchmark
+
+Command: `{res['command']}` ({res['date']}, {res['machine']}).
+
+Default {system} data set: {frames} frames (512 initial conditions x controls x 20 frames), simulated
+with MuJoCo 3.17.0 (RK4, 10 substeps per frame) and rendered off-screen through EGL (Mesa llvmpipe).
+
+| run | seconds | frames/s | vs Python |
+|---|---|---|---|
+| `lagvae generate` ({cores} workers) | {t_all:.2f} | {frames / t_all:.0f} | {t_py / t_all:.2f}x |
+| `lagvae generate --workers 1` | {t_one:.2f} | {frames / t_one:.0f} | {t_py / t_one:.2f}x |
+| `benches/mujoco_reference.py` (mujoco Python, 1 process) | {t_py:.2f} | {frames / t_py:.0f} | 1.00x |
+
+All three default data sets (pendulum, cartpole, acrobot) back to back: {t_three:.1f} s.
+
+{res['note']}
+""")
+PY
