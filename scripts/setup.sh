@@ -13,23 +13,21 @@ dest="$root/third_party/mujoco"
 say() { printf '[setup] %s\n' "$*"; }
 
 # --- 1. system packages ------------------------------------------------------
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri python3 python3-pip ca-certificates)
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri ca-certificates)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-# python3/pip may come from elsewhere (pyenv); only insist on the Debian ones if absent.
-if command -v python3 >/dev/null 2>&1; then
-  filtered=()
-  for p in "${missing[@]}"; do
-    case "$p" in python3|python3-pip) ;; *) filtered+=("$p") ;; esac
-  done
-  missing=("${filtered[@]}")
+# pip fetches the MuJoCo wheel; any python3 with pip will do (Debian's or pyenv's).
+if ! command -v python3 >/dev/null 2>&1; then
+  missing+=(python3 python3-pip)
+elif ! python3 -m pip --version >/dev/null 2>&1; then
+  missing+=(python3-pip)
 fi
 if ((${#missing[@]})); then
   say "installing Debian packages: ${missing[*]}"
   sudo_cmd=""
-  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  if [ "$(id -u)" -ne 0 ]; then sudo_cmd="sudo"; fi
   $sudo_cmd apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}"
 else
