@@ -113,6 +113,20 @@ const PI: f64 = std::f64::consts::PI;
 #[allow(clippy::approx_constant)]
 const REF_PI: f64 = 3.14;
 
+/// The paper's 9 constant controls of a two-input system: 0, +-1, +-2 on one
+/// input at a time.
+const TWO_INPUT_CONTROLS: &[&[f64]] = &[
+    &[0.0, 0.0],
+    &[0.0, 1.0],
+    &[0.0, -1.0],
+    &[0.0, 2.0],
+    &[0.0, -2.0],
+    &[1.0, 0.0],
+    &[-1.0, 0.0],
+    &[2.0, 0.0],
+    &[-2.0, 0.0],
+];
+
 static PENDULUM: SystemSpec = SystemSpec {
     kind: SystemKind::Pendulum,
     name: "pendulum",
@@ -155,17 +169,7 @@ static CARTPOLE: SystemSpec = SystemSpec {
     ],
     control_names: &["cart_force", "hinge_input"],
     control_limit: 30.0,
-    control_set: &[
-        &[0.0, 0.0],
-        &[0.0, 1.0],
-        &[0.0, -1.0],
-        &[0.0, 2.0],
-        &[0.0, -2.0],
-        &[1.0, 0.0],
-        &[-1.0, 0.0],
-        &[2.0, 0.0],
-        &[-2.0, 0.0],
-    ],
+    control_set: TWO_INPUT_CONTROLS,
     image: ImageSpec {
         channels: 3,
         height: 64,
@@ -205,17 +209,7 @@ static ACROBOT: SystemSpec = SystemSpec {
     ],
     control_names: &["shoulder_torque", "elbow_torque"],
     control_limit: 30.0,
-    control_set: &[
-        &[0.0, 0.0],
-        &[0.0, 1.0],
-        &[0.0, -1.0],
-        &[0.0, 2.0],
-        &[0.0, -2.0],
-        &[1.0, 0.0],
-        &[-1.0, 0.0],
-        &[2.0, 0.0],
-        &[-2.0, 0.0],
-    ],
+    control_set: TWO_INPUT_CONTROLS,
     image: ImageSpec {
         channels: 3,
         height: 64,
@@ -314,36 +308,13 @@ impl SystemSpec {
 
     /// Checks a full state: right length, finite entries.
     pub fn check_state(&self, what: &str, state: &[f64]) -> Result<()> {
-        if state.len() != self.state_dim() {
-            return Err(Error::invalid(
-                what,
-                format!(
-                    "{} expects {} values [{}], got {}",
-                    self.name,
-                    self.state_dim(),
-                    self.state_names().join(", "),
-                    state.len()
-                ),
-            ));
-        }
-        check_finite(what, state)
+        self.check_vector(what, state, &self.state_names())
     }
 
     /// Checks a control: right length, finite, inside the actuator range.
     pub fn check_control(&self, what: &str, u: &[f64]) -> Result<()> {
-        if u.len() != self.control_dim() {
-            return Err(Error::invalid(
-                what,
-                format!(
-                    "{} expects {} values [{}], got {}",
-                    self.name,
-                    self.control_dim(),
-                    self.control_names.join(", "),
-                    u.len()
-                ),
-            ));
-        }
-        check_finite(what, u)?;
+        let names: Vec<String> = self.control_names.iter().map(|s| s.to_string()).collect();
+        self.check_vector(what, u, &names)?;
         if let Some(x) = u.iter().find(|x| x.abs() > self.control_limit) {
             return Err(Error::invalid(
                 what,
@@ -354,6 +325,23 @@ impl SystemSpec {
             ));
         }
         Ok(())
+    }
+
+    /// Checks that `xs` has one finite value per name.
+    fn check_vector(&self, what: &str, xs: &[f64], names: &[String]) -> Result<()> {
+        if xs.len() != names.len() {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} expects {} values [{}], got {}",
+                    self.name,
+                    names.len(),
+                    names.join(", "),
+                    xs.len()
+                ),
+            ));
+        }
+        check_finite(what, xs)
     }
 
     /// Whether one state passes the reference's rejection rules.

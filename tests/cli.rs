@@ -121,136 +121,83 @@ fn simulate_prints_the_trajectory() {
     assert!(states[3][0].as_f64().unwrap() > 0.0);
 }
 
+/// `fails_with` for a command line written as one string (no spaces in paths).
+fn line_fails_with(line: &str, needle: &str) {
+    let args: Vec<&str> = line.split_whitespace().collect();
+    fails_with(&args, needle);
+}
+
 #[test]
 fn bad_input_is_one_line_and_exit_code_2() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let png = d.join("x.png");
-    let png = png.to_str().unwrap();
-    fails_with(
-        &[
-            "render",
-            "--system",
-            "double-pendulum",
-            "--state",
-            "0",
-            "--out",
-            png,
-        ],
-        "unknown system 'double-pendulum'",
-    );
-    fails_with(
-        &[
-            "render", "--system", "acrobot", "--state", "1,2,3", "--out", png,
-        ],
-        "expects 4 values",
-    );
-    fails_with(
-        &[
-            "render", "--system", "pendulum", "--state", "nan", "--out", png,
-        ],
-        "finite",
-    );
-    fails_with(
-        &[
-            "render", "--system", "pendulum", "--state", "abc", "--out", png,
-        ],
-        "'abc' is not a number",
-    );
-    fails_with(
-        &[
-            "render", "--system", "pendulum", "--state", "0", "--out", png, "--scale", "0",
-        ],
-        "--scale",
-    );
-    fails_with(
-        &["simulate", "--system", "pendulum", "--state", "0,inf"],
-        "finite",
-    );
-    fails_with(
-        &[
-            "simulate",
-            "--system",
-            "pendulum",
-            "--state",
-            "0,0",
-            "--control",
-            "1,2",
-        ],
-        "expects 1 values",
-    );
-    fails_with(
-        &[
-            "simulate",
-            "--system",
-            "pendulum",
-            "--state",
-            "0,0",
-            "--control",
-            "99",
-        ],
-        "actuator range",
-    );
-    fails_with(
-        &["simulate", "--system", "cartpole", "--state", "0,0"],
-        "expects 4 values",
-    );
-    fails_with(
-        &[
-            "generate",
-            "--system",
-            "nope",
-            "--out",
-            d.join("o").to_str().unwrap(),
-        ],
-        "unknown system",
-    );
-    fails_with(
-        &[
-            "generate",
-            "--system",
-            "pendulum",
-            "--out",
-            d.join("o").to_str().unwrap(),
-            "--test-fraction",
-            "1.5",
-        ],
-        "--test-fraction",
-    );
+    let ds = d.display();
+    let png = format!("{ds}/x.png");
     // An output folder below a regular file cannot exist.
-    let blocker = d.join("blocker");
-    std::fs::write(&blocker, b"").unwrap();
-    let out = blocker.join("data");
-    fails_with(
-        &[
-            "generate",
-            "--system",
-            "pendulum",
-            "--out",
-            out.to_str().unwrap(),
-            "--trajectories",
-            "2",
-            "--steps",
-            "2",
-        ],
-        "cannot create output folder",
-    );
-    fails_with(
-        &[
-            "render",
-            "--system",
-            "pendulum",
-            "--state",
-            "0",
-            "--out",
-            out.join("f.png").to_str().unwrap(),
-        ],
-        "f.png",
-    );
+    std::fs::write(d.join("blocker"), b"").unwrap();
+    for (line, needle) in [
+        (
+            format!("render --system double-pendulum --state 0 --out {png}"),
+            "unknown system 'double-pendulum'",
+        ),
+        (
+            format!("render --system acrobot --state 1,2,3 --out {png}"),
+            "expects 4 values",
+        ),
+        (
+            format!("render --system pendulum --state nan --out {png}"),
+            "finite",
+        ),
+        (
+            format!("render --system pendulum --state abc --out {png}"),
+            "'abc' is not a number",
+        ),
+        (
+            format!("render --system pendulum --state 0 --out {png} --scale 0"),
+            "--scale",
+        ),
+        (
+            format!("render --system pendulum --state 0 --out {ds}/blocker/f.png"),
+            "f.png",
+        ),
+        ("simulate --system pendulum --state 0,inf".into(), "finite"),
+        (
+            "simulate --system pendulum --state 0,0 --control 1,2".into(),
+            "expects 1 values",
+        ),
+        (
+            "simulate --system pendulum --state 0,0 --control 99".into(),
+            "actuator range",
+        ),
+        (
+            "simulate --system cartpole --state 0,0".into(),
+            "expects 4 values",
+        ),
+        (
+            format!("generate --system nope --out {ds}/o"),
+            "unknown system",
+        ),
+        (
+            format!("generate --system pendulum --out {ds}/o --test-fraction 1.5"),
+            "--test-fraction",
+        ),
+        (
+            format!(
+                "generate --system pendulum --out {ds}/blocker/data --trajectories 2 --steps 2"
+            ),
+            "cannot create output folder",
+        ),
+        (
+            format!("inspect {ds}/absent.safetensors"),
+            "absent.safetensors",
+        ),
+    ] {
+        line_fails_with(&line, needle);
+    }
 
     // Truncated and foreign data set files.
     let good = d.join("good");
-    assert!(lagvae(&[
+    let made = lagvae(&[
         "generate",
         "--system",
         "pendulum",
@@ -259,30 +206,23 @@ fn bad_input_is_one_line_and_exit_code_2() {
         "--trajectories",
         "2",
         "--steps",
-        "2"
-    ])
-    .status
-    .success());
+        "2",
+    ]);
+    assert!(made.status.success());
     let bytes = std::fs::read(good.join("train.safetensors")).unwrap();
-    let cut = d.join("cut.safetensors");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    fails_with(
-        &["inspect", cut.to_str().unwrap()],
+    std::fs::write(d.join("cut.safetensors"), &bytes[..bytes.len() / 2]).unwrap();
+    line_fails_with(
+        &format!("inspect {ds}/cut.safetensors"),
         "not a safetensors file",
     );
-    let foreign = d.join("foreign.safetensors");
     std::fs::write(
-        &foreign,
+        d.join("foreign.safetensors"),
         b"\x10\x00\x00\x00\x00\x00\x00\x00{\"a\":1}        ",
     )
     .unwrap();
-    fails_with(
-        &["inspect", foreign.to_str().unwrap()],
+    line_fails_with(
+        &format!("inspect {ds}/foreign.safetensors"),
         "foreign.safetensors",
-    );
-    fails_with(
-        &["inspect", d.join("absent.safetensors").to_str().unwrap()],
-        "absent.safetensors",
     );
 
     // None of the failures left a file (or temp file) behind.
