@@ -25,6 +25,54 @@ enum Command {
     Simulate(SimulateArgs),
     /// Print the shapes and metadata of a data set file (validating it).
     Inspect(InspectArgs),
+    /// Train a model from a YAML config into a run folder.
+    Train(TrainArgs),
+    /// Per-pixel MSE (train and test) and interpretability of a trained run.
+    Eval(EvalArgs),
+    /// Predict a test trajectory far ahead from its first two frames.
+    Predict(PredictArgs),
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Data folder to evaluate on (default: the config's).
+    #[arg(long)]
+    data: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct PredictArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Frames to predict.
+    #[arg(long, default_value_t = 60)]
+    steps: usize,
+    /// Test trajectory.
+    #[arg(long, default_value_t = 0)]
+    trajectory: usize,
+    /// Control of the data set (0: the zero control).
+    #[arg(long, default_value_t = 0)]
+    control_index: usize,
+    /// Keep every k-th frame in the PNG strip.
+    #[arg(long, default_value_t = 4)]
+    every: usize,
+}
+
+#[derive(Debug, Args)]
+struct TrainArgs {
+    /// The experiment config (e.g. configs/pendulum/cavae.yaml).
+    config: PathBuf,
+    /// Override a config key, e.g. --set train.epochs=10 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Run folder (default: runs/<config name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    resume: bool,
 }
 
 #[derive(Debug, Args)]
@@ -98,6 +146,9 @@ impl Cli {
             Command::Render(a) => render(a),
             Command::Simulate(a) => simulate(a),
             Command::Inspect(a) => inspect(a),
+            Command::Train(a) => train(a),
+            Command::Eval(a) => eval(a),
+            Command::Predict(a) => predict(a),
         }
     }
 }
@@ -241,5 +292,89 @@ fn inspect(a: InspectArgs) -> Result<()> {
         "state_layout": ds.spec().state_names(),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+fn train(a: TrainArgs) -> Result<()> {
+    let cfg = lagvae::config::Config::load(&a.config, &a.sets)?;
+    if cfg.train.threads > 0 {
+        // Read by burn's thread pool when it first starts, which is below.
+        std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a
+            .config
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let system = &cfg.system;
+        PathBuf::from("runs").join(format!("{system}-{stem}"))
+    });
+    let run = lagvae::train::RunDir::new(&out);
+    let bar = indicatif::ProgressBar::new(cfg.train.epochs as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "epoch {pos}/{len} [{bar:25}] {msg} {elapsed_precise} ETA {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let state = lagvae::train::train(&cfg, &run, a.resume, &mut |s| {
+        bar.set_position(s.epoch);
+        bar.set_message(format!(
+            "step {} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
+            s.step,
+            s.batch + 1,
+            s.batches,
+            s.loss,
+            s.recon,
+            s.kl
+        ));
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "trained {} epochs ({} steps) in {:.0} s; best epoch-mean loss {:.4} at epoch {}; run folder {}",
+        state.epoch,
+        state.step,
+        state.elapsed_s,
+        state.best_loss,
+        state.best_epoch.map_or("-".into(), |e| e.to_string()),
+        out.display()
+    );
+    Ok(())
+}
+
+fn eval(a: EvalArgs) -> Result<()> {
+    let run = lagvae::train::RunDir::new(&a.run);
+    let r = lagvae::eval::evaluate(&run, a.data.as_deref())?;
+    let path = a.run.join("eval.json");
+    let json = serde_json::to_string_pretty(&r)?;
+    lagvae::data::store::write_atomically(&path, |f| {
+        use std::io::Write;
+        f.write_all(json.as_bytes())
+    })?;
+    println!(
+        "| {} ({:?}, {} frames) | train | test |",
+        r.system, r.integrator, r.window
+    );
+    println!("|---|---|---|");
+    println!(
+        "| per-pixel MSE x 1e-3 | {:.3} | {:.3} |",
+        r.train_mse * 1e3,
+        r.test_mse * 1e3
+    );
+    println!("| windows | {} | {} |", r.windows.0, r.windows.1);
+    println!(
+        "angle fit: sign {:+}, offset {:.3} rad; test error median {:.4} rad, p90 {:.4} rad; corr(V learned, V true) = {:.4}",
+        r.angle.sign, r.angle.offset, r.angle.median_error, r.angle.p90_error, r.potential_corr
+    );
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+fn predict(a: PredictArgs) -> Result<()> {
+    let run = lagvae::train::RunDir::new(&a.run);
+    let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
+    println!("{}", serde_json::to_string(&p)?);
     Ok(())
 }

@@ -4,11 +4,17 @@
 //! The modules follow the method: [`system`] and [`physics`] describe the three
 //! systems, [`sim`] simulates and renders them, [`data`] turns them into data
 //! sets.
+pub mod checkpoint;
+pub mod config;
 pub mod data;
 pub mod error;
+pub mod eval;
 pub mod figures;
+pub mod model;
 pub mod physics;
+pub mod predict;
 pub mod sim;
 pub mod system;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -1,0 +1,136 @@
+//! Checkpoints: the model, the optimiser state and the training position,
+//! written into a fresh folder that then replaces the old one by renames, so
+//! a checkpoint is whole or absent, never half-written.
+use crate::error::{Error, Result};
+use crate::model::PendulumVae;
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use std::path::{Path, PathBuf};
+
+/// Where training stands (kept next to the weights).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainState {
+    /// Epoch to run next.
+    pub epoch: u64,
+    /// Optimiser steps done.
+    pub step: u64,
+    /// Best epoch-mean training loss so far (the paper's monitor).
+    pub best_loss: f64,
+    /// Epoch that reached it.
+    pub best_epoch: Option<u64>,
+    /// Training wall time so far, seconds.
+    pub elapsed_s: f64,
+}
+
+impl Default for TrainState {
+    fn default() -> Self {
+        Self {
+            epoch: 0,
+            step: 0,
+            best_loss: f64::INFINITY,
+            best_epoch: None,
+            elapsed_s: 0.0,
+        }
+    }
+}
+
+const MODEL: &str = "model.bpk";
+const OPTIM: &str = "optim.bpk";
+const STATE: &str = "state.json";
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |e| Error::io(path, e)
+}
+
+fn record_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::invalid(path.display().to_string(), format!("checkpoint: {e}"))
+}
+
+/// Writes a checkpoint to `dir` (e.g. RUN/checkpoints/latest) atomically.
+pub fn save(
+    dir: &Path,
+    model: &PendulumVae,
+    optim: Option<&ModuleOptimizer>,
+    state: &TrainState,
+) -> Result<()> {
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let old = parent.join(format!(".{name}.old-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    let written = (|| -> Result<()> {
+        model
+            .clone()
+            .save_file(tmp.join(MODEL))
+            .map_err(|e| record_err(&tmp, e))?;
+        if let Some(o) = optim {
+            o.save(tmp.join(OPTIM)).map_err(|e| record_err(&tmp, e))?;
+        }
+        let json = serde_json::to_vec_pretty(state).expect("state serialises");
+        std::fs::write(tmp.join(STATE), json).map_err(io(&tmp))?;
+        Ok(())
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The checkpoint folder to read: `dir`, or the previous one left by a save
+/// interrupted between its two renames.
+fn readable(dir: &Path) -> Option<PathBuf> {
+    if dir.join(STATE).exists() {
+        return Some(dir.to_path_buf());
+    }
+    let parent = dir.parent()?;
+    let name = dir.file_name()?.to_string_lossy().into_owned();
+    std::fs::read_dir(parent)
+        .ok()?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&format!(".{name}.old-")))
+                && p.join(STATE).exists()
+        })
+}
+
+/// Whether a checkpoint can be read from `dir`.
+pub fn exists(dir: &Path) -> bool {
+    readable(dir).is_some()
+}
+
+/// Loads a checkpoint into `model` (and `optim` when given).
+pub fn load(
+    dir: &Path,
+    model: PendulumVae,
+    optim: Option<ModuleOptimizer>,
+) -> Result<(PendulumVae, Option<ModuleOptimizer>, TrainState)> {
+    let dir = readable(dir)
+        .ok_or_else(|| Error::invalid(dir.display().to_string(), "no checkpoint here"))?;
+    let state: TrainState =
+        serde_json::from_slice(&std::fs::read(dir.join(STATE)).map_err(io(&dir))?)
+            .map_err(|e| record_err(&dir, e))?;
+    let model = model
+        .try_load_file(dir.join(MODEL))
+        .map_err(|e| record_err(&dir.join(MODEL), e))?;
+    let optim = match optim {
+        Some(o) => Some(
+            o.load(dir.join(OPTIM))
+                .map_err(|e| record_err(&dir.join(OPTIM), e))?,
+        ),
+        None => None,
+    };
+    Ok((model, optim, state))
+}

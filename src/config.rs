@@ -1,0 +1,171 @@
+//! Experiment configs: YAML files with every hyper-parameter, `--set key=value`
+//! overrides, strict validation (unknown keys and wrong types are errors that
+//! name the file, line and key).
+use crate::error::{Error, Result};
+use crate::model::integrate::Integrator;
+use crate::model::ModelConfig;
+use crate::system::SystemKind;
+use std::path::{Path, PathBuf};
+
+/// One experiment: system, data, model, training and evaluation settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// `pendulum`, `cartpole` or `acrobot`.
+    pub system: String,
+    /// Folder with train.safetensors and test.safetensors (relative paths
+    /// are taken from the current directory).
+    pub data: PathBuf,
+    /// The model.
+    pub model: ModelConfig,
+    /// The optimisation.
+    pub train: TrainConfig,
+    /// The evaluation.
+    pub eval: EvalConfig,
+}
+
+/// Training hyper-parameters (paper-facts section 3).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Predicted frames per window (a window has t_pred + 1 frames).
+    pub t_pred: usize,
+    /// Integrator of the latent dynamics while training.
+    pub integrator: Integrator,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Adam epsilon (PyTorch's default 1e-8, not burn's 1e-5).
+    pub adam_epsilon: f64,
+    /// Windows per batch.
+    pub batch: usize,
+    /// Passes over the training windows.
+    pub epochs: usize,
+    /// Weight of the (mean ||(alpha, beta)|| - 1)^2 penalty.
+    pub lambda: f64,
+    /// Anneal lambda as min(epoch / 8000, 0.375) instead of the constant.
+    pub lambda_anneal: bool,
+    /// One control value per batch, zero-control batches alternating.
+    pub homogeneous_controls: bool,
+    /// Seed of the initial weights, the data order and the latent samples.
+    pub seed: u64,
+    /// Compute threads (0: all cores).
+    pub threads: usize,
+}
+
+/// Evaluation settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Integrator of the latent dynamics at evaluation.
+    pub integrator: Integrator,
+}
+
+impl Config {
+    /// Reads `path` and applies `key=value` overrides (dotted keys, YAML values).
+    pub fn load(path: &Path, sets: &[String]) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let bad = |why: String| Error::invalid(path.display().to_string(), why);
+        // Parse the file itself first, so its errors carry line numbers.
+        let cfg: Config = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        if sets.is_empty() {
+            cfg.validate().map_err(|e| bad(e.to_string()))?;
+            return Ok(cfg);
+        }
+        let mut value: serde_yaml::Value =
+            serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        for set in sets {
+            apply_set(&mut value, set)?;
+        }
+        let cfg: Config = serde_yaml::from_value(value)
+            .map_err(|e| Error::invalid("--set", format!("{} (after {})", e, sets.join(" "))))?;
+        cfg.validate().map_err(|e| bad(e.to_string()))?;
+        Ok(cfg)
+    }
+
+    /// The system named by `system`.
+    pub fn system_kind(&self) -> Result<SystemKind> {
+        self.system.parse()
+    }
+
+    /// Checks values serde cannot: ranges and the system name.
+    pub fn validate(&self) -> Result<()> {
+        self.system_kind()?;
+        let t = &self.train;
+        let checks = [
+            (t.t_pred >= 1, "train.t_pred", "must be at least 1"),
+            (t.batch >= 1, "train.batch", "must be at least 1"),
+            (
+                t.lr > 0.0 && t.lr.is_finite(),
+                "train.lr",
+                "must be positive",
+            ),
+            (
+                t.adam_epsilon > 0.0,
+                "train.adam_epsilon",
+                "must be positive",
+            ),
+            (
+                t.lambda >= 0.0 && t.lambda.is_finite(),
+                "train.lambda",
+                "must be >= 0",
+            ),
+            (
+                self.model.encoder_hidden >= 1,
+                "model.encoder_hidden",
+                "must be at least 1",
+            ),
+            (
+                self.model.content_hidden >= 1,
+                "model.content_hidden",
+                "must be at least 1",
+            ),
+        ];
+        for (ok, key, why) in checks {
+            if !ok {
+                return Err(Error::invalid(key, why));
+            }
+        }
+        Ok(())
+    }
+
+    /// The lambda of `epoch` (constant, or the paper's annealing).
+    pub fn lambda_at(&self, epoch: u64) -> f64 {
+        if self.train.lambda_anneal {
+            (epoch as f64 / 8000.0).min(0.375)
+        } else {
+            self.train.lambda
+        }
+    }
+
+    /// The config as YAML (what a run folder keeps).
+    pub fn to_yaml(&self) -> String {
+        serde_yaml::to_string(self).expect("configs serialise")
+    }
+}
+
+/// Applies one `a.b.c=value` override; the key must already exist, so a typo
+/// is an error, not a silently ignored setting.
+fn apply_set(root: &mut serde_yaml::Value, set: &str) -> Result<()> {
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| Error::invalid("--set", format!("'{set}' is not key=value")))?;
+    let value: serde_yaml::Value = serde_yaml::from_str(raw)
+        .map_err(|e| Error::invalid("--set", format!("{key}: value '{raw}' is not YAML ({e})")))?;
+    let mut node = root;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let map = node.as_mapping_mut().ok_or_else(|| {
+            Error::invalid(
+                "--set",
+                format!("{key}: '{}' is not a section", parts[..i].join(".")),
+            )
+        })?;
+        let k = serde_yaml::Value::String(part.to_string());
+        if !map.contains_key(&k) {
+            return Err(Error::invalid("--set", format!("unknown key '{key}'")));
+        }
+        node = map.get_mut(&k).expect("key exists");
+    }
+    *node = value;
+    Ok(())
+}

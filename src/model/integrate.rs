@@ -1,0 +1,51 @@
+//! Fixed-step integrators over the latent state: Euler while training (as the
+//! paper does), RK4 for evaluation and long rollouts.
+use burn::tensor::Tensor;
+
+/// Which integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Explicit Euler.
+    Euler,
+    /// Classical fourth-order Runge-Kutta.
+    Rk4,
+}
+
+/// One step of length `dt` of dz/dt = f(z).
+pub fn step(
+    f: &impl Fn(Tensor<2>) -> Tensor<2>,
+    z: Tensor<2>,
+    dt: f64,
+    method: Integrator,
+) -> Tensor<2> {
+    match method {
+        Integrator::Euler => z.clone().add(f(z).mul_scalar(dt)),
+        Integrator::Rk4 => {
+            let k1 = f(z.clone());
+            let k2 = f(z.clone().add(k1.clone().mul_scalar(dt / 2.0)));
+            let k3 = f(z.clone().add(k2.clone().mul_scalar(dt / 2.0)));
+            let k4 = f(z.clone().add(k3.clone().mul_scalar(dt)));
+            let sum = k1.add(k2.mul_scalar(2.0)).add(k3.mul_scalar(2.0)).add(k4);
+            z.add(sum.mul_scalar(dt / 6.0))
+        }
+    }
+}
+
+/// `steps` steps from `z0`: the states at times 0, dt, ..., steps dt.
+pub fn rollout(
+    f: &impl Fn(Tensor<2>) -> Tensor<2>,
+    z0: Tensor<2>,
+    dt: f64,
+    steps: usize,
+    method: Integrator,
+) -> Vec<Tensor<2>> {
+    let mut out = Vec::with_capacity(steps + 1);
+    out.push(z0.clone());
+    let mut z = z0;
+    for _ in 0..steps {
+        z = step(f, z, dt, method);
+        out.push(z.clone());
+    }
+    out
+}

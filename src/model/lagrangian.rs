@@ -1,0 +1,278 @@
+//! Lagrangian dynamics with control on the embedding e(q) of the coordinates
+//! (cos, sin for angles, r for positions), the corrected equation of
+//! paper-facts section 3:
+//!
+//!   qddot = M^-1 ( g(q) u - Mdot qdot + 1/2 d(qdot^T M qdot)/dq - dV/dq ).
+//!
+//! The parts M, V and g sit behind [`LagrangianParts`], so a learned model and
+//! known physics (tests, control) run through the same equation. Derivatives
+//! with respect to q are forward-mode tangents, so one backward trains all.
+use crate::model::nets::{Act, Init, MassNet, Mlp};
+use crate::system::CoordKind;
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+
+/// How the coordinates are embedded: one (cos, sin) pair per angle, the value
+/// itself per position, in the order of the coordinates.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Embedding {
+    kinds: Vec<CoordKind>,
+}
+
+impl Embedding {
+    /// The embedding of coordinates of these kinds.
+    pub fn new(kinds: &[CoordKind]) -> Self {
+        Self {
+            kinds: kinds.to_vec(),
+        }
+    }
+
+    /// Degrees of freedom n.
+    pub fn n(&self) -> usize {
+        self.kinds.len()
+    }
+
+    /// Size of e(q).
+    pub fn dim(&self) -> usize {
+        self.kinds
+            .iter()
+            .map(|k| match k {
+                CoordKind::Angle => 2,
+                CoordKind::Position => 1,
+            })
+            .sum()
+    }
+
+    /// Coordinate kinds.
+    pub fn kinds(&self) -> &[CoordKind] {
+        &self.kinds
+    }
+
+    /// Offset of coordinate j in e.
+    fn offset(&self, j: usize) -> usize {
+        Embedding::new(&self.kinds[..j]).dim()
+    }
+
+    /// e(q) from coordinates q [B, n].
+    pub fn embed(&self, q: Tensor<2>) -> Tensor<2> {
+        let parts = self
+            .kinds
+            .iter()
+            .enumerate()
+            .flat_map(|(j, k)| {
+                let qj = q.clone().narrow(1, j, 1);
+                match k {
+                    CoordKind::Angle => vec![qj.clone().cos(), qj.sin()],
+                    CoordKind::Position => vec![qj],
+                }
+            })
+            .collect();
+        Tensor::cat(parts, 1)
+    }
+
+    /// q [B, n] back from e (angles by atan2).
+    pub fn coordinates(&self, e: Tensor<2>) -> Tensor<2> {
+        let parts = self
+            .kinds
+            .iter()
+            .enumerate()
+            .map(|(j, k)| {
+                let o = self.offset(j);
+                match k {
+                    CoordKind::Angle => e
+                        .clone()
+                        .narrow(1, o + 1, 1)
+                        .atan2(e.clone().narrow(1, o, 1)),
+                    CoordKind::Position => e.clone().narrow(1, o, 1),
+                }
+            })
+            .collect();
+        Tensor::cat(parts, 1)
+    }
+
+    /// de/dq_j for every j: [n, B, dim]. For an angle (-sin, cos) in its slots.
+    pub fn tangents(&self, e: Tensor<2>) -> Tensor<3> {
+        let [b, _] = e.dims();
+        let device = e.device();
+        let per_j: Vec<Tensor<2>> = (0..self.n())
+            .map(|j| {
+                let parts = self
+                    .kinds
+                    .iter()
+                    .enumerate()
+                    .map(|(i, k)| {
+                        let o = self.offset(i);
+                        match (k, i == j) {
+                            (CoordKind::Angle, true) => {
+                                let c = e.clone().narrow(1, o, 1);
+                                let s = e.clone().narrow(1, o + 1, 1);
+                                Tensor::cat(vec![s.neg(), c], 1)
+                            }
+                            (CoordKind::Position, true) => Tensor::<2>::ones([b, 1], &device),
+                            (CoordKind::Angle, false) => Tensor::<2>::zeros([b, 2], &device),
+                            (CoordKind::Position, false) => Tensor::<2>::zeros([b, 1], &device),
+                        }
+                    })
+                    .collect();
+                Tensor::cat(parts, 1)
+            })
+            .collect();
+        Tensor::stack(per_j, 0)
+    }
+
+    /// de/dt = sum_j de/dq_j qdot_j: [B, dim].
+    pub fn rate(&self, e: Tensor<2>, qdot: Tensor<2>) -> Tensor<2> {
+        let parts = self
+            .kinds
+            .iter()
+            .enumerate()
+            .flat_map(|(j, k)| {
+                let o = self.offset(j);
+                let w = qdot.clone().narrow(1, j, 1);
+                match k {
+                    CoordKind::Angle => {
+                        let c = e.clone().narrow(1, o, 1);
+                        let s = e.clone().narrow(1, o + 1, 1);
+                        vec![s.neg().mul(w.clone()), c.mul(w)]
+                    }
+                    CoordKind::Position => vec![w],
+                }
+            })
+            .collect();
+        Tensor::cat(parts, 1)
+    }
+}
+
+/// M(q), V(q) and g(q) of a controlled Lagrangian system, as functions of the
+/// embedding e [B, dim], with directional derivatives along tangents
+/// t [K, B, dim].
+pub trait LagrangianParts {
+    /// M [B, n, n] and dM along each tangent [K, B, n, n].
+    fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>);
+    /// V [B, 1] and dV along each tangent [K, B, 1].
+    fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>);
+    /// g [B, n, m].
+    fn input_matrix(&self, e: Tensor<2>) -> Tensor<3>;
+}
+
+/// The learned parts: the reference's nets for M, V and g.
+#[derive(Module, Debug)]
+pub struct LearnedParts {
+    mass: MassNet,
+    potential: Mlp,
+    input: Mlp,
+    #[module(skip)]
+    n: usize,
+    #[module(skip)]
+    m: usize,
+}
+
+/// Hidden sizes of the three dynamics nets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartsHidden {
+    /// Mass-matrix net.
+    pub mass: usize,
+    /// Potential net.
+    pub potential: usize,
+    /// Input-matrix net.
+    pub input: usize,
+}
+
+impl LearnedParts {
+    /// Nets for an n-DOF system with m inputs on an embedding of size `d_in`.
+    pub fn new(d_in: usize, n: usize, m: usize, hidden: PartsHidden, device: &Device) -> Self {
+        let mlp = |h: usize, out: usize| {
+            Mlp::new(
+                &[d_in, h, h, out],
+                Act::Tanh,
+                false,
+                Init::Orthogonal,
+                device,
+            )
+        };
+        Self {
+            mass: MassNet::new(d_in, hidden.mass, n, device),
+            potential: mlp(hidden.potential, 1),
+            input: mlp(hidden.input, n * m),
+            n,
+            m,
+        }
+    }
+
+    /// V(e) [B, 1] alone.
+    pub fn potential(&self, e: Tensor<2>) -> Tensor<2> {
+        self.potential.forward(e)
+    }
+}
+
+impl LagrangianParts for LearnedParts {
+    fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
+        self.mass.forward_jvp(e, t)
+    }
+
+    fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
+        self.potential.forward_jvp(e, t)
+    }
+
+    fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
+        let [b, _] = e.dims();
+        self.input.forward(e).reshape([b, self.n, self.m])
+    }
+}
+
+/// The equation of motion for given parts. The latent state is z = [e, qdot].
+pub fn derivative(
+    parts: &impl LagrangianParts,
+    emb: &Embedding,
+    z: Tensor<2>,
+    u: Tensor<2>,
+) -> Tensor<2> {
+    let de = emb.dim();
+    let n = emb.n();
+    let [b, _] = z.dims();
+    let e = z.clone().narrow(1, 0, de);
+    let qd = z.narrow(1, de, n);
+    let t = emb.tangents(e.clone());
+    let (m, dm) = parts.mass_jvp(e.clone(), t.clone());
+    let (_, dv) = parts.potential_jvp(e.clone(), t);
+    let g = parts.input_matrix(e.clone());
+    // dm[j] = dM/dq_j, [n, B, n, n].
+    let qd_col = qd.clone().reshape([b, n, 1]);
+    let qd_j = qd.clone().swap_dims(0, 1).reshape([n, b, 1, 1]);
+    let m_dot = dm.clone().mul(qd_j).sum_dim(0).reshape([b, n, n]);
+    let m_dot_qd = m_dot.matmul(qd_col.clone()).reshape([b, n]);
+    // qdot^T dM/dq_j qdot for every j: [n, B].
+    let qd_rep = qd_col
+        .clone()
+        .unsqueeze::<4>()
+        .expand([n as i64, b as i64, n as i64, 1]);
+    let dm_qd = dm.matmul(qd_rep.clone());
+    let quad = dm_qd.mul(qd_rep).sum_dim(2).reshape([n, b]).swap_dims(0, 1);
+    let dv_dq = dv.reshape([n, b]).swap_dims(0, 1);
+    let mu = u.dims()[1];
+    let gu = g.matmul(u.reshape([b, mu, 1])).reshape([b, n]);
+    let rhs = gu.sub(m_dot_qd).add(quad.mul_scalar(0.5)).sub(dv_dq);
+    let qdd = solve(m, rhs);
+    Tensor::cat(vec![emb.rate(e, qd), qdd], 1)
+}
+
+/// Solves M x = rhs for each sample: M [B, n, n] symmetric positive definite,
+/// rhs [B, n]; closed form for the one- and two-DOF systems of the paper.
+pub fn solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
+    let [b, n, _] = m.dims();
+    match n {
+        1 => rhs.div(m.reshape([b, 1])),
+        2 => {
+            let at = |i: usize, j: usize| m.clone().narrow(1, i, 1).narrow(2, j, 1).reshape([b, 1]);
+            let (a, bb, d) = (at(0, 0), at(0, 1), at(1, 1));
+            let det = a.clone().mul(d.clone()).sub(bb.clone().powi_scalar(2));
+            let r0 = rhs.clone().narrow(1, 0, 1);
+            let r1 = rhs.narrow(1, 1, 1);
+            let x0 = d.mul(r0.clone()).sub(bb.clone().mul(r1.clone()));
+            let x1 = a.mul(r1).sub(bb.mul(r0));
+            Tensor::cat(vec![x0, x1], 1).div(det)
+        }
+        _ => panic!("the Lagrangian layer supports 1 or 2 degrees of freedom, not {n}"),
+    }
+}

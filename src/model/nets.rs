@@ -1,0 +1,234 @@
+//! Small networks with forward-mode tangents: an MLP, and the positive-definite
+//! mass-matrix nets built on it. burn has no double backward, so derivatives
+//! of V(q) and M(q) with respect to q are pushed forward through the layers
+//! (JVPs) as ordinary tensor ops; one ordinary backward then trains them.
+use burn::module::Module;
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::tensor::activation;
+use burn::tensor::{Device, Tensor};
+
+/// Hidden-layer nonlinearity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Act {
+    /// tanh (the dynamics nets).
+    Tanh,
+    /// ELU with alpha = 1 (the encoders and content nets).
+    Elu,
+}
+
+impl Act {
+    fn apply(self, z: Tensor<2>) -> Tensor<2> {
+        match self {
+            Act::Tanh => z.tanh(),
+            Act::Elu => activation::elu(z, 1.0),
+        }
+    }
+
+    /// Derivative at pre-activation `z`, given `h = apply(z)`.
+    fn deriv(self, z: Tensor<2>, h: Tensor<2>) -> Tensor<2> {
+        match self {
+            Act::Tanh => h.clone().mul(h).neg().add_scalar(1.0),
+            // elu'(z) = 1 for z > 0, e^z = h + 1 otherwise.
+            Act::Elu => {
+                let pos = z.greater_elem(0.0);
+                h.add_scalar(1.0).mask_fill(pos, 1.0)
+            }
+        }
+    }
+}
+
+/// A multilayer perceptron: `dims[0] -> dims[1] -> ... -> dims[last]`, the
+/// nonlinearity after every hidden layer (and after the last one too when
+/// `act_last`).
+#[derive(Module, Debug)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+    #[module(skip)]
+    act: Act,
+    #[module(skip)]
+    act_last: bool,
+}
+
+/// How to initialise the weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Init {
+    /// burn's default (Kaiming uniform, like PyTorch's default Linear).
+    Default,
+    /// Orthogonal weights (the reference's dynamics nets), default biases.
+    Orthogonal,
+}
+
+impl Mlp {
+    /// A new MLP on `device`.
+    pub fn new(dims: &[usize], act: Act, act_last: bool, init: Init, device: &Device) -> Self {
+        assert!(dims.len() >= 2, "an MLP needs input and output sizes");
+        let layers = dims
+            .windows(2)
+            .map(|w| {
+                let mut layer = LinearConfig::new(w[0], w[1]).init(device);
+                if init == Init::Orthogonal {
+                    // Only the weights: burn's orthogonal initialiser needs a matrix.
+                    layer.weight = Initializer::Orthogonal { gain: 1.0 }.init([w[0], w[1]], device);
+                }
+                layer
+            })
+            .collect();
+        Self {
+            layers,
+            act,
+            act_last,
+        }
+    }
+
+    /// Input size.
+    pub fn d_in(&self) -> usize {
+        self.layers[0].weight.dims()[0]
+    }
+
+    /// Output size.
+    pub fn d_out(&self) -> usize {
+        self.layers[self.layers.len() - 1].weight.dims()[1]
+    }
+
+    fn activated(&self, i: usize) -> bool {
+        i + 1 < self.layers.len() || self.act_last
+    }
+
+    /// `x`: [B, d_in] -> [B, d_out].
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let mut h = x;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let z = layer.forward(h);
+            h = if self.activated(i) {
+                self.act.apply(z)
+            } else {
+                z
+            };
+        }
+        h
+    }
+
+    /// Output and its directional derivatives: `x` [B, d_in] and `k` tangent
+    /// directions `t` [K, B, d_in] give ([B, d_out], [K, B, d_out]).
+    pub fn forward_jvp(&self, x: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
+        let [k, b, _] = t.dims();
+        let mut h = x;
+        let mut t = t;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let z = layer.forward(h);
+            let d_in = t.dims()[2];
+            let w = layer.weight.val();
+            let d_out = w.dims()[1];
+            t = t.reshape([k * b, d_in]).matmul(w).reshape([k, b, d_out]);
+            if self.activated(i) {
+                let hz = self.act.apply(z.clone());
+                let d = self.act.deriv(z, hz.clone());
+                t = t.mul(d.unsqueeze::<3>());
+                h = hz;
+            } else {
+                h = z;
+            }
+        }
+        (h, t)
+    }
+}
+
+/// A positive-definite mass matrix M(e) of an n-DOF system on its embedding e.
+#[derive(Module, Debug)]
+pub struct MassNet {
+    net: Mlp,
+    #[module(skip)]
+    n: usize,
+}
+
+impl MassNet {
+    /// The reference's nets: for n = 1, three tanh layers giving h and
+    /// M = h^2 + 0.1; for n > 1, three tanh layers and a linear one giving the
+    /// lower-triangular L and M = L L^T + 0.1 I.
+    pub fn new(d_in: usize, hidden: usize, n: usize, device: &Device) -> Self {
+        let net = if n == 1 {
+            Mlp::new(
+                &[d_in, hidden, hidden, 1],
+                Act::Tanh,
+                true,
+                Init::Orthogonal,
+                device,
+            )
+        } else {
+            let out = n * (n + 1) / 2;
+            Mlp::new(
+                &[d_in, hidden, hidden, hidden, out],
+                Act::Tanh,
+                false,
+                Init::Orthogonal,
+                device,
+            )
+        };
+        Self { net, n }
+    }
+
+    /// Degrees of freedom.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Input size.
+    pub fn d_in(&self) -> usize {
+        self.net.d_in()
+    }
+
+    /// M(e) [B, n, n] and its derivatives along `t` [K, B, d_in]: [K, B, n, n].
+    pub fn forward_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
+        let [k, b, _] = t.dims();
+        let n = self.n;
+        let (h, dh) = self.net.forward_jvp(e, t);
+        if n == 1 {
+            let m = h.clone().mul(h.clone()).add_scalar(0.1).reshape([b, 1, 1]);
+            let dm = dh
+                .mul(h.unsqueeze::<3>())
+                .mul_scalar(2.0)
+                .reshape([k, b, 1, 1]);
+            return (m, dm);
+        }
+        let device = h.device();
+        let scatter = tril_scatter(n, &device);
+        let l = h.matmul(scatter.clone()).reshape([b, n, n]);
+        let dl = dh
+            .reshape([k * b, n * (n + 1) / 2])
+            .matmul(scatter)
+            .reshape([k * b, n, n]);
+        let eye = Tensor::<2>::eye(n, &device)
+            .unsqueeze::<3>()
+            .mul_scalar(0.1);
+        let m = l.clone().matmul(l.clone().swap_dims(1, 2)).add(eye);
+        let lk = l
+            .unsqueeze::<4>()
+            .expand([k as i64, b as i64, n as i64, n as i64])
+            .reshape([k * b, n, n]);
+        let dm = dl
+            .clone()
+            .matmul(lk.clone().swap_dims(1, 2))
+            .add(lk.matmul(dl.swap_dims(1, 2)))
+            .reshape([k, b, n, n]);
+        (m, dm)
+    }
+}
+
+/// [n(n+1)/2, n*n] 0/1 matrix placing the net's outputs into a lower
+/// triangle: first the n diagonal entries, then the entries below it row by row.
+fn tril_scatter(n: usize, device: &Device) -> Tensor<2> {
+    let rows = n * (n + 1) / 2;
+    let mut s = vec![0f32; rows * n * n];
+    for i in 0..n {
+        s[i * n * n + i * n + i] = 1.0;
+    }
+    let mut r = n;
+    for i in 0..n {
+        for j in 0..i {
+            s[r * n * n + i * n + j] = 1.0;
+            r += 1;
+        }
+    }
+    Tensor::<1>::from_floats(s.as_slice(), device).reshape([rows, n * n])
+}

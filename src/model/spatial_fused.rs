@@ -1,0 +1,287 @@
+//! The CPU fast path of the spatial transformer: grid generation and
+//! bilinear sampling fused into one kernel, with its own hand-written
+//! backward, registered as a custom autodiff operation of burn's flex
+//! backend. Built from generic tensor ops the same sampler costs ~40 ops and
+//! 4-9x the time (notes/burn.md); [`super::spatial::sample_shared`] picks
+//! this path on flex devices and keeps the generic one elsewhere.
+use burn::backend::autodiff::{
+    checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
+    grads::Gradients,
+    ops::{Backward, Ops, OpsKind},
+};
+use burn::backend::{
+    backend_extension, flex::FlexTensor, tensor::FloatTensor, Autodiff, Dispatch, Flex,
+};
+use burn::tensor::{DType, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// Float types the kernels run in (f32 for training, f64 for gradient checks).
+pub trait Real: num_traits::Float + Send + Sync + Copy + 'static {}
+impl Real for f32 {}
+impl Real for f64 {}
+
+#[inline(always)]
+fn r<T: Real>(x: f64) -> T {
+    T::from(x).expect("finite constant")
+}
+
+/// The content with a one-pixel zero border, so the four corners of any
+/// sample point with x0 in [-1, w-1] and y0 in [-1, h-1] need no checks.
+fn padded<T: Real>(content: &[T], h: usize, w: usize) -> Vec<T> {
+    let wp = w + 2;
+    let mut p = vec![T::zero(); (h + 2) * wp];
+    for i in 0..h {
+        p[(i + 1) * wp + 1..(i + 1) * wp + 1 + w].copy_from_slice(&content[i * w..(i + 1) * w]);
+    }
+    p
+}
+
+/// Where a sample point (xs, ys) falls: the padded index of its top-left
+/// corner and the fractional offsets; None when all four corners are outside
+/// (the sample is zero, and so is its gradient). Rejects NaN too.
+#[inline(always)]
+fn locate<T: Real>(xs: T, ys: T, h: usize, w: usize) -> Option<(usize, T, T)> {
+    let half = r::<T>(0.5);
+    let ix = (xs + T::one()) * r::<T>(w as f64) * half - half;
+    let iy = (ys + T::one()) * r::<T>(h as f64) * half - half;
+    let m1 = -T::one();
+    if !(ix > m1 && ix < r::<T>(w as f64) && iy > m1 && iy < r::<T>(h as f64)) {
+        return None;
+    }
+    // ix > -1, so truncating ix + 1 floors it (plus one: the padded index).
+    let xp = (ix + T::one()).to_usize().expect("in range");
+    let yp = (iy + T::one()).to_usize().expect("in range");
+    let fx = ix + T::one() - r::<T>(xp as f64);
+    let fy = iy + T::one() - r::<T>(yp as f64);
+    Some((yp * (w + 2) + xp, fx, fy))
+}
+
+/// Normalised coordinates of the pixel centres of a size-n axis
+/// (align_corners = false).
+fn grid<T: Real>(n: usize) -> Vec<T> {
+    (0..n)
+        .map(|k| r::<T>((2 * k + 1) as f64 / n as f64 - 1.0))
+        .collect()
+}
+
+/// out[n, p] = bilinear sample of `content` (h x w, zero outside) at pose
+/// n's grid point p; poses are rows (cos, sin, tx, ty).
+pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -> Vec<T> {
+    let hw = h * w;
+    let wp = w + 2;
+    let pc = padded(content, h, w);
+    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
+    let mut out = vec![T::zero(); poses.len() / 4 * hw];
+    out.par_chunks_mut(hw)
+        .zip(poses.par_chunks(4))
+        .for_each(|(row, p)| {
+            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
+            for (i, &y) in yg.iter().enumerate() {
+                let (bx, by) = (tx - s * y, ty + c * y);
+                for (j, &x) in xg.iter().enumerate() {
+                    if let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) {
+                        let top = pc[k] + fx * (pc[k + 1] - pc[k]);
+                        let bot = pc[k + wp] + fx * (pc[k + wp + 1] - pc[k + wp]);
+                        row[i * w + j] = top + fy * (bot - top);
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// Vector-Jacobian product of [`forward_kernel`]: gradients of the content
+/// (h*w) and the poses (N*4) from the output gradient (N*h*w).
+pub fn backward_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    grad: &[T],
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>) {
+    let hw = h * w;
+    let wp = w + 2;
+    let n = poses.len() / 4;
+    let pc = padded(content, h, w);
+    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
+    let (sx, sy) = (r::<T>(w as f64 / 2.0), r::<T>(h as f64 / 2.0));
+    // Each chunk of samples accumulates its own (padded) content gradient.
+    let chunk = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
+    let parts: Vec<(Vec<T>, Vec<T>)> = poses
+        .par_chunks(4 * chunk)
+        .zip(grad.par_chunks(hw * chunk))
+        .map(|(ps, gs)| {
+            let mut gc = vec![T::zero(); (h + 2) * wp];
+            let mut gp = vec![T::zero(); ps.len()];
+            for (q, (p, g)) in ps.chunks(4).zip(gs.chunks(hw)).enumerate() {
+                let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
+                let (mut dc, mut ds, mut dtx, mut dty) =
+                    (T::zero(), T::zero(), T::zero(), T::zero());
+                for (i, &y) in yg.iter().enumerate() {
+                    let (bx, by) = (tx - s * y, ty + c * y);
+                    for (j, &x) in xg.iter().enumerate() {
+                        let go = g[i * w + j];
+                        if go == T::zero() {
+                            continue;
+                        }
+                        let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
+                            continue;
+                        };
+                        let (gx0, gx1) = (T::one() - fx, fx);
+                        let (gy0, gy1) = (T::one() - fy, fy);
+                        gc[k] = gc[k] + go * gx0 * gy0;
+                        gc[k + 1] = gc[k + 1] + go * gx1 * gy0;
+                        gc[k + wp] = gc[k + wp] + go * gx0 * gy1;
+                        gc[k + wp + 1] = gc[k + wp + 1] + go * gx1 * gy1;
+                        let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
+                        let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
+                        let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
+                        dc = dc + gxs * x + gys * y;
+                        ds = ds + gys * x - gxs * y;
+                        dtx = dtx + gxs;
+                        dty = dty + gys;
+                    }
+                }
+                gp[4 * q..4 * q + 4].copy_from_slice(&[dc, ds, dtx, dty]);
+            }
+            (gc, gp)
+        })
+        .collect();
+    let mut gc_pad = vec![T::zero(); (h + 2) * wp];
+    let mut gp = Vec::with_capacity(4 * n);
+    for (c, p) in parts {
+        for (a, b) in gc_pad.iter_mut().zip(c) {
+            *a = *a + b;
+        }
+        gp.extend(p);
+    }
+    // The border only ever collected gradient of zeros outside the image.
+    let mut gc = Vec::with_capacity(hw);
+    for i in 0..h {
+        gc.extend_from_slice(&gc_pad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
+    }
+    (gc, gp)
+}
+
+/// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
+fn with_data<R>(
+    ts: &[&FlexTensor],
+    f32_op: impl FnOnce(&[&[f32]]) -> R,
+    f64_op: impl FnOnce(&[&[f64]]) -> R,
+) -> R {
+    let ts: Vec<FlexTensor> = ts.iter().map(|t| t.to_contiguous()).collect();
+    match ts[0].dtype() {
+        DType::F32 => f32_op(
+            &ts.iter()
+                .map(|t| t.as_slice::<f32>().expect("f32 tensor"))
+                .collect::<Vec<_>>(),
+        ),
+        DType::F64 => f64_op(
+            &ts.iter()
+                .map(|t| t.as_slice::<f64>().expect("f64 tensor"))
+                .collect::<Vec<_>>(),
+        ),
+        other => panic!("spatial transformer: unsupported float type {other:?}"),
+    }
+}
+
+fn tensor<T: Real + burn::tensor::Element>(v: Vec<T>, shape: Vec<usize>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(v, shape))
+}
+
+/// The fused sampler as a backend operation.
+#[backend_extension(Flex, Autodiff)]
+pub trait SpatialBackend: burn::backend::Backend {
+    /// content [h*w] sampled at poses [N, 4] (cos, sin, tx, ty): [N, h*w].
+    fn spatial_sample(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self>;
+}
+
+impl SpatialBackend for Flex {
+    fn spatial_sample(content: FlexTensor, poses: FlexTensor, h: usize, w: usize) -> FlexTensor {
+        let shape = vec![poses.layout().shape()[0], h * w];
+        with_data(
+            &[&content, &poses],
+            |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
+            |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
+        )
+    }
+}
+
+#[derive(Debug)]
+struct SampleBackward;
+
+impl Backward<Flex, 2> for SampleBackward {
+    type State = (FlexTensor, FlexTensor, usize, usize);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_content, node_poses] = ops.parents;
+        let grad = grads.consume::<Flex>(&ops.node);
+        let (content, poses, h, w) = ops.state;
+        let n = poses.layout().shape()[0];
+        let (gc, gp) = with_data(
+            &[&content, &poses, &grad],
+            |d| {
+                let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
+                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            },
+            |d| {
+                let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
+                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            },
+        );
+        if let Some(node) = node_content {
+            grads.register::<Flex>(node.id, gc);
+        }
+        if let Some(node) = node_poses {
+            grads.register::<Flex>(node.id, gp);
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
+    fn spatial_sample(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self> {
+        match SampleBackward
+            .prepare::<C>([content.node(), poses.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let c = content.primitive().clone();
+                let p = poses.primitive().clone();
+                let out = Flex::spatial_sample(c.clone(), p.clone(), h, w);
+                prep.finish((c, p, h, w), out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(Flex::spatial_sample(
+                content.into_primitive(),
+                poses.into_primitive(),
+                h,
+                w,
+            )),
+        }
+    }
+}
+
+/// Samples `content` [h*w] at `poses` [N, 4] with the fused flex kernel.
+pub fn sample(content: Tensor<1>, poses: Tensor<2>, h: usize, w: usize) -> Tensor<2> {
+    Tensor::<2>::from_dispatch(<Dispatch as SpatialBackend>::spatial_sample(
+        content.into_dispatch(),
+        poses.into_dispatch(),
+        h,
+        w,
+    ))
+}

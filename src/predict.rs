@@ -1,0 +1,112 @@
+//! Long-horizon prediction: from the first two frames of a test trajectory,
+//! an RK4 rollout of the learned dynamics, decoded frame by frame, against
+//! the simulator's own continuation of the same true state.
+use crate::error::{Error, Result};
+use crate::eval::{eval_device, load_model};
+use crate::figures::{save_gif, save_grid_png, to_u8};
+use crate::sim::{FrameRenderer, Simulator};
+use crate::train::{load_split, RunDir};
+use burn::tensor::{Tensor, TensorData};
+use std::path::PathBuf;
+
+/// Where `lagvae predict` wrote its files, and how far the prediction drifted.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Prediction {
+    /// PNG strip: true row over predicted row, every `every`-th frame.
+    pub strip: PathBuf,
+    /// GIF: truth | prediction.
+    pub gif: PathBuf,
+    /// Per-pixel MSE of each predicted frame (0..=steps).
+    pub mse_per_step: Vec<f64>,
+}
+
+/// Predicts `steps` frames of test trajectory `traj` under control index
+/// `control`, writing RUN/predict/*.png and *.gif.
+pub fn predict(
+    run: &RunDir,
+    steps: usize,
+    traj: usize,
+    control: usize,
+    every: usize,
+) -> Result<Prediction> {
+    let device = eval_device();
+    let (cfg, model, _) = load_model(run, &device)?;
+    let test = load_split(&cfg, "test")?;
+    if traj >= test.n_traj {
+        return Err(Error::invalid(
+            "--trajectory",
+            format!(
+                "{traj} is out of range (the test split has {})",
+                test.n_traj
+            ),
+        ));
+    }
+    if control >= test.n_controls {
+        return Err(Error::invalid(
+            "--control-index",
+            format!("{control} is out of range ({} controls)", test.n_controls),
+        ));
+    }
+    if steps == 0 || every == 0 {
+        return Err(Error::invalid(
+            "--steps",
+            "steps and --every must be at least 1",
+        ));
+    }
+    let spec = test.spec();
+    // The truth: the simulator continues the stored initial state.
+    let s0: Vec<f64> = test
+        .state(control, traj, 0)
+        .iter()
+        .map(|&x| x as f64)
+        .collect();
+    let u: Vec<f64> = test.control(control).iter().map(|&x| x as f64).collect();
+    let mut sim = Simulator::new(spec)?;
+    let states = sim.rollout(&s0, &u, steps + 1)?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    let truth: Vec<Vec<u8>> = states
+        .iter()
+        .map(|s| renderer.render_state(&mut sim, s))
+        .collect::<Result<_>>()?;
+    // The model sees only the first two frames.
+    let px = spec.image.len();
+    let frame = |f: &[u8]| {
+        let v: Vec<f32> = f.iter().map(|&x| x as f32 / 255.0).collect();
+        Tensor::<2>::from_data(TensorData::new(v, [1, px]), &device)
+    };
+    let (z0, _) =
+        model.initial_state::<rand_chacha::ChaCha8Rng>(frame(&truth[0]), frame(&truth[1]), None);
+    let uu: Vec<f32> = test.control(control).to_vec();
+    let ut = Tensor::<2>::from_data(TensorData::new(uu, [1, spec.control_dim()]), &device);
+    let zs = model.rollout(z0, ut, steps, cfg.eval.integrator);
+    let pred: Vec<f32> = model
+        .decode(Tensor::cat(zs, 0))
+        .try_into_vec_as::<f32>()
+        .expect("float tensor");
+    let pred: Vec<Vec<u8>> = pred.chunks(px).map(to_u8).collect();
+    let mse_per_step = truth
+        .iter()
+        .zip(&pred)
+        .map(|(t, p)| {
+            let sq: f64 = t
+                .iter()
+                .zip(p)
+                .map(|(&a, &b)| ((a as f64 - b as f64) / 255.0).powi(2))
+                .sum();
+            sq / (spec.image.height * spec.image.width) as f64
+        })
+        .collect();
+    let dir = run.root.join("predict");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let name = format!("traj{traj}-u{control}-{steps}steps");
+    let pick = |v: &[Vec<u8>]| v.iter().step_by(every).cloned().collect::<Vec<_>>();
+    let strip = dir.join(format!("{name}.png"));
+    save_grid_png(&strip, &[pick(&truth), pick(&pred)], spec.image, 2)?;
+    let gif = dir.join(format!("{name}.gif"));
+    save_gif(&gif, &[truth, pred], spec.image, 4, 50)?;
+    Ok(Prediction {
+        strip,
+        gif,
+        mse_per_step,
+    })
+}

@@ -1,0 +1,298 @@
+//! The training loop: Adam on the ELBO over homogeneous-control batches of
+//! windows, with a metrics log, atomic checkpoints (latest and best) and exact
+//! resumption (the data order and latent samples are functions of the seed,
+//! the epoch and the step, so a resumed run retraces an uninterrupted one).
+use crate::checkpoint::{self, TrainState};
+use crate::config::Config;
+use crate::data::windows::{batch_tensors, epoch_batches};
+use crate::data::{load_dataset, DataSet};
+use crate::error::{Error, Result};
+use crate::model::PendulumVae;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::Device;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One optimiser step, as logged to metrics.jsonl.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepLog {
+    /// Optimiser step (0-based).
+    pub step: u64,
+    /// Epoch.
+    pub epoch: u64,
+    /// Batch within the epoch.
+    pub batch: usize,
+    /// Batches in this epoch.
+    pub batches: usize,
+    /// Total loss.
+    pub loss: f64,
+    /// Reconstruction / prediction term.
+    pub recon: f64,
+    /// KL term.
+    pub kl: f64,
+    /// Norm penalty (before lambda).
+    pub norm_penalty: f64,
+    /// Lambda used.
+    pub lambda: f64,
+    /// Learning rate.
+    pub lr: f64,
+    /// Training wall time so far, seconds.
+    pub wall_s: f64,
+}
+
+/// The files of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// The folder.
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    /// A run folder at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+    /// The resolved config.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.yaml")
+    }
+    /// JSON lines, one per step.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+    /// Latest checkpoint.
+    pub fn latest(&self) -> PathBuf {
+        self.root.join("checkpoints").join("latest")
+    }
+    /// Best checkpoint by the epoch-mean training loss.
+    pub fn best(&self) -> PathBuf {
+        self.root.join("checkpoints").join("best")
+    }
+    /// Loads the run's config.
+    pub fn load_config(&self) -> Result<Config> {
+        Config::load(&self.config(), &[])
+    }
+}
+
+/// The training device: burn's flex CPU backend with autodiff (or the GPU
+/// backend when built with `--features gpu` and `LAGVAE_DEVICE=gpu`).
+pub fn training_device() -> Device {
+    #[cfg(feature = "gpu")]
+    if std::env::var("LAGVAE_DEVICE").as_deref() == Ok("gpu") {
+        return Device::wgpu(Default::default()).autodiff();
+    }
+    Device::flex().autodiff()
+}
+
+/// The data folder's train or test split, checked against the config.
+pub fn load_split(cfg: &Config, split: &str) -> Result<DataSet> {
+    let path = cfg.data.join(format!("{split}.safetensors"));
+    if !cfg.data.is_dir() {
+        return Err(Error::invalid(
+            "data",
+            format!(
+                "data folder {} does not exist (make it with `lagvae generate --system {} --out {}`)",
+                cfg.data.display(),
+                cfg.system,
+                cfg.data.display()
+            ),
+        ));
+    }
+    let ds = load_dataset(&path)?;
+    if ds.system.name() != cfg.system {
+        return Err(Error::invalid(
+            "data",
+            format!(
+                "{} holds {} data, the config trains {}",
+                path.display(),
+                ds.system,
+                cfg.system
+            ),
+        ));
+    }
+    if ds.n_frames < cfg.train.t_pred + 1 {
+        return Err(Error::invalid(
+            "train.t_pred",
+            format!(
+                "{} frames per trajectory cannot hold windows of {}",
+                ds.n_frames,
+                cfg.train.t_pred + 1
+            ),
+        ));
+    }
+    Ok(ds)
+}
+
+/// A new model for the config's system.
+pub fn new_model(cfg: &Config, device: &Device) -> Result<PendulumVae> {
+    let spec = cfg.system_kind()?.spec();
+    if spec.nq() != 1 || spec.image.channels != 1 || spec.image.height != spec.image.width {
+        return Err(Error::invalid(
+            "system",
+            format!(
+                "{} is not built yet: this model covers the pendulum",
+                spec.name
+            ),
+        ));
+    }
+    Ok(PendulumVae::new(&cfg.model, spec.image.width, device))
+}
+
+/// The RNG of step `step`'s latent samples.
+pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6c61_6776_6165);
+    rng.set_stream(step);
+    rng
+}
+
+/// Trains `cfg` in `run`, from scratch or (`resume`) from its latest
+/// checkpoint; calls `on_step` after every step. Returns the final state.
+pub fn train(
+    cfg: &Config,
+    run: &RunDir,
+    resume: bool,
+    on_step: &mut dyn FnMut(&StepLog),
+) -> Result<TrainState> {
+    let data = load_split(cfg, "train")?;
+    std::fs::create_dir_all(&run.root).map_err(|e| Error::io(&run.root, e))?;
+    if !resume && checkpoint::exists(&run.latest()) {
+        return Err(Error::invalid(
+            "--out",
+            format!(
+                "{} already holds a run; pass --resume to continue it or choose another folder",
+                run.root.display()
+            ),
+        ));
+    }
+    if resume {
+        // Everything but the epoch budget must match: extending a run is fine,
+        // changing what it trains is not.
+        let mut saved = run.load_config()?;
+        saved.train.epochs = cfg.train.epochs;
+        if saved != *cfg {
+            return Err(Error::invalid(
+                "--resume",
+                format!(
+                    "the config differs from the one saved in {} (only train.epochs may change)",
+                    run.config().display()
+                ),
+            ));
+        }
+    }
+    crate::data::store::write_atomically(&run.config(), |f| f.write_all(cfg.to_yaml().as_bytes()))?;
+
+    let device = training_device();
+    device.seed(cfg.train.seed);
+    let mut model = new_model(cfg, &device)?;
+    let mut optim = AdamConfig::new()
+        .with_epsilon(cfg.train.adam_epsilon as f32)
+        .init();
+    let mut state = TrainState::default();
+    if resume && checkpoint::exists(&run.latest()) {
+        let (m, o, s) = checkpoint::load(&run.latest(), model, Some(optim))?;
+        model = m;
+        optim = o.expect("optimiser requested");
+        state = s;
+        truncate_metrics(&run.metrics(), state.step)?;
+    } else {
+        let _ = std::fs::remove_file(run.metrics());
+    }
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(run.metrics())
+        .map_err(|e| Error::io(run.metrics(), e))?;
+
+    let t = &cfg.train;
+    let len = t.t_pred + 1;
+    let start = Instant::now();
+    let base_elapsed = state.elapsed_s;
+    while state.epoch < t.epochs as u64 {
+        let epoch = state.epoch;
+        let batches = epoch_batches(&data, len, t.batch, t.homogeneous_controls, t.seed, epoch);
+        let lambda = cfg.lambda_at(epoch);
+        let mut sum = 0.0;
+        for (bi, windows) in batches.iter().enumerate() {
+            let (x, u) = batch_tensors(&data, windows, len, &device);
+            let mut rng = step_rng(t.seed, state.step);
+            let out = model.forward(x, u, t.integrator, &mut rng);
+            let loss =
+                out.recon.clone() + out.kl.clone() + out.norm_penalty.clone().mul_scalar(lambda);
+            let value = |x: &burn::tensor::Tensor<1>| x.clone().into_scalar::<f32>() as f64;
+            let (recon, kl, norm, total) = (
+                value(&out.recon),
+                value(&out.kl),
+                value(&out.norm_penalty),
+                value(&loss),
+            );
+            for (name, v) in [
+                ("recon", recon),
+                ("kl", kl),
+                ("norm_penalty", norm),
+                ("loss", total),
+            ] {
+                if !v.is_finite() {
+                    return Err(Error::invalid(
+                        "training",
+                        format!(
+                            "loss term '{name}' is {v} at step {} (epoch {epoch}, batch {bi}); the last good checkpoint is {}",
+                            state.step,
+                            run.latest().display()
+                        ),
+                    ));
+                }
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(t.lr, model, grads);
+            let entry = StepLog {
+                step: state.step,
+                epoch,
+                batch: bi,
+                batches: batches.len(),
+                loss: total,
+                recon,
+                kl,
+                norm_penalty: norm,
+                lambda,
+                lr: t.lr,
+                wall_s: base_elapsed + start.elapsed().as_secs_f64(),
+            };
+            writeln!(
+                log,
+                "{}",
+                serde_json::to_string(&entry).expect("log serialises")
+            )
+            .map_err(|e| Error::io(run.metrics(), e))?;
+            on_step(&entry);
+            sum += total;
+            state.step += 1;
+        }
+        let mean = sum / batches.len().max(1) as f64;
+        state.epoch += 1;
+        state.elapsed_s = base_elapsed + start.elapsed().as_secs_f64();
+        if mean < state.best_loss {
+            state.best_loss = mean;
+            state.best_epoch = Some(epoch);
+            checkpoint::save(&run.best(), &model, None, &state)?;
+        }
+        log.flush().map_err(|e| Error::io(run.metrics(), e))?;
+        checkpoint::save(&run.latest(), &model, Some(&optim), &state)?;
+    }
+    Ok(state)
+}
+
+/// Drops log lines of steps a resumed run will redo.
+fn truncate_metrics(path: &Path, keep_steps: u64) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let kept: String = text
+        .lines()
+        .filter(|l| serde_json::from_str::<StepLog>(l).is_ok_and(|s| s.step < keep_steps))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    crate::data::store::write_atomically(path, |f| f.write_all(kept.as_bytes()))
+}
