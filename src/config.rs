@@ -64,7 +64,10 @@ impl Config {
     /// Reads `path` and applies `key=value` overrides (dotted keys, YAML values).
     pub fn load(path: &Path, sets: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let bad = |why: String| Error::invalid(path.display().to_string(), why);
+        let bad = |why: String| Error::Config {
+            path: path.display().to_string(),
+            why,
+        };
         // Parse the file itself first, so its errors carry line numbers.
         let cfg: Config = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
         if sets.is_empty() {

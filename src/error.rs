@@ -16,6 +16,14 @@ pub enum Error {
         /// Why it was refused.
         why: String,
     },
+    /// A config file (or override) that does not parse or validate.
+    #[error("{path}: {why}")]
+    Config {
+        /// The file, or `--set`.
+        path: String,
+        /// What is wrong, with line and key where known.
+        why: String,
+    },
     /// MuJoCo refused a model or produced a non-finite state.
     #[error("MuJoCo: {0}")]
     Mujoco(String),

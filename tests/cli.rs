@@ -232,3 +232,59 @@ fn bad_input_is_one_line_and_exit_code_2() {
     );
     assert_eq!(files_in(&good), ["test.safetensors", "train.safetensors"]);
 }
+
+#[test]
+fn bad_configs_are_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read_to_string("configs/pendulum/cavae.yaml").unwrap();
+    let cases = [
+        (
+            "syntax.yaml",
+            good.replace("  lr: 1.0e-3", "  lr: [1.0e-3"),
+            "syntax.yaml",
+        ),
+        (
+            "unknown.yaml",
+            good.replace("  lr: 1.0e-3", "  lr: 1.0e-3\n  learning_rate: 0.1"),
+            "unknown field `learning_rate`",
+        ),
+        (
+            "type.yaml",
+            good.replace("  batch: 512", "  batch: lots"),
+            "train.batch",
+        ),
+        (
+            "system.yaml",
+            good.replace("system: pendulum", "system: triple-pendulum"),
+            "unknown system",
+        ),
+        (
+            "nodata.yaml",
+            good.replace("data: data/pendulum", "data: /nonexistent/folder"),
+            "does not exist",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let out = dir.path().join(format!("run-{name}"));
+        fails_with(
+            &["train", p.to_str().unwrap(), "--out", out.to_str().unwrap()],
+            needle,
+        );
+    }
+    // Line numbers point into the file.
+    let out = lagvae(&["train", dir.path().join("type.yaml").to_str().unwrap()]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("line "),
+        "no line number"
+    );
+    let cfg = "configs/pendulum/cavae.yaml";
+    fails_with(
+        &["train", cfg, "--set", "train.nope=1"],
+        "unknown key 'train.nope'",
+    );
+    fails_with(&["train", cfg, "--set", "train.lr=fast"], "train.lr");
+    fails_with(&["train", cfg, "--set", "lr"], "not key=value");
+    fails_with(&["train", "/nonexistent/config.yaml"], "config.yaml");
+}

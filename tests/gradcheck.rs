@@ -1,0 +1,246 @@
+//! Gradients against finite differences, in f64: the spatial transformer
+//! (content and pose, fused and generic), the JVPs of the Lagrangian nets,
+//! backward through the JVP dynamics, and the von Mises KL.
+mod common;
+
+use burn::module::Module;
+use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use lagvae::model::distributions::kl_vm_uniform;
+use lagvae::model::lagrangian::{
+    derivative, Embedding, LagrangianParts, LearnedParts, PartsHidden,
+};
+use lagvae::model::spatial::{sample_shared, sample_shared_generic, Pose};
+use lagvae::system::CoordKind;
+use rand::Rng;
+use std::sync::OnceLock;
+
+/// The f64 flex device (configured once for this test binary).
+fn device() -> Device {
+    static DEV: OnceLock<()> = OnceLock::new();
+    DEV.get_or_init(|| {
+        let mut d = Device::flex();
+        d.configure(FloatDType::F64).expect("f64 flex device");
+    });
+    Device::flex()
+}
+
+fn tensor2(v: &[f64], shape: [usize; 2], dev: &Device) -> Tensor<2> {
+    Tensor::<2>::from_data(TensorData::new(v.to_vec(), shape), dev)
+}
+
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f64> {
+    t.try_into_vec_as::<f64>().unwrap()
+}
+
+/// Central differences of a scalar function.
+fn fd(f: &dyn Fn(&[f64]) -> f64, x: &[f64], h: f64) -> Vec<f64> {
+    (0..x.len())
+        .map(|i| {
+            let mut a = x.to_vec();
+            let mut b = x.to_vec();
+            a[i] += h;
+            b[i] -= h;
+            (f(&a) - f(&b)) / (2.0 * h)
+        })
+        .collect()
+}
+
+fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64) {
+    assert_eq!(got.len(), want.len());
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= tol * (1.0 + w.abs()),
+            "{what}[{i}]: {g} vs {w}"
+        );
+    }
+}
+
+#[test]
+fn spatial_transformer_gradients_match_finite_differences() {
+    let plain = device();
+    let ad = plain.clone().autodiff();
+    let (h, w, n) = (8, 8, 3);
+    let mut rng = common::rng(30);
+    let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let poses: Vec<f64> = (0..n)
+        .flat_map(|_| {
+            let a: f64 = rng.random_range(-3.0..3.0);
+            let s: f64 = rng.random_range(0.7..1.3);
+            [
+                s * a.cos(),
+                s * a.sin(),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+            ]
+        })
+        .collect();
+    let weights: Vec<f64> = (0..n * h * w)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    for fused in [true, false] {
+        let loss = |c: &[f64], p: &[f64], dev: &Device| -> Tensor<1> {
+            let content = Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev);
+            let pt = tensor2(p, [n, 4], dev);
+            let col = |j: usize| pt.clone().narrow(1, j, 1);
+            let pose = Pose {
+                cos: col(0),
+                sin: col(1),
+                tx: col(2),
+                ty: col(3),
+            };
+            let out = if fused {
+                sample_shared(content, &pose, h, w)
+            } else {
+                sample_shared_generic(content, &pose, h, w)
+            };
+            out.mul(tensor2(&weights, [n, h * w], dev)).sum()
+        };
+        let c =
+            Tensor::<1>::from_data(TensorData::new(content.clone(), [h * w]), &ad).require_grad();
+        let p = tensor2(&poses, [n, 4], &ad).require_grad();
+        // Rebuild the loss from the tracked leaves.
+        let col = |j: usize| p.clone().narrow(1, j, 1);
+        let pose = Pose {
+            cos: col(0),
+            sin: col(1),
+            tx: col(2),
+            ty: col(3),
+        };
+        let out = if fused {
+            sample_shared(c.clone(), &pose, h, w)
+        } else {
+            sample_shared_generic(c.clone(), &pose, h, w)
+        };
+        let grads = out.mul(tensor2(&weights, [n, h * w], &ad)).sum().backward();
+        let gc = host(c.grad(&grads).unwrap());
+        let gp = host(p.grad(&grads).unwrap());
+        let f_c = |x: &[f64]| host(loss(x, &poses, &plain))[0];
+        let f_p = |x: &[f64]| host(loss(&content, x, &plain))[0];
+        let name = if fused { "fused" } else { "generic" };
+        assert_close(
+            &format!("{name} d/dcontent"),
+            &gc,
+            &fd(&f_c, &content, 1e-6),
+            1e-6,
+        );
+        assert_close(
+            &format!("{name} d/dpose"),
+            &gp,
+            &fd(&f_p, &poses, 1e-7),
+            1e-5,
+        );
+    }
+}
+
+fn nets() -> (LearnedParts, Embedding) {
+    let emb = Embedding::new(&[CoordKind::Position, CoordKind::Angle]);
+    let hidden = PartsHidden {
+        mass: 16,
+        potential: 16,
+        input: 16,
+    };
+    (LearnedParts::new(emb.dim(), 2, 2, hidden, &device()), emb)
+}
+
+#[test]
+fn jvps_of_v_and_m_match_autodiff_and_finite_differences() {
+    let dev = device();
+    let (parts, emb) = nets();
+    let q = [0.4, -1.1];
+    let e_of = |q: &[f64]| emb.embed(tensor2(q, [1, 2], &dev));
+    let e = e_of(&q);
+    let t = emb.tangents(e.clone());
+    let (_, dv) = parts.potential_jvp(e.clone(), t.clone());
+    let (_, dm) = parts.mass_jvp(e.clone(), t);
+    // Finite differences in q.
+    let v = |x: &[f64]| host(parts.potential(e_of(x)))[0];
+    assert_close("dV/dq", &host(dv), &fd(&v, &q, 1e-6), 1e-6);
+    for r in 0..2 {
+        for c in 0..2 {
+            let m = |x: &[f64]| {
+                let probe = emb.tangents(e_of(x));
+                host(parts.mass_jvp(e_of(x), probe).0)[2 * r + c]
+            };
+            let want = fd(&m, &q, 1e-6);
+            let got = host(dm.clone());
+            // dm is [K=2, B=1, 2, 2]: entry (k, r, c) at 4k + 2r + c.
+            assert_close(
+                &format!("dM[{r}{c}]/dq"),
+                &[got[2 * r + c], got[4 + 2 * r + c]],
+                &want,
+                1e-6,
+            );
+        }
+    }
+    // First-order autodiff of V with respect to e, projected on the tangents.
+    let ad = dev.clone().autodiff();
+    let parts_ad = parts.clone().fork(&ad);
+    let e_ad = emb.embed(tensor2(&q, [1, 2], &ad)).detach().require_grad();
+    let grads = parts_ad.potential(e_ad.clone()).sum().backward();
+    let dv_de = host(e_ad.grad(&grads).unwrap());
+    let tangents = host(emb.tangents(emb.embed(tensor2(&q, [1, 2], &device()))));
+    let (_, dv_jvp) = parts.potential_jvp(e_of(&q), emb.tangents(e_of(&q)));
+    let proj: Vec<f64> = (0..2)
+        .map(|k| (0..3).map(|i| dv_de[i] * tangents[3 * k + i]).sum())
+        .collect();
+    assert_close("JVP vs autodiff", &host(dv_jvp), &proj, 1e-9);
+}
+
+#[test]
+fn backward_through_the_jvp_dynamics_matches_finite_differences() {
+    let dev = device();
+    let ad = dev.clone().autodiff();
+    let (parts, emb) = nets();
+    let parts_ad = parts.clone().fork(&ad);
+    // z = [r, cos, sin, rdot, phidot], u = [u0, u1].
+    let phi: f64 = 0.7;
+    let z0 = [0.3, phi.cos(), phi.sin(), -0.4, 1.2];
+    let u = [0.5, -1.0];
+    let wts = [0.3, -0.2, 0.5, 1.0, -0.7];
+    let f = |z: &[f64]| -> f64 {
+        let dz = host(derivative(
+            &parts,
+            &emb,
+            tensor2(z, [1, 5], &dev),
+            tensor2(&u, [1, 2], &dev),
+        ));
+        dz.iter().zip(&wts).map(|(a, b)| a * b).sum()
+    };
+    let z = tensor2(&z0, [1, 5], &ad).require_grad();
+    let dz = derivative(&parts_ad, &emb, z.clone(), tensor2(&u, [1, 2], &ad));
+    let grads = dz.mul(tensor2(&wts, [1, 5], &ad)).sum().backward();
+    assert_close(
+        "d(dz)/dz",
+        &host(z.grad(&grads).unwrap()),
+        &fd(&f, &z0, 1e-6),
+        1e-5,
+    );
+}
+
+#[test]
+fn von_mises_kl_gradient_matches_finite_differences() {
+    let dev = device();
+    let ad = dev.clone().autodiff();
+    let ks = [1.0, 2.5, 3.7, 3.8, 12.0, 200.0];
+    let k = tensor2(&ks, [6, 1], &ad).require_grad();
+    let grads = kl_vm_uniform(k.clone()).sum().backward();
+    let got = host(k.grad(&grads).unwrap());
+    for (i, &kv) in ks.iter().enumerate() {
+        let f = |x: &[f64]| host(kl_vm_uniform(tensor2(x, [1, 1], &dev)))[0];
+        let want = fd(&f, &[kv], 1e-5)[0];
+        assert!(
+            (got[i] - want).abs() < 1e-5 * (1.0 + want.abs()),
+            "kappa {kv}: {} vs {want}",
+            got[i]
+        );
+        // Analytically dKL/dk = k A'(k), A' = 1 - A/k - A^2 (a consistency check
+        // of the polynomial approximation, to its accuracy).
+        let a = lagvae::model::distributions::log_i0_and_ratio_f64(kv).1;
+        let exact = kv * (1.0 - a / kv - a * a);
+        assert!(
+            (got[i] - exact).abs() < 1e-3 * (1.0 + exact.abs()),
+            "kappa {kv}: {} vs k A' {exact}",
+            got[i]
+        );
+    }
+}

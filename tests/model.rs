@@ -1,0 +1,265 @@
+//! The model's parts on known physics and known distributions.
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use lagvae::model::distributions::{log_i0_and_ratio_f64, VonMises};
+use lagvae::model::integrate::{rollout, Integrator};
+use lagvae::model::lagrangian::{derivative, Embedding, LagrangianParts};
+use lagvae::model::spatial::{sample_shared, sample_shared_generic, Pose};
+use lagvae::physics::TrueModel;
+use lagvae::system::{CoordKind, SystemKind};
+use rand::{Rng, SeedableRng};
+
+/// The true pendulum (paper-facts section 1) as Lagrangian parts:
+/// M = 1/3, V = 5 cos phi, g = 1.
+struct TruePendulum;
+
+impl LagrangianParts for TruePendulum {
+    fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
+        let [k, b, _] = t.dims();
+        let device = e.device();
+        (
+            Tensor::<3>::ones([b, 1, 1], &device).div_scalar(3.0),
+            Tensor::<4>::zeros([k, b, 1, 1], &device),
+        )
+    }
+    fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
+        let [k, b, _] = t.dims();
+        (
+            e.narrow(1, 0, 1).mul_scalar(5.0),
+            t.narrow(2, 0, 1).mul_scalar(5.0).reshape([k, b, 1]),
+        )
+    }
+    fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
+        let [b, _] = e.dims();
+        Tensor::<3>::ones([b, 1, 1], &e.device())
+    }
+}
+
+fn device() -> Device {
+    Device::flex()
+}
+
+fn t2(v: Vec<f32>, shape: [usize; 2]) -> Tensor<2> {
+    Tensor::<2>::from_data(TensorData::new(v, shape), &device())
+}
+
+fn host(t: Tensor<2>) -> Vec<f32> {
+    t.try_into_vec_as::<f32>().unwrap()
+}
+
+/// Latent states [cos, sin, phidot] from true states.
+fn latent(states: &[(f64, f64)]) -> Tensor<2> {
+    let v: Vec<f32> = states
+        .iter()
+        .flat_map(|&(p, pd)| [p.cos() as f32, p.sin() as f32, pd as f32])
+        .collect();
+    t2(v, [states.len(), 3])
+}
+
+#[test]
+fn the_lagrangian_layer_with_true_parts_gives_the_true_acceleration() {
+    let emb = Embedding::new(&[CoordKind::Angle]);
+    let truth = TrueModel::new(SystemKind::Pendulum);
+    let mut rng = common::rng(20);
+    let states: Vec<(f64, f64)> = (0..64)
+        .map(|_| (rng.random_range(-3.1..3.1), rng.random_range(-4.0..4.0)))
+        .collect();
+    let us: Vec<f32> = (0..64).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let dz = host(derivative(
+        &TruePendulum,
+        &emb,
+        latent(&states),
+        t2(us.clone(), [64, 1]),
+    ));
+    for (i, &(p, pd)) in states.iter().enumerate() {
+        let want = truth.acceleration(&[p, pd], &[us[i] as f64])[0];
+        let got = dz[3 * i + 2] as f64;
+        assert!(
+            (got - want).abs() < 1e-4 * (1.0 + want.abs()),
+            "phi {p} phidot {pd}: {got} vs {want}"
+        );
+        // The embedding moves on the circle: d(cos) = -sin phidot, d(sin) = cos phidot.
+        assert!((dz[3 * i] as f64 + p.sin() * pd).abs() < 1e-5);
+        assert!((dz[3 * i + 1] as f64 - p.cos() * pd).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn rk4_with_true_parts_conserves_energy_and_euler_agrees_for_small_steps() {
+    let emb = Embedding::new(&[CoordKind::Angle]);
+    let truth = TrueModel::new(SystemKind::Pendulum);
+    let starts = vec![(2.0, 0.0), (0.3, 1.0), (-2.8, -0.5)];
+    let u = t2(vec![0.0; 3], [3, 1]);
+    let f = |z: Tensor<2>| derivative(&TruePendulum, &emb, z, u.clone());
+    let energy = |z: &[f32], i: usize| {
+        let phi = (z[3 * i + 1] as f64).atan2(z[3 * i] as f64);
+        truth.energy(&[phi, z[3 * i + 2] as f64])
+    };
+    let z0 = latent(&starts);
+    let e0: Vec<f64> = (0..3).map(|i| energy(&host(z0.clone()), i)).collect();
+    let traj = rollout(&f, z0.clone(), 0.05, 60, Integrator::Rk4);
+    for z in &traj {
+        let z = host(z.clone());
+        for i in 0..3 {
+            assert!(
+                (energy(&z, i) - e0[i]).abs() < 2e-3 * (1.0 + e0[i].abs()),
+                "RK4 energy drifted: {} vs {}",
+                energy(&z, i),
+                e0[i]
+            );
+        }
+    }
+    // Euler with 1/100 of the step lands where RK4 does.
+    let rk = host(
+        rollout(&f, z0.clone(), 0.01, 10, Integrator::Rk4)
+            .pop()
+            .unwrap(),
+    );
+    let eu = host(
+        rollout(&f, z0, 0.0001, 1000, Integrator::Euler)
+            .pop()
+            .unwrap(),
+    );
+    for (a, b) in rk.iter().zip(&eu) {
+        assert!((a - b).abs() < 2e-3, "Euler {b} vs RK4 {a}");
+    }
+}
+
+#[test]
+fn von_mises_samples_have_the_right_mean_resultant_length_and_never_nan() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let n = 20_000;
+    for kappa in [1.0f32, 2.0, 5.0, 20.0, 100.0] {
+        // Mean direction at 60 degrees: the samples' mean must point there too.
+        let a = std::f32::consts::FRAC_PI_3;
+        let mean = t2([a.cos(), a.sin()].repeat(n), [n, 2]);
+        let vm = VonMises {
+            mean,
+            kappa: t2(vec![kappa; n], [n, 1]),
+        };
+        let s = host(vm.rsample(&mut rng));
+        assert!(s.iter().all(|x| x.is_finite()));
+        let (c, sn) = s
+            .chunks(2)
+            .fold((0.0, 0.0), |(c, sn), v| (c + v[0] as f64, sn + v[1] as f64));
+        let (c, sn) = (c / n as f64, sn / n as f64);
+        let r = (c * c + sn * sn).sqrt();
+        let want = log_i0_and_ratio_f64(kappa as f64).1;
+        assert!(
+            (r - want).abs() < 0.01,
+            "kappa {kappa}: mean resultant length {r} vs I1/I0 {want}"
+        );
+        assert!(
+            (sn.atan2(c) - a as f64).abs() < 0.05,
+            "kappa {kappa}: mean direction {}",
+            sn.atan2(c)
+        );
+        for v in s.chunks(2) {
+            assert!(
+                ((v[0] * v[0] + v[1] * v[1]) - 1.0).abs() < 1e-4,
+                "sample off the circle"
+            );
+        }
+    }
+    // Extreme concentrations stay finite.
+    let vm = VonMises {
+        mean: t2(vec![1.0, 0.0, 0.0, 1.0], [2, 2]),
+        kappa: t2(vec![1e6, 1e-4], [2, 1]),
+    };
+    assert!(host(vm.rsample(&mut rng)).iter().all(|x| x.is_finite()));
+    assert!(host(vm.kl_to_uniform()).iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn von_mises_kl_matches_a_numerical_integral() {
+    for kappa in [1.0f64, 1.5, 3.0, 3.75, 4.0, 10.0, 50.0] {
+        // KL(vM || U) = E[log q] + log 2 pi, by quadrature.
+        let n = 20_000;
+        let (mut i0, mut e) = (0.0, 0.0);
+        for k in 0..n {
+            let th =
+                -std::f64::consts::PI + 2.0 * std::f64::consts::PI * (k as f64 + 0.5) / n as f64;
+            i0 += (kappa * th.cos()).exp() / n as f64;
+        }
+        for k in 0..n {
+            let th =
+                -std::f64::consts::PI + 2.0 * std::f64::consts::PI * (k as f64 + 0.5) / n as f64;
+            let q = (kappa * th.cos()).exp() / (2.0 * std::f64::consts::PI * i0);
+            e += q * (q * 2.0 * std::f64::consts::PI).ln() * 2.0 * std::f64::consts::PI / n as f64;
+        }
+        let vm = VonMises {
+            mean: t2(vec![1.0, 0.0], [1, 2]),
+            kappa: t2(vec![kappa as f32], [1, 1]),
+        };
+        let kl = host(vm.kl_to_uniform())[0] as f64;
+        assert!(
+            (kl - e).abs() < 1e-4 * (1.0 + e),
+            "kappa {kappa}: KL {kl} vs quadrature {e}"
+        );
+    }
+}
+
+#[test]
+fn the_spatial_transformer_is_finite_for_any_pose_and_both_paths_agree() {
+    let (h, w) = (16, 16);
+    let mut rng = common::rng(22);
+    let content: Vec<f32> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let content = Tensor::<1>::from_floats(content.as_slice(), &device());
+    let vals = [
+        0.3f32,
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        1e30,
+        -0.7,
+    ];
+    let n = vals.len();
+    let col = |v: Vec<f32>| t2(v, [n, 1]);
+    let pose = Pose {
+        cos: col(vals.to_vec()),
+        sin: col(vec![0.5, 0.1, f32::NAN, 0.2, 0.3, 0.7]),
+        tx: col(vec![0.1, 0.0, 0.0, 0.0, 0.0, f32::INFINITY]),
+        ty: col(vec![-0.2, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    };
+    let fused = host(sample_shared(content.clone(), &pose, h, w));
+    let generic = host(sample_shared_generic(content.clone(), &pose, h, w));
+    assert!(
+        fused.iter().all(|x| x.is_finite()),
+        "fused output has NaN/inf"
+    );
+    assert!(
+        generic.iter().all(|x| x.is_finite()),
+        "generic output has NaN/inf"
+    );
+    // Random finite poses: both implementations give the same image.
+    let m = 32;
+    let mut r = |a: f32| {
+        (0..m)
+            .map(|_| rng.random_range(-a..a))
+            .collect::<Vec<f32>>()
+    };
+    let pose = Pose {
+        cos: t2(r(1.5), [m, 1]),
+        sin: t2(r(1.5), [m, 1]),
+        tx: t2(r(0.8), [m, 1]),
+        ty: t2(r(0.8), [m, 1]),
+    };
+    let a = host(sample_shared(content.clone(), &pose, h, w));
+    let b = host(sample_shared_generic(content, &pose, h, w));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "fused {x} vs generic {y}");
+    }
+}
+
+#[test]
+fn the_identity_pose_reproduces_the_content() {
+    let (h, w) = (8, 8);
+    let v: Vec<f32> = (0..h * w).map(|i| i as f32 / 64.0).collect();
+    let content = Tensor::<1>::from_floats(v.as_slice(), &device());
+    let pose = Pose::rotation(t2(vec![1.0], [1, 1]), t2(vec![0.0], [1, 1]));
+    let out = host(sample_shared(content, &pose, h, w));
+    for (a, b) in out.iter().zip(&v) {
+        assert!((a - b).abs() < 1e-6);
+    }
+}

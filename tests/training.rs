@@ -1,0 +1,106 @@
+//! Short trainings on a small generated pendulum data set: the loss falls and
+//! the learned angle moves toward the truth for several seeds, and a resumed
+//! run retraces an uninterrupted one. One test function, so that no other
+//! training in this binary draws from burn's seeded generator meanwhile.
+use lagvae::config::Config;
+use lagvae::data::{self, GenerateOptions};
+use lagvae::eval::{eval_device, fit_angles, learned_and_true_angles};
+use lagvae::system::SystemKind;
+use lagvae::train::{load_split, new_model, train, RunDir, StepLog};
+use std::path::Path;
+
+fn config(data: &Path, seed: u64, epochs: usize) -> Config {
+    let sets = [
+        format!("data={}", data.display()),
+        format!("train.seed={seed}"),
+        format!("train.epochs={epochs}"),
+        "train.batch=64".to_string(),
+    ];
+    Config::load(Path::new("configs/pendulum/cavae.yaml"), &sets).unwrap()
+}
+
+fn angle_error(cfg: &Config, model: &lagvae::model::PendulumVae) -> f64 {
+    let dev = eval_device();
+    let ds = load_split(cfg, "train").unwrap();
+    let (l, t) = learned_and_true_angles(model, &ds, &dev);
+    fit_angles((&l, &t), (&l, &t)).median_error
+}
+
+fn read_log(run: &RunDir) -> Vec<StepLog> {
+    std::fs::read_to_string(run.metrics())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn short_trainings_learn_and_resume_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = dir.path().join("data");
+    std::fs::create_dir_all(&data_dir).unwrap();
+    let opts = GenerateOptions {
+        trajectories: 16,
+        seed: 5,
+        ..GenerateOptions::paper(SystemKind::Pendulum)
+    };
+    let g = data::generate(&opts, &|_| {}).unwrap();
+    data::save_datasets(&[
+        (&data_dir.join("train.safetensors"), &g.train),
+        (&data_dir.join("test.safetensors"), &g.test),
+    ])
+    .unwrap();
+
+    for seed in [1, 2] {
+        let cfg = config(&data_dir, seed, 25);
+        let run = RunDir::new(dir.path().join(format!("run-{seed}")));
+        let before = {
+            let dev = eval_device();
+            dev.seed(seed);
+            angle_error(&cfg, &new_model(&cfg, &dev).unwrap())
+        };
+        let state = train(&cfg, &run, false, &mut |_| {}).unwrap();
+        assert_eq!(state.epoch, 25);
+        let log = read_log(&run);
+        let per_epoch = log.len() / 25;
+        let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
+        let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+        assert!(
+            last < 0.5 * first,
+            "seed {seed}: loss {first:.2} -> {last:.2}"
+        );
+        let (_, model, _) = lagvae::eval::load_model(&run, &eval_device()).unwrap();
+        let after = angle_error(&cfg, &model);
+        eprintln!(
+            "seed {seed}: loss {first:.2} -> {last:.2}, angle error {before:.3} -> {after:.3} rad"
+        );
+        assert!(
+            after < 0.5 * before && after < 0.15,
+            "seed {seed}: angle error {before:.3} -> {after:.3} rad"
+        );
+    }
+
+    // Resume: 2 epochs straight vs 1 epoch, stop, then resume to 2.
+    let straight = RunDir::new(dir.path().join("straight"));
+    train(&config(&data_dir, 3, 2), &straight, false, &mut |_| {}).unwrap();
+    let split = RunDir::new(dir.path().join("split"));
+    train(&config(&data_dir, 3, 1), &split, false, &mut |_| {}).unwrap();
+    assert!(
+        train(&config(&data_dir, 3, 2), &split, false, &mut |_| {}).is_err(),
+        "a second fresh start must be refused"
+    );
+    train(&config(&data_dir, 3, 2), &split, true, &mut |_| {}).unwrap();
+    let (a, b) = (read_log(&straight), read_log(&split));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(
+            (x.step, x.loss, x.recon, x.kl),
+            (y.step, y.loss, y.recon, y.kl),
+            "resumed run diverged"
+        );
+    }
+    // A changed config cannot resume the run.
+    let mut other = config(&data_dir, 3, 3);
+    other.train.lr = 5e-4;
+    assert!(train(&other, &split, true, &mut |_| {}).is_err());
+}
