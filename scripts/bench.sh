@@ -9,31 +9,79 @@
 #     simulate-and-render loop on the same MJCF; prints frames/s and ratios,
 #     then times all three default data sets back to back. Writes
 #     results/bench_generate.json and results/bench_generate.md.
+#
+#   scripts/bench.sh train-step [SYSTEM]
+#     Times the full training step (forward, backward, Adam) of the caVAE with
+#     `lagvae bench train-step` and, in the same run, benches/torch_reference.py
+#     (PyTorch eager on CPU, the reference algorithm with double backward),
+#     both at batch 512 with all cores; prints both and the ratio and writes
+#     results/bench_train_step.json and results/bench_train_step.md.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
 what="${1:-}"
 case "$what" in
-  generate) ;;
-  *) echo "usage: scripts/bench.sh generate [pendulum|cartpole|acrobot]" >&2; exit 2 ;;
+  generate) system="${2:-cartpole}" ;;
+  train-step) system="${2:-pendulum}" ;;
+  *) echo "usage: scripts/bench.sh generate|train-step [SYSTEM]" >&2; exit 2 ;;
 esac
-system="${2:-cartpole}"
 
 cargo build --release --locked --quiet
 bin="$root/target/release/lagvae"
 venv="$root/third_party/bench-venv"
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import mujoco; assert mujoco.__version__ == '3.17.0'" 2>/dev/null; then
-  echo "[bench] installing the Python baseline (mujoco==3.17.0) into third_party/bench-venv"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet "mujoco==3.17.0"
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+need_py() { # module pip-spec
+  if ! "$venv/bin/python" -c "import $1" 2>/dev/null; then
+    echo "[bench] installing $2 into third_party/bench-venv"
+    "$venv/bin/pip" install --quiet "$2"
+  fi
+}
+cores="$(nproc)"
+
+if [ "$what" = train-step ]; then
+  need_py torch torch
+  echo "[bench] lagvae bench train-step --system $system --threads $cores"
+  ours=$("$bin" bench train-step --system "$system" --threads "$cores" --json)
+  echo "$ours"
+  echo "[bench] benches/torch_reference.py --threads $cores"
+  theirs=$("$venv/bin/python" benches/torch_reference.py --threads "$cores")
+  echo "$theirs"
+  python3 - "$ours" "$theirs" "$cores" <<'PY'
+import json, subprocess, sys, datetime
+ours, theirs, cores = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3])
+cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+ratio = theirs["median_ms"] / ours["median_ms"]
+res = {"command": f"scripts/bench.sh train-step {ours['system']}", "date": datetime.date.today().isoformat(),
+       "machine": f"{cores} cores, {cpu}", "lagvae": ours, "pytorch": theirs, "speedup_vs_pytorch": round(ratio, 2)}
+print(f"lagvae {ours['median_ms']:.1f} ms/step, PyTorch {theirs['median_ms']:.1f} ms/step: {ratio:.2f}x")
+with open("results/bench_train_step.json", "w") as f:
+    json.dump(res, f, indent=2); f.write("\n")
+with open("results/bench_train_step.md", "w") as f:
+    f.write(f"""# Training-step benchmark
+
+Command: `{res['command']}` ({res['date']}, {res['machine']}).
+
+Full training step (forward, backward, Adam) of the {ours['system']} Lagrangian caVAE, batch {ours['batch']},
+{cores} threads, median of {ours['steps']} steps after warm-up.
+
+| implementation | median ms | min | max |
+|---|---|---|---|
+| lagvae (burn 0.22 flex, fused spatial transformer) | {ours['median_ms']:.1f} | {ours['min_ms']:.1f} | {ours['max_ms']:.1f} |
+| benches/torch_reference.py (PyTorch {theirs['torch']} eager, double backward) | {theirs['median_ms']:.1f} | {theirs['min_ms']:.1f} | {theirs['max_ms']:.1f} |
+
+lagvae is {ratio:.2f}x the speed of the PyTorch reference.
+""")
+PY
+  exit 0
 fi
+
+need_py mujoco "mujoco==3.17.0"
 
 # Both sides get the same Mesa settings.
 export LP_NUM_THREADS=0 MUJOCO_GL=egl
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
-cores="$(nproc)"
 
 time_generate() { # workers system -> nanoseconds of the whole command
   local start end

@@ -31,6 +31,39 @@ enum Command {
     Eval(EvalArgs),
     /// Predict a test trajectory far ahead from its first two frames.
     Predict(PredictArgs),
+    /// Benchmarks (timings, not tests).
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    #[command(subcommand)]
+    what: BenchWhat,
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchWhat {
+    /// Time the full training step (forward, backward, Adam) of the caVAE.
+    TrainStep {
+        /// pendulum (cartpole and acrobot come with their models).
+        #[arg(long, default_value = "pendulum")]
+        system: String,
+        /// Windows per batch.
+        #[arg(long, default_value_t = 512)]
+        batch: usize,
+        /// Timed steps.
+        #[arg(long, default_value_t = 30)]
+        steps: usize,
+        /// Untimed steps first.
+        #[arg(long, default_value_t = 5)]
+        warmup: usize,
+        /// Compute threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -149,6 +182,7 @@ impl Cli {
             Command::Train(a) => train(a),
             Command::Eval(a) => eval(a),
             Command::Predict(a) => predict(a),
+            Command::Bench(a) => bench(a),
         }
     }
 }
@@ -377,4 +411,32 @@ fn predict(a: PredictArgs) -> Result<()> {
     let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
     println!("{}", serde_json::to_string(&p)?);
     Ok(())
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    match a.what {
+        BenchWhat::TrainStep {
+            system: s,
+            batch,
+            steps,
+            warmup,
+            threads,
+            json,
+        } => {
+            let kind = system(&s)?;
+            let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
+            // Read by burn's thread pool when it first starts, which is below.
+            std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+            let t = lagvae::bench::train_step(kind, batch, steps, warmup, threads)?;
+            if json {
+                println!("{}", serde_json::to_string(&t)?);
+            } else {
+                println!(
+                    "{} train step, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
+                    t.system, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
+                );
+            }
+            Ok(())
+        }
+    }
 }

@@ -31,13 +31,14 @@ pub enum Error {
     #[error("rendering: {0}")]
     Render(String),
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    // The OS error is shown in the message, not chained as a source, so a
+    // printed error chain does not repeat it.
+    #[error("{path}: {err}")]
     Io {
         /// The file or folder concerned.
         path: PathBuf,
         /// The operating-system error.
-        #[source]
-        source: std::io::Error,
+        err: std::io::Error,
     },
     /// A data set file exists but is not what lagvae wrote.
     #[error("{path}: not a valid lagvae data set: {why}")]
@@ -65,7 +66,7 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            err: source,
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::data::DataSet;
 use crate::error::{Error, Result};
 use crate::model::{integrate::Integrator, PendulumVae};
 use crate::physics::TrueModel;
-use crate::train::{load_split, new_model, RunDir};
+use crate::train::{load_split_or_generate, new_model, RunDir};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::f64::consts::PI;
 use std::path::Path;
@@ -215,8 +215,8 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
     if let Some(d) = data {
         cfg.data = d.to_path_buf();
     }
-    let train = load_split(&cfg, "train")?;
-    let test = load_split(&cfg, "test")?;
+    let train = load_split_or_generate(&cfg, "train")?;
+    let test = load_split_or_generate(&cfg, "test")?;
     let len = cfg.train.t_pred + 1;
     let method = cfg.eval.integrator;
     let (train_mse, n_train) = per_pixel_mse(&model, &train, len, method, &device);

@@ -4,6 +4,7 @@
 //! The modules follow the method: [`system`] and [`physics`] describe the three
 //! systems, [`sim`] simulates and renders them, [`data`] turns them into data
 //! sets.
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod data;

@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::eval::{eval_device, load_model};
 use crate::figures::{save_gif, save_grid_png, to_u8};
 use crate::sim::{FrameRenderer, Simulator};
-use crate::train::{load_split, RunDir};
+use crate::train::{load_split_or_generate, RunDir};
 use burn::tensor::{Tensor, TensorData};
 use std::path::PathBuf;
 
@@ -31,7 +31,7 @@ pub fn predict(
 ) -> Result<Prediction> {
     let device = eval_device();
     let (cfg, model, _) = load_model(run, &device)?;
-    let test = load_split(&cfg, "test")?;
+    let test = load_split_or_generate(&cfg, "test")?;
     if traj >= test.n_traj {
         return Err(Error::invalid(
             "--trajectory",

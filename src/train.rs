@@ -126,6 +126,30 @@ pub fn load_split(cfg: &Config, split: &str) -> Result<DataSet> {
     Ok(ds)
 }
 
+/// Like [`load_split`], but first generates the paper's default data set
+/// (seed 0) into the config's data folder when that folder does not exist:
+/// evaluating a pretrained model needs no separate step. Training never does
+/// this; it wants the data it was told to use.
+pub fn load_split_or_generate(cfg: &Config, split: &str) -> Result<DataSet> {
+    if !cfg.data.exists() {
+        let kind = cfg.system_kind()?;
+        eprintln!(
+            "data folder {} is missing: generating the default {kind} data set there (lagvae generate --system {kind} --out {})",
+            cfg.data.display(),
+            cfg.data.display()
+        );
+        let opts = crate::data::GenerateOptions::paper(kind);
+        let g = crate::data::generate(&opts, &|_| {})?;
+        std::fs::create_dir_all(&cfg.data).map_err(|e| Error::io(&cfg.data, e))?;
+        let (tr, te) = (
+            cfg.data.join("train.safetensors"),
+            cfg.data.join("test.safetensors"),
+        );
+        crate::data::save_datasets(&[(&tr, &g.train), (&te, &g.test)])?;
+    }
+    load_split(cfg, split)
+}
+
 /// A new model for the config's system.
 pub fn new_model(cfg: &Config, device: &Device) -> Result<PendulumVae> {
     let spec = cfg.system_kind()?.spec();

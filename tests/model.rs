@@ -101,12 +101,11 @@ fn rk4_with_true_parts_conserves_energy_and_euler_agrees_for_small_steps() {
     let traj = rollout(&f, z0.clone(), 0.05, 60, Integrator::Rk4);
     for z in &traj {
         let z = host(z.clone());
-        for i in 0..3 {
+        for (i, e) in e0.iter().enumerate() {
+            let now = energy(&z, i);
             assert!(
-                (energy(&z, i) - e0[i]).abs() < 2e-3 * (1.0 + e0[i].abs()),
-                "RK4 energy drifted: {} vs {}",
-                energy(&z, i),
-                e0[i]
+                (now - e).abs() < 2e-3 * (1.0 + e.abs()),
+                "RK4 energy drifted: {now} vs {e}"
             );
         }
     }

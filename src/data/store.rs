@@ -253,7 +253,7 @@ pub fn save_datasets(files: &[(&Path, &DataSet)]) -> Result<()> {
             let file = File::create(&tmp).map_err(|e| Error::io(path, e))?;
             let mut w = BufWriter::with_capacity(1 << 20, file);
             write_safetensors(&mut w, ds).map_err(|e| match e {
-                Error::Io { source, .. } => Error::io(path, source),
+                Error::Io { err, .. } => Error::io(path, err),
                 other => other,
             })?;
             let file = w
