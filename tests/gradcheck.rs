@@ -78,9 +78,9 @@ fn spatial_transformer_gradients_match_finite_differences() {
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     for fused in [true, false] {
-        let loss = |c: &[f64], p: &[f64], dev: &Device| -> Tensor<1> {
-            let content = Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev);
-            let pt = tensor2(p, [n, 4], dev);
+        // sum(out * weights) of the sampler, from tensors on any device.
+        let loss = |content: Tensor<1>, pt: Tensor<2>| -> Tensor<1> {
+            let dev = content.device();
             let col = |j: usize| pt.clone().narrow(1, j, 1);
             let pose = Pose {
                 cos: col(0),
@@ -93,29 +93,24 @@ fn spatial_transformer_gradients_match_finite_differences() {
             } else {
                 sample_shared_generic(content, &pose, h, w)
             };
-            out.mul(tensor2(&weights, [n, h * w], dev)).sum()
+            out.mul(tensor2(&weights, [n, h * w], &dev)).sum()
         };
-        let c =
-            Tensor::<1>::from_data(TensorData::new(content.clone(), [h * w]), &ad).require_grad();
-        let p = tensor2(&poses, [n, 4], &ad).require_grad();
-        // Rebuild the loss from the tracked leaves.
-        let col = |j: usize| p.clone().narrow(1, j, 1);
-        let pose = Pose {
-            cos: col(0),
-            sin: col(1),
-            tx: col(2),
-            ty: col(3),
+        let on = |c: &[f64], p: &[f64], dev: &Device| {
+            (Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev), tensor2(p, [n, 4], dev))
         };
-        let out = if fused {
-            sample_shared(c.clone(), &pose, h, w)
-        } else {
-            sample_shared_generic(c.clone(), &pose, h, w)
-        };
-        let grads = out.mul(tensor2(&weights, [n, h * w], &ad)).sum().backward();
+        let (c, p) = on(&content, &poses, &ad);
+        let (c, p) = (c.require_grad(), p.require_grad());
+        let grads = loss(c.clone(), p.clone()).backward();
         let gc = host(c.grad(&grads).unwrap());
         let gp = host(p.grad(&grads).unwrap());
-        let f_c = |x: &[f64]| host(loss(x, &poses, &plain))[0];
-        let f_p = |x: &[f64]| host(loss(&content, x, &plain))[0];
+        let f_c = |x: &[f64]| {
+            let (c, p) = on(x, &poses, &plain);
+            host(loss(c, p))[0]
+        };
+        let f_p = |x: &[f64]| {
+            let (c, p) = on(&content, x, &plain);
+            host(loss(c, p))[0]
+        };
         let name = if fused { "fused" } else { "generic" };
         assert_close(
             &format!("{name} d/dcontent"),
