@@ -239,3 +239,54 @@ fn von_mises_kl_gradient_matches_finite_differences() {
         );
     }
 }
+
+#[test]
+fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
+    use lagvae::model::spatial::sq_error_shared;
+    let plain = device();
+    let ad = plain.clone().autodiff();
+    let (h, w, n) = (8, 8, 3);
+    let mut rng = common::rng(31);
+    let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let poses: Vec<f64> = (0..n)
+        .flat_map(|_| {
+            let a: f64 = rng.random_range(-3.0..3.0);
+            [a.cos(), a.sin(), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)]
+        })
+        .collect();
+    let target: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let wts = [0.5, -1.0, 2.0];
+    // sum_n wts[n] * ||sample_n - target_n||^2, fused or through the plain sampler.
+    let loss = |c: Tensor<1>, pt: Tensor<2>, fused: bool| -> Tensor<1> {
+        let dev = c.device();
+        let col = |j: usize| pt.clone().narrow(1, j, 1);
+        let pose = Pose { cos: col(0), sin: col(1), tx: col(2), ty: col(3) };
+        let t = tensor2(&target, [n, h * w], &dev);
+        let per = if fused {
+            sq_error_shared(c, &pose, t, h, w)
+        } else {
+            sample_shared_generic(c, &pose, h, w).sub(t).powi_scalar(2).sum_dim(1).reshape([n])
+        };
+        per.mul(Tensor::<1>::from_data(TensorData::new(wts.to_vec(), [n]), &dev)).sum()
+    };
+    let on = |c: &[f64], p: &[f64], dev: &Device| {
+        (Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev), tensor2(p, [n, 4], dev))
+    };
+    let (c, p) = on(&content, &poses, &plain);
+    let fused_value = host(loss(c.clone(), p.clone(), true))[0];
+    let plain_value = host(loss(c, p, false))[0];
+    assert!((fused_value - plain_value).abs() < 1e-10 * (1.0 + plain_value.abs()));
+    let (c, p) = on(&content, &poses, &ad);
+    let (c, p) = (c.require_grad(), p.require_grad());
+    let grads = loss(c.clone(), p.clone(), true).backward();
+    let f_c = |x: &[f64]| {
+        let (c, p) = on(x, &poses, &plain);
+        host(loss(c, p, true))[0]
+    };
+    let f_p = |x: &[f64]| {
+        let (c, p) = on(&content, x, &plain);
+        host(loss(c, p, true))[0]
+    };
+    assert_close("sq-error d/dcontent", &host(c.grad(&grads).unwrap()), &fd(&f_c, &content, 1e-6), 1e-6);
+    assert_close("sq-error d/dpose", &host(p.grad(&grads).unwrap()), &fd(&f_p, &poses, 1e-7), 1e-5);
+}

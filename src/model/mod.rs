@@ -16,6 +16,7 @@ use crate::system::{CoordKind, DT};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use decoder::{draw_rotated, ContentNet};
+use spatial::{sq_error_shared, Pose};
 use distributions::VonMises;
 use encoder::{angular_velocity, AngleCode, AngleEncoder};
 use integrate::{rollout, Integrator};
@@ -71,8 +72,6 @@ pub struct Forward {
     pub kl: Tensor<1>,
     /// (mean ||(alpha, beta)|| - 1)^2 of frame 0.
     pub norm_penalty: Tensor<1>,
-    /// Reconstructed / predicted frames [T+1, B, H*W].
-    pub frames: Tensor<3>,
     /// Latent angles (cos, sin) along the rollout [T+1, B, 2].
     pub angles: Tensor<3>,
 }
@@ -160,12 +159,13 @@ impl PendulumVae {
         let (z0, code0) = self.initial_state(frame(0), frame(1), Some(rng));
         let states = self.rollout(z0, u, t1 - 1, method);
         let z = Tensor::cat(states, 0);
-        let frames = self.decode(z.clone()).reshape([t1, b, px]);
-        let recon = frames
-            .clone()
-            .sub(x)
-            .powi_scalar(2)
-            .sum_dim(2)
+        // Squared error per decoded frame, without keeping the frames.
+        let content = self.content.content(&z.device());
+        let angle = z.clone().narrow(1, 0, 2);
+        let pose = Pose::rotation(angle.clone().narrow(1, 0, 1), angle.narrow(1, 1, 1));
+        let target = x.reshape([t1 * b, px]);
+        let recon = sq_error_shared(content, &pose, target, self.side, self.side)
+            .reshape([t1, b])
             .sum_dim(0)
             .mean();
         let kl = if self.variational {
@@ -190,7 +190,6 @@ impl PendulumVae {
             recon: recon.reshape([1]),
             kl: kl.reshape([1]),
             norm_penalty: norm_penalty.reshape([1]),
-            frames,
             angles: z.narrow(1, 0, 2).reshape([t1, b, 2]),
         }
     }

@@ -90,14 +90,48 @@ pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -
     out
 }
 
-/// Vector-Jacobian product of [`forward_kernel`]: gradients of the content
-/// (h*w) and the poses (N*4) from the output gradient (N*h*w).
-pub fn backward_kernel<T: Real>(
+/// Per-sample squared error of [`forward_kernel`]'s output against `target`
+/// (N*h*w): [N], without materialising the output.
+pub fn sq_error_kernel<T: Real>(content: &[T], poses: &[T], target: &[T], h: usize, w: usize) -> Vec<T> {
+    let hw = h * w;
+    let wp = w + 2;
+    let pc = padded(content, h, w);
+    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
+    poses
+        .par_chunks(4)
+        .zip(target.par_chunks(hw))
+        .map(|(p, t)| {
+            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
+            let mut acc = T::zero();
+            for (i, &y) in yg.iter().enumerate() {
+                let (bx, by) = (tx - s * y, ty + c * y);
+                for (j, &x) in xg.iter().enumerate() {
+                    let out = match locate(bx + c * x, by + s * x, h, w) {
+                        Some((k, fx, fy)) => {
+                            let top = pc[k] + fx * (pc[k + 1] - pc[k]);
+                            let bot = pc[k + wp] + fx * (pc[k + wp + 1] - pc[k + wp]);
+                            top + fy * (bot - top)
+                        }
+                        None => T::zero(),
+                    };
+                    let d = out - t[i * w + j];
+                    acc = acc + d * d;
+                }
+            }
+            acc
+        })
+        .collect()
+}
+
+/// Vector-Jacobian product of the sampler: gradients of the content (h*w)
+/// and the poses (N*4), where `grad_out(n, p, out)` is the gradient of the
+/// loss with respect to output pixel p of sample n, whose value is `out`.
+fn vjp_kernel<T: Real>(
     content: &[T],
     poses: &[T],
-    grad: &[T],
     h: usize,
     w: usize,
+    grad_out: &(impl Fn(usize, usize, T) -> T + Sync),
 ) -> (Vec<T>, Vec<T>) {
     let hw = h * w;
     let wp = w + 2;
@@ -109,31 +143,33 @@ pub fn backward_kernel<T: Real>(
     let chunk = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
     let parts: Vec<(Vec<T>, Vec<T>)> = poses
         .par_chunks(4 * chunk)
-        .zip(grad.par_chunks(hw * chunk))
-        .map(|(ps, gs)| {
+        .enumerate()
+        .map(|(ci, ps)| {
             let mut gc = vec![T::zero(); (h + 2) * wp];
             let mut gp = vec![T::zero(); ps.len()];
-            for (q, (p, g)) in ps.chunks(4).zip(gs.chunks(hw)).enumerate() {
+            for (q, p) in ps.chunks(4).enumerate() {
+                let sample = ci * chunk + q;
                 let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-                let (mut dc, mut ds, mut dtx, mut dty) =
-                    (T::zero(), T::zero(), T::zero(), T::zero());
+                let (mut dc, mut ds, mut dtx, mut dty) = (T::zero(), T::zero(), T::zero(), T::zero());
                 for (i, &y) in yg.iter().enumerate() {
                     let (bx, by) = (tx - s * y, ty + c * y);
                     for (j, &x) in xg.iter().enumerate() {
-                        let go = g[i * w + j];
-                        if go == T::zero() {
-                            continue;
-                        }
                         let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
                             continue;
                         };
+                        let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
+                        let top = v00 + fx * (v01 - v00);
+                        let bot = v10 + fx * (v11 - v10);
+                        let go = grad_out(sample, i * w + j, top + fy * (bot - top));
+                        if go == T::zero() {
+                            continue;
+                        }
                         let (gx0, gx1) = (T::one() - fx, fx);
                         let (gy0, gy1) = (T::one() - fy, fy);
                         gc[k] = gc[k] + go * gx0 * gy0;
                         gc[k + 1] = gc[k + 1] + go * gx1 * gy0;
                         gc[k + wp] = gc[k + wp] + go * gx0 * gy1;
                         gc[k + wp + 1] = gc[k + wp + 1] + go * gx1 * gy1;
-                        let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
                         let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
                         let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
                         dc = dc + gxs * x + gys * y;
@@ -161,6 +197,28 @@ pub fn backward_kernel<T: Real>(
         gc.extend_from_slice(&gc_pad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
     }
     (gc, gp)
+}
+
+/// Vector-Jacobian product of [`forward_kernel`]: gradients of the content
+/// (h*w) and the poses (N*4) from the output gradient (N*h*w).
+pub fn backward_kernel<T: Real>(content: &[T], poses: &[T], grad: &[T], h: usize, w: usize) -> (Vec<T>, Vec<T>) {
+    let hw = h * w;
+    vjp_kernel(content, poses, h, w, &|n, p, _| grad[n * hw + p])
+}
+
+/// Vector-Jacobian product of [`sq_error_kernel`] from the per-sample
+/// gradient `g` (N).
+pub fn sq_error_backward_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    target: &[T],
+    g: &[T],
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>) {
+    let hw = h * w;
+    let two = r::<T>(2.0);
+    vjp_kernel(content, poses, h, w, &|n, p, out| two * g[n] * (out - target[n * hw + p]))
 }
 
 /// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
@@ -199,6 +257,14 @@ pub trait SpatialBackend: burn::backend::Backend {
         h: usize,
         w: usize,
     ) -> FloatTensor<Self>;
+    /// Per-sample squared error of `spatial_sample` against `target` [N, h*w]: [N].
+    fn spatial_sq_error(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self>;
 }
 
 impl SpatialBackend for Flex {
@@ -209,6 +275,46 @@ impl SpatialBackend for Flex {
             |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
             |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
         )
+    }
+
+    fn spatial_sq_error(content: FlexTensor, poses: FlexTensor, target: FlexTensor, h: usize, w: usize) -> FlexTensor {
+        let shape = vec![poses.layout().shape()[0]];
+        with_data(
+            &[&content, &poses, &target],
+            |d| tensor(sq_error_kernel(d[0], d[1], d[2], h, w), shape.clone()),
+            |d| tensor(sq_error_kernel(d[0], d[1], d[2], h, w), shape.clone()),
+        )
+    }
+}
+
+#[derive(Debug)]
+struct SqErrorBackward;
+
+impl Backward<Flex, 2> for SqErrorBackward {
+    type State = (FlexTensor, FlexTensor, FlexTensor, usize, usize);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let [node_content, node_poses] = ops.parents;
+        let grad = grads.consume::<Flex>(&ops.node);
+        let (content, poses, target, h, w) = ops.state;
+        let n = poses.layout().shape()[0];
+        let (gc, gp) = with_data(
+            &[&content, &poses, &target, &grad],
+            |d| {
+                let (gc, gp) = sq_error_backward_kernel(d[0], d[1], d[2], d[3], h, w);
+                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            },
+            |d| {
+                let (gc, gp) = sq_error_backward_kernel(d[0], d[1], d[2], d[3], h, w);
+                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            },
+        );
+        if let Some(node) = node_content {
+            grads.register::<Flex>(node.id, gc);
+        }
+        if let Some(node) = node_poses {
+            grads.register::<Flex>(node.id, gp);
+        }
     }
 }
 
@@ -274,6 +380,42 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
             )),
         }
     }
+    fn spatial_sq_error(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self> {
+        let t = target.into_primitive();
+        match SqErrorBackward
+            .prepare::<C>([content.node(), poses.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let c = content.primitive().clone();
+                let p = poses.primitive().clone();
+                let out = Flex::spatial_sq_error(c.clone(), p.clone(), t.clone(), h, w);
+                prep.finish((c, p, t, h, w), out)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(Flex::spatial_sq_error(content.into_primitive(), poses.into_primitive(), t, h, w))
+            }
+        }
+    }
+}
+
+/// Per-sample squared error of the fused sampler against `target` [N, h*w]
+/// (the target is data: no gradient flows to it).
+pub fn sq_error(content: Tensor<1>, poses: Tensor<2>, target: Tensor<2>, h: usize, w: usize) -> Tensor<1> {
+    Tensor::<1>::from_dispatch(<Dispatch as SpatialBackend>::spatial_sq_error(
+        content.into_dispatch(),
+        poses.into_dispatch(),
+        target.detach().into_dispatch(),
+        h,
+        w,
+    ))
 }
 
 /// Samples `content` [h*w] at `poses` [N, 4] with the fused flex kernel.
