@@ -16,7 +16,7 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 /// Float types the kernels run in (f32 for training, f64 for gradient checks).
-pub trait Real: num_traits::Float + Send + Sync + Copy + 'static {}
+pub trait Real: num_traits::Float + num_traits::AsPrimitive<usize> + Send + Sync + Copy + 'static {}
 impl Real for f32 {}
 impl Real for f64 {}
 
@@ -49,8 +49,8 @@ fn locate<T: Real>(xs: T, ys: T, h: usize, w: usize) -> Option<(usize, T, T)> {
         return None;
     }
     // ix > -1, so truncating ix + 1 floors it (plus one: the padded index).
-    let xp = (ix + T::one()).to_usize().expect("in range");
-    let yp = (iy + T::one()).to_usize().expect("in range");
+    let xp: usize = (ix + T::one()).as_();
+    let yp: usize = (iy + T::one()).as_();
     let fx = ix + T::one() - r::<T>(xp as f64);
     let fy = iy + T::one() - r::<T>(yp as f64);
     Some((yp * (w + 2) + xp, fx, fy))
@@ -121,6 +121,99 @@ pub fn sq_error_kernel<T: Real>(content: &[T], poses: &[T], target: &[T], h: usi
             acc
         })
         .collect()
+}
+
+/// [`sq_error_kernel`] with the per-sample local gradients, in one pass:
+/// returns (loss [N], d loss_n / d pose_n [N*4], d loss_n / d content [N*h*w]).
+/// The backward then only weighs them by the incoming per-sample gradients,
+/// which is exact because loss_n depends on the content and on pose n only.
+pub fn sq_error_with_grads_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    target: &[T],
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>, Vec<T>) {
+    let hw = h * w;
+    let wp = w + 2;
+    let n = poses.len() / 4;
+    let pc = padded(content, h, w);
+    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
+    let (sx, sy) = (r::<T>(w as f64 / 2.0), r::<T>(h as f64 / 2.0));
+    let two = r::<T>(2.0);
+    let mut loss = vec![T::zero(); n];
+    let mut gpose = vec![T::zero(); 4 * n];
+    let mut gcontent = vec![T::zero(); n * hw];
+    loss.par_iter_mut()
+        .zip(gpose.par_chunks_mut(4))
+        .zip(gcontent.par_chunks_mut(hw))
+        .zip(poses.par_chunks(4).zip(target.par_chunks(hw)))
+        .for_each(|(((l, gp), gc), (p, t))| {
+            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
+            // The padded layout's border absorbs out-of-image corners; the
+            // row is compacted to h*w at the end.
+            let mut gpad = vec![T::zero(); (h + 2) * wp];
+            let (mut acc, mut dc, mut ds, mut dtx, mut dty) = (T::zero(), T::zero(), T::zero(), T::zero(), T::zero());
+            for (i, &y) in yg.iter().enumerate() {
+                let (bx, by) = (tx - s * y, ty + c * y);
+                for (j, &x) in xg.iter().enumerate() {
+                    let tv = t[i * w + j];
+                    let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
+                        acc = acc + tv * tv;
+                        continue;
+                    };
+                    let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
+                    let top = v00 + fx * (v01 - v00);
+                    let bot = v10 + fx * (v11 - v10);
+                    let d = top + fy * (bot - top) - tv;
+                    acc = acc + d * d;
+                    let go = two * d;
+                    let (gx0, gx1) = (T::one() - fx, fx);
+                    let (gy0, gy1) = (T::one() - fy, fy);
+                    gpad[k] = gpad[k] + go * gx0 * gy0;
+                    gpad[k + 1] = gpad[k + 1] + go * gx1 * gy0;
+                    gpad[k + wp] = gpad[k + wp] + go * gx0 * gy1;
+                    gpad[k + wp + 1] = gpad[k + wp + 1] + go * gx1 * gy1;
+                    let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
+                    let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
+                    dc = dc + gxs * x + gys * y;
+                    ds = ds + gys * x - gxs * y;
+                    dtx = dtx + gxs;
+                    dty = dty + gys;
+                }
+            }
+            *l = acc;
+            gp.copy_from_slice(&[dc, ds, dtx, dty]);
+            for i in 0..h {
+                gc[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
+            }
+        });
+    (loss, gpose, gcontent)
+}
+
+/// The backward of [`sq_error_with_grads_kernel`]: weighs the saved local
+/// gradients by the per-sample gradients `g` (N).
+pub fn weigh_local_grads<T: Real>(g: &[T], gpose: &[T], gcontent: &[T], hw: usize) -> (Vec<T>, Vec<T>) {
+    let gp = gpose.chunks(4).zip(g).flat_map(|(p, &gn)| p.iter().map(move |&v| v * gn)).collect();
+    let threads = rayon::current_num_threads().max(1);
+    let chunk = g.len().div_ceil(threads).max(1);
+    let gc = g
+        .par_chunks(chunk)
+        .zip(gcontent.par_chunks(chunk * hw))
+        .map(|(gs, rows)| {
+            let mut acc = vec![T::zero(); hw];
+            for (&gn, row) in gs.iter().zip(rows.chunks(hw)) {
+                for (a, &v) in acc.iter_mut().zip(row) {
+                    *a = *a + gn * v;
+                }
+            }
+            acc
+        })
+        .reduce(|| vec![T::zero(); hw], |mut a, b| {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x = *x + y);
+            a
+        });
+    (gc, gp)
 }
 
 /// Vector-Jacobian product of the sampler: gradients of the content (h*w)
@@ -206,21 +299,6 @@ pub fn backward_kernel<T: Real>(content: &[T], poses: &[T], grad: &[T], h: usize
     vjp_kernel(content, poses, h, w, &|n, p, _| grad[n * hw + p])
 }
 
-/// Vector-Jacobian product of [`sq_error_kernel`] from the per-sample
-/// gradient `g` (N).
-pub fn sq_error_backward_kernel<T: Real>(
-    content: &[T],
-    poses: &[T],
-    target: &[T],
-    g: &[T],
-    h: usize,
-    w: usize,
-) -> (Vec<T>, Vec<T>) {
-    let hw = h * w;
-    let two = r::<T>(2.0);
-    vjp_kernel(content, poses, h, w, &|n, p, out| two * g[n] * (out - target[n * hw + p]))
-}
-
 /// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
 fn with_data<R>(
     ts: &[&FlexTensor],
@@ -291,22 +369,23 @@ impl SpatialBackend for Flex {
 struct SqErrorBackward;
 
 impl Backward<Flex, 2> for SqErrorBackward {
-    type State = (FlexTensor, FlexTensor, FlexTensor, usize, usize);
+    /// The local gradients d loss_n / d pose_n [N, 4] and d loss_n / d content [N, h*w].
+    type State = (FlexTensor, FlexTensor, usize);
 
     fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
         let [node_content, node_poses] = ops.parents;
         let grad = grads.consume::<Flex>(&ops.node);
-        let (content, poses, target, h, w) = ops.state;
-        let n = poses.layout().shape()[0];
+        let (gpose, gcontent, hw) = ops.state;
+        let n = gpose.layout().shape()[0];
         let (gc, gp) = with_data(
-            &[&content, &poses, &target, &grad],
+            &[&grad, &gpose, &gcontent],
             |d| {
-                let (gc, gp) = sq_error_backward_kernel(d[0], d[1], d[2], d[3], h, w);
-                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+                let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
+                (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
             },
             |d| {
-                let (gc, gp) = sq_error_backward_kernel(d[0], d[1], d[2], d[3], h, w);
-                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+                let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
+                (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
             },
         );
         if let Some(node) = node_content {
@@ -394,10 +473,19 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => {
-                let c = content.primitive().clone();
-                let p = poses.primitive().clone();
-                let out = Flex::spatial_sq_error(c.clone(), p.clone(), t.clone(), h, w);
-                prep.finish((c, p, t, h, w), out)
+                let n = poses.primitive().layout().shape()[0];
+                let (loss, gpose, gcontent) = with_data(
+                    &[content.primitive(), poses.primitive(), &t],
+                    |d| {
+                        let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
+                        (tensor(l, vec![n]), tensor(gp, vec![n, 4]), tensor(gc, vec![n, h * w]))
+                    },
+                    |d| {
+                        let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
+                        (tensor(l, vec![n]), tensor(gp, vec![n, 4]), tensor(gc, vec![n, h * w]))
+                    },
+                );
+                prep.finish((gpose, gcontent, h * w), loss)
             }
             OpsKind::UnTracked(prep) => {
                 prep.finish(Flex::spatial_sq_error(content.into_primitive(), poses.into_primitive(), t, h, w))
