@@ -111,6 +111,14 @@ pub fn exists(dir: &Path) -> bool {
     readable(dir).is_some()
 }
 
+/// Reads only the training position of a checkpoint.
+pub fn load_state(dir: &Path) -> Result<TrainState> {
+    let dir = readable(dir)
+        .ok_or_else(|| Error::invalid(dir.display().to_string(), "no checkpoint here"))?;
+    serde_json::from_slice(&std::fs::read(dir.join(STATE)).map_err(io(&dir))?)
+        .map_err(|e| record_err(&dir, e))
+}
+
 /// Loads a checkpoint into `model` (and `optim` when given).
 pub fn load(
     dir: &Path,

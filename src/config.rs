@@ -34,6 +34,10 @@ pub struct TrainConfig {
     pub integrator: Integrator,
     /// Adam learning rate.
     pub lr: f64,
+    /// Learning-rate steps: `[[epoch, lr], ...]`, each lr in force from its
+    /// epoch on (empty: the constant `lr`).
+    #[serde(default)]
+    pub lr_steps: Vec<(u64, f64)>,
     /// Adam epsilon (PyTorch's default 1e-8, not burn's 1e-5).
     pub adam_epsilon: f64,
     /// Windows per batch.
@@ -129,6 +133,16 @@ impl Config {
             }
         }
         Ok(())
+    }
+
+    /// The learning rate of `epoch`.
+    pub fn lr_at(&self, epoch: u64) -> f64 {
+        self.train
+            .lr_steps
+            .iter()
+            .filter(|(e, _)| *e <= epoch)
+            .max_by_key(|(e, _)| *e)
+            .map_or(self.train.lr, |(_, lr)| *lr)
     }
 
     /// The lambda of `epoch` (constant, or the paper's annealing).

@@ -191,16 +191,27 @@ pub fn train(
             ),
         ));
     }
-    if resume {
-        // Everything but the epoch budget must match: extending a run is fine,
-        // changing what it trains is not.
-        let mut saved = run.load_config()?;
-        saved.train.epochs = cfg.train.epochs;
-        if saved != *cfg {
+    let resumed_from = if resume && checkpoint::exists(&run.latest()) {
+        Some(checkpoint::load_state(&run.latest())?.epoch)
+    } else {
+        None
+    };
+    if let Some(done) = resumed_from {
+        // What was trained must not change: only the epoch budget, and the
+        // learning rates of epochs not yet run, may differ.
+        let saved = run.load_config()?;
+        let past = |c: &Config| (0..done).map(|e| c.lr_at(e).to_bits()).collect::<Vec<_>>();
+        let (mut a, mut b) = (saved.clone(), cfg.clone());
+        for c in [&mut a, &mut b] {
+            c.train.epochs = 0;
+            c.train.lr_steps.clear();
+            c.train.lr = 0.0;
+        }
+        if a != b || past(&saved) != past(cfg) {
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs may change)",
+                    "the config differs from the one saved in {} (only train.epochs and the learning rates of epochs from {done} on may change)",
                     run.config().display()
                 ),
             ));
@@ -270,7 +281,8 @@ pub fn train(
                 }
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(t.lr, model, grads);
+            let lr = cfg.lr_at(epoch);
+            model = optim.step(lr, model, grads);
             let entry = StepLog {
                 step: state.step,
                 epoch,
@@ -281,7 +293,7 @@ pub fn train(
                 kl,
                 norm_penalty: norm,
                 lambda,
-                lr: t.lr,
+                lr,
                 wall_s: base_elapsed + start.elapsed().as_secs_f64(),
             };
             writeln!(

@@ -96,7 +96,10 @@ fn spatial_transformer_gradients_match_finite_differences() {
             out.mul(tensor2(&weights, [n, h * w], &dev)).sum()
         };
         let on = |c: &[f64], p: &[f64], dev: &Device| {
-            (Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev), tensor2(p, [n, 4], dev))
+            (
+                Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev),
+                tensor2(p, [n, 4], dev),
+            )
         };
         let (c, p) = on(&content, &poses, &ad);
         let (c, p) = (c.require_grad(), p.require_grad());
@@ -251,7 +254,12 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
     let poses: Vec<f64> = (0..n)
         .flat_map(|_| {
             let a: f64 = rng.random_range(-3.0..3.0);
-            [a.cos(), a.sin(), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)]
+            [
+                a.cos(),
+                a.sin(),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+            ]
         })
         .collect();
     let target: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
@@ -260,17 +268,33 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
     let loss = |c: Tensor<1>, pt: Tensor<2>, fused: bool| -> Tensor<1> {
         let dev = c.device();
         let col = |j: usize| pt.clone().narrow(1, j, 1);
-        let pose = Pose { cos: col(0), sin: col(1), tx: col(2), ty: col(3) };
+        let pose = Pose {
+            cos: col(0),
+            sin: col(1),
+            tx: col(2),
+            ty: col(3),
+        };
         let t = tensor2(&target, [n, h * w], &dev);
         let per = if fused {
             sq_error_shared(c, &pose, t, h, w)
         } else {
-            sample_shared_generic(c, &pose, h, w).sub(t).powi_scalar(2).sum_dim(1).reshape([n])
+            sample_shared_generic(c, &pose, h, w)
+                .sub(t)
+                .powi_scalar(2)
+                .sum_dim(1)
+                .reshape([n])
         };
-        per.mul(Tensor::<1>::from_data(TensorData::new(wts.to_vec(), [n]), &dev)).sum()
+        per.mul(Tensor::<1>::from_data(
+            TensorData::new(wts.to_vec(), [n]),
+            &dev,
+        ))
+        .sum()
     };
     let on = |c: &[f64], p: &[f64], dev: &Device| {
-        (Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev), tensor2(p, [n, 4], dev))
+        (
+            Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev),
+            tensor2(p, [n, 4], dev),
+        )
     };
     let (c, p) = on(&content, &poses, &plain);
     let fused_value = host(loss(c.clone(), p.clone(), true))[0];
@@ -287,6 +311,16 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
         let (c, p) = on(&content, x, &plain);
         host(loss(c, p, true))[0]
     };
-    assert_close("sq-error d/dcontent", &host(c.grad(&grads).unwrap()), &fd(&f_c, &content, 1e-6), 1e-6);
-    assert_close("sq-error d/dpose", &host(p.grad(&grads).unwrap()), &fd(&f_p, &poses, 1e-7), 1e-5);
+    assert_close(
+        "sq-error d/dcontent",
+        &host(c.grad(&grads).unwrap()),
+        &fd(&f_c, &content, 1e-6),
+        1e-6,
+    );
+    assert_close(
+        "sq-error d/dpose",
+        &host(p.grad(&grads).unwrap()),
+        &fd(&f_p, &poses, 1e-7),
+        1e-5,
+    );
 }

@@ -14,6 +14,7 @@ train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper
   lr: 1.0e-3
+  lr_steps: []            # e.g. [[150, 3.0e-4], [250, 1.0e-4]]: lr from that epoch on
   adam_epsilon: 1.0e-8    # PyTorch's default
   batch: 512
   epochs: 400

@@ -16,12 +16,12 @@ use crate::system::{CoordKind, DT};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use decoder::{draw_rotated, ContentNet};
-use spatial::{sq_error_shared, Pose};
 use distributions::VonMises;
 use encoder::{angular_velocity, AngleCode, AngleEncoder};
 use integrate::{rollout, Integrator};
 use lagrangian::{derivative, Embedding, LearnedParts, PartsHidden};
 use rand::Rng;
+use spatial::{sq_error_shared, Pose};
 
 /// Sizes and choices of the model (the `model:` section of a config).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -89,18 +89,39 @@ pub fn sample_shared(content: Tensor<1>, pose: &Pose, h: usize, w: usize) -> Ten
 /// Per-sample squared error sum_p (sample_shared(..)[n, p] - target[n, p])^2,
 /// [N]: in training only the error is needed, and on flex the fused kernel
 /// computes it without materialising the frames.
-pub fn sq_error_shared(content: Tensor<1>, pose: &Pose, target: Tensor<2>, h: usize, w: usize) -> Tensor<1> {
+pub fn sq_error_shared(
+    content: Tensor<1>,
+    pose: &Pose,
+    target: Tensor<2>,
+    h: usize,
+    w: usize,
+) -> Tensor<1> {
     let device = content.device();
     if is_flex(&device) {
-        let poses = Tensor::cat(vec![pose.cos.clone(), pose.sin.clone(), pose.tx.clone(), pose.ty.clone()], 1);
+        let poses = Tensor::cat(
+            vec![
+                pose.cos.clone(),
+                pose.sin.clone(),
+                pose.tx.clone(),
+                pose.ty.clone(),
+            ],
+            1,
+        );
         return super::spatial_fused::sq_error(content, poses, target, h, w);
     }
     let [n, _] = target.dims();
-    sample_shared_generic(content, pose, h, w).sub(target).powi_scalar(2).sum_dim(1).reshape([n])
+    sample_shared_generic(content, pose, h, w)
+        .sub(target)
+        .powi_scalar(2)
+        .sum_dim(1)
+        .reshape([n])
 }
 
 fn is_flex(device: &Device) -> bool {
-    matches!(device.clone().without_autodiff().as_dispatch(), burn::backend::DispatchDevice::Flex(_))
+    matches!(
+        device.clone().without_autodiff().as_dispatch(),
+        burn::backend::DispatchDevice::Flex(_)
+    )
 }
 
 /// [`sample_shared`] built from generic tensor ops: runs on any device.

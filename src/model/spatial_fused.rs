@@ -16,7 +16,10 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 /// Float types the kernels run in (f32 for training, f64 for gradient checks).
-pub trait Real: num_traits::Float + num_traits::AsPrimitive<usize> + Send + Sync + Copy + 'static {}
+pub trait Real:
+    num_traits::Float + num_traits::AsPrimitive<usize> + Send + Sync + Copy + 'static
+{
+}
 impl Real for f32 {}
 impl Real for f64 {}
 
@@ -92,7 +95,13 @@ pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -
 
 /// Per-sample squared error of [`forward_kernel`]'s output against `target`
 /// (N*h*w): [N], without materialising the output.
-pub fn sq_error_kernel<T: Real>(content: &[T], poses: &[T], target: &[T], h: usize, w: usize) -> Vec<T> {
+pub fn sq_error_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    target: &[T],
+    h: usize,
+    w: usize,
+) -> Vec<T> {
     let hw = h * w;
     let wp = w + 2;
     let pc = padded(content, h, w);
@@ -153,7 +162,8 @@ pub fn sq_error_with_grads_kernel<T: Real>(
             // The padded layout's border absorbs out-of-image corners; the
             // row is compacted to h*w at the end.
             let mut gpad = vec![T::zero(); (h + 2) * wp];
-            let (mut acc, mut dc, mut ds, mut dtx, mut dty) = (T::zero(), T::zero(), T::zero(), T::zero(), T::zero());
+            let (mut acc, mut dc, mut ds, mut dtx, mut dty) =
+                (T::zero(), T::zero(), T::zero(), T::zero(), T::zero());
             for (i, &y) in yg.iter().enumerate() {
                 let (bx, by) = (tx - s * y, ty + c * y);
                 for (j, &x) in xg.iter().enumerate() {
@@ -185,7 +195,8 @@ pub fn sq_error_with_grads_kernel<T: Real>(
             *l = acc;
             gp.copy_from_slice(&[dc, ds, dtx, dty]);
             for i in 0..h {
-                gc[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
+                gc[i * w..(i + 1) * w]
+                    .copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
             }
         });
     (loss, gpose, gcontent)
@@ -193,8 +204,17 @@ pub fn sq_error_with_grads_kernel<T: Real>(
 
 /// The backward of [`sq_error_with_grads_kernel`]: weighs the saved local
 /// gradients by the per-sample gradients `g` (N).
-pub fn weigh_local_grads<T: Real>(g: &[T], gpose: &[T], gcontent: &[T], hw: usize) -> (Vec<T>, Vec<T>) {
-    let gp = gpose.chunks(4).zip(g).flat_map(|(p, &gn)| p.iter().map(move |&v| v * gn)).collect();
+pub fn weigh_local_grads<T: Real>(
+    g: &[T],
+    gpose: &[T],
+    gcontent: &[T],
+    hw: usize,
+) -> (Vec<T>, Vec<T>) {
+    let gp = gpose
+        .chunks(4)
+        .zip(g)
+        .flat_map(|(p, &gn)| p.iter().map(move |&v| v * gn))
+        .collect();
     let threads = rayon::current_num_threads().max(1);
     let chunk = g.len().div_ceil(threads).max(1);
     let gc = g
@@ -209,10 +229,13 @@ pub fn weigh_local_grads<T: Real>(g: &[T], gpose: &[T], gcontent: &[T], hw: usiz
             }
             acc
         })
-        .reduce(|| vec![T::zero(); hw], |mut a, b| {
-            a.iter_mut().zip(b).for_each(|(x, y)| *x = *x + y);
-            a
-        });
+        .reduce(
+            || vec![T::zero(); hw],
+            |mut a, b| {
+                a.iter_mut().zip(b).for_each(|(x, y)| *x = *x + y);
+                a
+            },
+        );
     (gc, gp)
 }
 
@@ -243,7 +266,8 @@ fn vjp_kernel<T: Real>(
             for (q, p) in ps.chunks(4).enumerate() {
                 let sample = ci * chunk + q;
                 let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-                let (mut dc, mut ds, mut dtx, mut dty) = (T::zero(), T::zero(), T::zero(), T::zero());
+                let (mut dc, mut ds, mut dtx, mut dty) =
+                    (T::zero(), T::zero(), T::zero(), T::zero());
                 for (i, &y) in yg.iter().enumerate() {
                     let (bx, by) = (tx - s * y, ty + c * y);
                     for (j, &x) in xg.iter().enumerate() {
@@ -294,7 +318,13 @@ fn vjp_kernel<T: Real>(
 
 /// Vector-Jacobian product of [`forward_kernel`]: gradients of the content
 /// (h*w) and the poses (N*4) from the output gradient (N*h*w).
-pub fn backward_kernel<T: Real>(content: &[T], poses: &[T], grad: &[T], h: usize, w: usize) -> (Vec<T>, Vec<T>) {
+pub fn backward_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    grad: &[T],
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>) {
     let hw = h * w;
     vjp_kernel(content, poses, h, w, &|n, p, _| grad[n * hw + p])
 }
@@ -355,7 +385,13 @@ impl SpatialBackend for Flex {
         )
     }
 
-    fn spatial_sq_error(content: FlexTensor, poses: FlexTensor, target: FlexTensor, h: usize, w: usize) -> FlexTensor {
+    fn spatial_sq_error(
+        content: FlexTensor,
+        poses: FlexTensor,
+        target: FlexTensor,
+        h: usize,
+        w: usize,
+    ) -> FlexTensor {
         let shape = vec![poses.layout().shape()[0]];
         with_data(
             &[&content, &poses, &target],
@@ -372,7 +408,12 @@ impl Backward<Flex, 2> for SqErrorBackward {
     /// The local gradients d loss_n / d pose_n [N, 4] and d loss_n / d content [N, h*w].
     type State = (FlexTensor, FlexTensor, usize);
 
-    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
         let [node_content, node_poses] = ops.parents;
         let grad = grads.consume::<Flex>(&ops.node);
         let (gpose, gcontent, hw) = ops.state;
@@ -478,25 +519,43 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
                     &[content.primitive(), poses.primitive(), &t],
                     |d| {
                         let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
-                        (tensor(l, vec![n]), tensor(gp, vec![n, 4]), tensor(gc, vec![n, h * w]))
+                        (
+                            tensor(l, vec![n]),
+                            tensor(gp, vec![n, 4]),
+                            tensor(gc, vec![n, h * w]),
+                        )
                     },
                     |d| {
                         let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
-                        (tensor(l, vec![n]), tensor(gp, vec![n, 4]), tensor(gc, vec![n, h * w]))
+                        (
+                            tensor(l, vec![n]),
+                            tensor(gp, vec![n, 4]),
+                            tensor(gc, vec![n, h * w]),
+                        )
                     },
                 );
                 prep.finish((gpose, gcontent, h * w), loss)
             }
-            OpsKind::UnTracked(prep) => {
-                prep.finish(Flex::spatial_sq_error(content.into_primitive(), poses.into_primitive(), t, h, w))
-            }
+            OpsKind::UnTracked(prep) => prep.finish(Flex::spatial_sq_error(
+                content.into_primitive(),
+                poses.into_primitive(),
+                t,
+                h,
+                w,
+            )),
         }
     }
 }
 
 /// Per-sample squared error of the fused sampler against `target` [N, h*w]
 /// (the target is data: no gradient flows to it).
-pub fn sq_error(content: Tensor<1>, poses: Tensor<2>, target: Tensor<2>, h: usize, w: usize) -> Tensor<1> {
+pub fn sq_error(
+    content: Tensor<1>,
+    poses: Tensor<2>,
+    target: Tensor<2>,
+    h: usize,
+    w: usize,
+) -> Tensor<1> {
     Tensor::<1>::from_dispatch(<Dispatch as SpatialBackend>::spatial_sq_error(
         content.into_dispatch(),
         poses.into_dispatch(),
