@@ -105,7 +105,9 @@ fn short_trainings_learn_and_resume_exactly() {
     later.train.lr_steps = vec![(2, 5e-4)];
     train(&later, &split, true, &mut |_| {}).unwrap();
     let log = read_log(&split);
-    assert!(log.iter().all(|s| s.lr == if s.epoch >= 2 { 5e-4 } else { 1e-3 }));
+    assert!(log
+        .iter()
+        .all(|s| s.lr == if s.epoch >= 2 { 5e-4 } else { 1e-3 }));
     let mut past = config(&data_dir, 3, 4);
     past.train.lr_steps = vec![(1, 5e-4)];
     assert!(train(&past, &split, true, &mut |_| {}).is_err());

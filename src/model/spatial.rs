@@ -51,6 +51,19 @@ impl Pose {
         }
     }
 
+    /// The pose as rows (cos, sin, tx, ty): [N, 4].
+    pub fn packed(&self) -> Tensor<2> {
+        Tensor::cat(
+            vec![
+                self.cos.clone(),
+                self.sin.clone(),
+                self.tx.clone(),
+                self.ty.clone(),
+            ],
+            1,
+        )
+    }
+
     /// A pure rotation (the pendulum's decoder).
     pub fn rotation(c: Tensor<2>, s: Tensor<2>) -> Self {
         let zero = c.zeros_like();
@@ -67,20 +80,8 @@ impl Pose {
 /// sample's pose: [N, H*W]. On burn's flex CPU backend this is the fused
 /// kernel of [`super::spatial_fused`]; elsewhere the generic version.
 pub fn sample_shared(content: Tensor<1>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
-    let device = content.device();
-    if matches!(
-        device.without_autodiff().as_dispatch(),
-        burn::backend::DispatchDevice::Flex(_)
-    ) {
-        let poses = Tensor::cat(
-            vec![
-                pose.cos.clone(),
-                pose.sin.clone(),
-                pose.tx.clone(),
-                pose.ty.clone(),
-            ],
-            1,
-        );
+    if is_flex(&content.device()) {
+        let poses = pose.packed();
         return super::spatial_fused::sample(content, poses, h, w);
     }
     sample_shared_generic(content, pose, h, w)
@@ -96,17 +97,8 @@ pub fn sq_error_shared(
     h: usize,
     w: usize,
 ) -> Tensor<1> {
-    let device = content.device();
-    if is_flex(&device) {
-        let poses = Tensor::cat(
-            vec![
-                pose.cos.clone(),
-                pose.sin.clone(),
-                pose.tx.clone(),
-                pose.ty.clone(),
-            ],
-            1,
-        );
+    if is_flex(&content.device()) {
+        let poses = pose.packed();
         return super::spatial_fused::sq_error(content, poses, target, h, w);
     }
     let [n, _] = target.dims();

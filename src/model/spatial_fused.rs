@@ -93,6 +93,49 @@ pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -
     out
 }
 
+/// Adds one output pixel's contribution to the gradients: `go` is d loss /
+/// d out at a sample point with padded corner index `k`, fractions (fx, fy),
+/// corner values `v` (00, 01, 10, 11) and grid coordinates (x, y); the content
+/// gradient goes into the padded buffer `gpad`, the pose gradient into `dp`
+/// (d cos, d sin, d tx, d ty).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn accumulate<T: Real>(
+    gpad: &mut [T],
+    dp: &mut [T; 4],
+    k: usize,
+    wp: usize,
+    f: (T, T),
+    v: [T; 4],
+    go: T,
+    scale: (T, T),
+    xy: (T, T),
+) {
+    let ((fx, fy), (sx, sy), (x, y)) = (f, scale, xy);
+    let (gx0, gx1) = (T::one() - fx, fx);
+    let (gy0, gy1) = (T::one() - fy, fy);
+    gpad[k] = gpad[k] + go * gx0 * gy0;
+    gpad[k + 1] = gpad[k + 1] + go * gx1 * gy0;
+    gpad[k + wp] = gpad[k + wp] + go * gx0 * gy1;
+    gpad[k + wp + 1] = gpad[k + wp + 1] + go * gx1 * gy1;
+    let [v00, v01, v10, v11] = v;
+    let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
+    let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
+    dp[0] = dp[0] + gxs * x + gys * y;
+    dp[1] = dp[1] + gys * x - gxs * y;
+    dp[2] = dp[2] + gxs;
+    dp[3] = dp[3] + gys;
+}
+
+/// The padded gradient buffer without its border (which only collected
+/// gradient of zeros outside the image), appended to `out`.
+fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
+    let wp = w + 2;
+    for i in 0..h {
+        out[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
+    }
+}
+
 /// Per-sample squared error of [`forward_kernel`]'s output against `target`
 /// (N*h*w): [N], without materialising the output.
 pub fn sq_error_kernel<T: Real>(
@@ -162,8 +205,8 @@ pub fn sq_error_with_grads_kernel<T: Real>(
             // The padded layout's border absorbs out-of-image corners; the
             // row is compacted to h*w at the end.
             let mut gpad = vec![T::zero(); (h + 2) * wp];
-            let (mut acc, mut dc, mut ds, mut dtx, mut dty) =
-                (T::zero(), T::zero(), T::zero(), T::zero(), T::zero());
+            let mut acc = T::zero();
+            let mut dp = [T::zero(); 4];
             for (i, &y) in yg.iter().enumerate() {
                 let (bx, by) = (tx - s * y, ty + c * y);
                 for (j, &x) in xg.iter().enumerate() {
@@ -172,32 +215,27 @@ pub fn sq_error_with_grads_kernel<T: Real>(
                         acc = acc + tv * tv;
                         continue;
                     };
-                    let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
-                    let top = v00 + fx * (v01 - v00);
-                    let bot = v10 + fx * (v11 - v10);
+                    let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
+                    let top = v[0] + fx * (v[1] - v[0]);
+                    let bot = v[2] + fx * (v[3] - v[2]);
                     let d = top + fy * (bot - top) - tv;
                     acc = acc + d * d;
-                    let go = two * d;
-                    let (gx0, gx1) = (T::one() - fx, fx);
-                    let (gy0, gy1) = (T::one() - fy, fy);
-                    gpad[k] = gpad[k] + go * gx0 * gy0;
-                    gpad[k + 1] = gpad[k + 1] + go * gx1 * gy0;
-                    gpad[k + wp] = gpad[k + wp] + go * gx0 * gy1;
-                    gpad[k + wp + 1] = gpad[k + wp + 1] + go * gx1 * gy1;
-                    let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
-                    let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
-                    dc = dc + gxs * x + gys * y;
-                    ds = ds + gys * x - gxs * y;
-                    dtx = dtx + gxs;
-                    dty = dty + gys;
+                    accumulate(
+                        &mut gpad,
+                        &mut dp,
+                        k,
+                        wp,
+                        (fx, fy),
+                        v,
+                        two * d,
+                        (sx, sy),
+                        (x, y),
+                    );
                 }
             }
             *l = acc;
-            gp.copy_from_slice(&[dc, ds, dtx, dty]);
-            for i in 0..h {
-                gc[i * w..(i + 1) * w]
-                    .copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
-            }
+            gp.copy_from_slice(&dp);
+            unpad_into(&gpad, h, w, gc);
         });
     (loss, gpose, gcontent)
 }
@@ -266,36 +304,23 @@ fn vjp_kernel<T: Real>(
             for (q, p) in ps.chunks(4).enumerate() {
                 let sample = ci * chunk + q;
                 let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-                let (mut dc, mut ds, mut dtx, mut dty) =
-                    (T::zero(), T::zero(), T::zero(), T::zero());
+                let mut dp = [T::zero(); 4];
                 for (i, &y) in yg.iter().enumerate() {
                     let (bx, by) = (tx - s * y, ty + c * y);
                     for (j, &x) in xg.iter().enumerate() {
                         let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
                             continue;
                         };
-                        let (v00, v01, v10, v11) = (pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]);
-                        let top = v00 + fx * (v01 - v00);
-                        let bot = v10 + fx * (v11 - v10);
+                        let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
+                        let top = v[0] + fx * (v[1] - v[0]);
+                        let bot = v[2] + fx * (v[3] - v[2]);
                         let go = grad_out(sample, i * w + j, top + fy * (bot - top));
-                        if go == T::zero() {
-                            continue;
+                        if go != T::zero() {
+                            accumulate(&mut gc, &mut dp, k, wp, (fx, fy), v, go, (sx, sy), (x, y));
                         }
-                        let (gx0, gx1) = (T::one() - fx, fx);
-                        let (gy0, gy1) = (T::one() - fy, fy);
-                        gc[k] = gc[k] + go * gx0 * gy0;
-                        gc[k + 1] = gc[k + 1] + go * gx1 * gy0;
-                        gc[k + wp] = gc[k + wp] + go * gx0 * gy1;
-                        gc[k + wp + 1] = gc[k + wp + 1] + go * gx1 * gy1;
-                        let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
-                        let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
-                        dc = dc + gxs * x + gys * y;
-                        ds = ds + gys * x - gxs * y;
-                        dtx = dtx + gxs;
-                        dty = dty + gys;
                     }
                 }
-                gp[4 * q..4 * q + 4].copy_from_slice(&[dc, ds, dtx, dty]);
+                gp[4 * q..4 * q + 4].copy_from_slice(&dp);
             }
             (gc, gp)
         })
@@ -308,11 +333,8 @@ fn vjp_kernel<T: Real>(
         }
         gp.extend(p);
     }
-    // The border only ever collected gradient of zeros outside the image.
-    let mut gc = Vec::with_capacity(hw);
-    for i in 0..h {
-        gc.extend_from_slice(&gc_pad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
-    }
+    let mut gc = vec![T::zero(); hw];
+    unpad_into(&gc_pad, h, w, &mut gc);
     (gc, gp)
 }
 
