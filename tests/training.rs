@@ -111,6 +111,25 @@ fn short_trainings_learn_and_resume_exactly() {
     let mut past = config(&data_dir, 3, 4);
     past.train.lr_steps = vec![(1, 5e-4)];
     assert!(train(&past, &split, true, &mut |_| {}).is_err());
+    // A diverging run stops with the step and the loss term, and its last
+    // good checkpoint still loads.
+    let wild = RunDir::new(dir.path().join("wild"));
+    let mut cfg = config(&data_dir, 4, 30);
+    cfg.train.lr_steps = vec![(1, 1e12)];
+    let err = train(&cfg, &wild, false, &mut |_| {})
+        .expect_err("lr 1e12 must diverge")
+        .to_string();
+    assert!(
+        err.contains("loss term") && err.contains("at step"),
+        "{err}"
+    );
+    let (_, _, st) = lagvae::checkpoint::load(
+        &wild.latest(),
+        new_model(&cfg, &eval_device()).unwrap(),
+        None,
+    )
+    .unwrap();
+    assert!(st.epoch >= 1);
     // A changed config cannot resume the run.
     let mut other = config(&data_dir, 3, 3);
     other.train.lr = 5e-4;
