@@ -55,17 +55,19 @@ fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64) {
     }
 }
 
-#[test]
-fn spatial_transformer_gradients_match_finite_differences() {
-    let plain = device();
-    let ad = plain.clone().autodiff();
-    let (h, w, n) = (8, 8, 3);
-    let mut rng = common::rng(30);
-    let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
-    let poses: Vec<f64> = (0..n)
+/// A random content image and `n` poses: rotations scaled by a factor in
+/// `scale` (not unit, to exercise every pose entry) plus small translations.
+fn random_sampler_inputs(
+    rng: &mut impl Rng,
+    pixels: usize,
+    n: usize,
+    scale: (f64, f64),
+) -> (Vec<f64>, Vec<f64>) {
+    let content = (0..pixels).map(|_| rng.random_range(0.0..1.0)).collect();
+    let poses = (0..n)
         .flat_map(|_| {
             let a: f64 = rng.random_range(-3.0..3.0);
-            let s: f64 = rng.random_range(0.7..1.3);
+            let s: f64 = rng.random_range(scale.0..scale.1);
             [
                 s * a.cos(),
                 s * a.sin(),
@@ -74,6 +76,16 @@ fn spatial_transformer_gradients_match_finite_differences() {
             ]
         })
         .collect();
+    (content, poses)
+}
+
+#[test]
+fn spatial_transformer_gradients_match_finite_differences() {
+    let plain = device();
+    let ad = plain.clone().autodiff();
+    let (h, w, n) = (8, 8, 3);
+    let mut rng = common::rng(30);
+    let (content, poses) = random_sampler_inputs(&mut rng, h * w, n, (0.7, 1.3));
     let weights: Vec<f64> = (0..n * h * w)
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
@@ -250,18 +262,7 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
     let ad = plain.clone().autodiff();
     let (h, w, n) = (8, 8, 3);
     let mut rng = common::rng(31);
-    let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
-    let poses: Vec<f64> = (0..n)
-        .flat_map(|_| {
-            let a: f64 = rng.random_range(-3.0..3.0);
-            [
-                a.cos(),
-                a.sin(),
-                rng.random_range(-0.3..0.3),
-                rng.random_range(-0.3..0.3),
-            ]
-        })
-        .collect();
+    let (content, poses) = random_sampler_inputs(&mut rng, h * w, n, (1.0, 1.0 + 1e-9));
     let target: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
     let wts = [0.5, -1.0, 2.0];
     // sum_n wts[n] * ||sample_n - target_n||^2, fused or through the plain sampler.

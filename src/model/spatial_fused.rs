@@ -8,6 +8,7 @@ use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
     ops::{Backward, Ops, OpsKind},
+    NodeId,
 };
 use burn::backend::{
     backend_extension, flex::FlexTensor, tensor::FloatTensor, Autodiff, Dispatch, Flex,
@@ -423,6 +424,15 @@ impl SpatialBackend for Flex {
     }
 }
 
+/// Hands the content and pose gradients to whichever parents are tracked.
+fn register(grads: &mut Gradients, parents: [Option<NodeId>; 2], values: [FlexTensor; 2]) {
+    for (id, g) in parents.into_iter().zip(values) {
+        if let Some(id) = id {
+            grads.register::<Flex>(id, g);
+        }
+    }
+}
+
 #[derive(Debug)]
 struct SqErrorBackward;
 
@@ -451,12 +461,11 @@ impl Backward<Flex, 2> for SqErrorBackward {
                 (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
             },
         );
-        if let Some(node) = node_content {
-            grads.register::<Flex>(node.id, gc);
-        }
-        if let Some(node) = node_poses {
-            grads.register::<Flex>(node.id, gp);
-        }
+        register(
+            grads,
+            [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
+            [gc, gp],
+        );
     }
 }
 
@@ -487,12 +496,11 @@ impl Backward<Flex, 2> for SampleBackward {
                 (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
             },
         );
-        if let Some(node) = node_content {
-            grads.register::<Flex>(node.id, gc);
-        }
-        if let Some(node) = node_poses {
-            grads.register::<Flex>(node.id, gp);
-        }
+        register(
+            grads,
+            [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
+            [gc, gp],
+        );
     }
 }
 
