@@ -383,10 +383,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     let r = lagvae::eval::evaluate(&run, a.data.as_deref())?;
     let path = a.run.join("eval.json");
     let json = serde_json::to_string_pretty(&r)?;
-    lagvae::data::store::write_atomically(&path, |f| {
-        use std::io::Write;
-        f.write_all(json.as_bytes())
-    })?;
+    lagvae::data::store::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;
     println!(
         "| {} ({:?}, {} frames) | train | test |",
         r.system, r.integrator, r.window

@@ -10,9 +10,8 @@ use crate::error::{Error, Result};
 use crate::system::{SystemKind, SystemSpec};
 use safetensors::{Dtype, SafeTensors};
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Value of the `format` metadata key of every lagvae data set.
 pub const FORMAT: &str = "lagvae-dataset";
@@ -130,34 +129,45 @@ impl DataSet {
     }
 }
 
-/// Writes a file through a temp file in the same folder and a rename, so the
-/// file appears whole or not at all; the temp file is removed on failure.
-pub fn write_atomically(
+/// A fully written and synced temp file beside `path` (removed again when
+/// dropped unless persisted).
+fn write_temp(
     path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<()> {
-    let tmp = temp_path(path);
-    let result = (|| {
-        let file = File::create(&tmp)?;
-        let mut w = BufWriter::with_capacity(1 << 20, file);
-        write(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
-}
-
-/// Temp file beside `path`: hidden, and unique per process.
-pub fn temp_path(path: &Path) -> PathBuf {
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<tempfile::NamedTempFile> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    let mut tmp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| Error::io(path, e))?;
+    (|| {
+        let mut w = BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
+        write(&mut w)?;
+        w.flush()?;
+        drop(w);
+        tmp.as_file().sync_all()
+    })()
+    .map_err(|e| Error::io(path, e))?;
+    Ok(tmp)
+}
+
+/// Writes a file through a temp file in the same folder and a rename, so the
+/// file appears whole or not at all; the temp file is removed on failure.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    let tmp = write_temp(path, write)?;
+    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    Ok(())
 }
 
 fn f32_bytes(xs: &[f32]) -> Vec<u8> {
@@ -220,59 +230,30 @@ fn header_and_parts(ds: &DataSet) -> Result<(Vec<u8>, Vec<Vec<u8>>)> {
     Ok((text, data))
 }
 
-fn write_safetensors(w: &mut impl Write, ds: &DataSet) -> Result<()> {
-    let (header, parts) = header_and_parts(ds)?;
-    let io = |e| Error::io("<data set>", e);
-    w.write_all(&(header.len() as u64).to_le_bytes())
-        .map_err(io)?;
-    w.write_all(&header).map_err(io)?;
-    for p in &parts {
-        w.write_all(p).map_err(io)?;
+/// Writes several files so that either all appear or none does: every temp
+/// file is written and synced before the first rename.
+pub fn save_datasets(files: &[(&Path, &DataSet)]) -> Result<()> {
+    let mut temps = Vec::with_capacity(files.len());
+    for (path, ds) in files {
+        let (header, parts) = header_and_parts(ds)?;
+        temps.push(write_temp(path, |w| {
+            w.write_all(&(header.len() as u64).to_le_bytes())?;
+            w.write_all(&header)?;
+            for p in &parts {
+                w.write_all(p)?;
+            }
+            w.write_all(&ds.images)
+        })?);
     }
-    w.write_all(&ds.images).map_err(io)
+    for ((path, _), tmp) in files.iter().zip(temps) {
+        tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    }
+    Ok(())
 }
 
 /// Writes one split to `path` atomically.
 pub fn save_dataset(path: &Path, ds: &DataSet) -> Result<()> {
     save_datasets(&[(path, ds)])
-}
-
-/// Writes several files so that either all appear or none does: every temp
-/// file is written and synced before the first rename.
-pub fn save_datasets(files: &[(&Path, &DataSet)]) -> Result<()> {
-    let mut temps: Vec<PathBuf> = Vec::new();
-    let cleanup = |temps: &[PathBuf]| {
-        for t in temps {
-            let _ = std::fs::remove_file(t);
-        }
-    };
-    for (path, ds) in files {
-        let tmp = temp_path(path);
-        temps.push(tmp.clone());
-        let written = (|| {
-            let file = File::create(&tmp).map_err(|e| Error::io(path, e))?;
-            let mut w = BufWriter::with_capacity(1 << 20, file);
-            write_safetensors(&mut w, ds).map_err(|e| match e {
-                Error::Io { err, .. } => Error::io(path, err),
-                other => other,
-            })?;
-            let file = w
-                .into_inner()
-                .map_err(|e| Error::io(path, e.into_error()))?;
-            file.sync_all().map_err(|e| Error::io(path, e))
-        })();
-        if let Err(e) = written {
-            cleanup(&temps);
-            return Err(e);
-        }
-    }
-    for ((path, _), tmp) in files.iter().zip(&temps) {
-        if let Err(e) = std::fs::rename(tmp, path) {
-            cleanup(&temps);
-            return Err(Error::io(path, e));
-        }
-    }
-    Ok(())
 }
 
 fn bad(path: &Path, why: impl Into<String>) -> Error {
