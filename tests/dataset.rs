@@ -201,6 +201,13 @@ fn round_trip_through_the_loader() {
         assert_eq!(data::load_dataset(&a).unwrap(), train);
         assert_eq!(data::load_dataset(&b).unwrap(), test);
     }
+    // Ordinary files (not the 0600 of a temp file).
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(dir.path().join("pendulum-train.safetensors"))
+        .unwrap()
+        .permissions()
+        .mode();
+    assert_eq!(mode & 0o777, 0o644);
     // Nothing but the two files: no temp files left behind.
     let names: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()

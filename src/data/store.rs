@@ -146,6 +146,8 @@ fn write_temp(
     let mut tmp = tempfile::Builder::new()
         .prefix(&format!(".{name}."))
         .suffix(".tmp")
+        // tempfile's default is 0600; results are ordinary files.
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o644))
         .tempfile_in(dir)
         .map_err(|e| Error::io(path, e))?;
     (|| {
