@@ -63,7 +63,7 @@ pub struct PendulumVae {
     side: usize,
 }
 
-/// The terms of the loss for one batch and the reconstructions.
+/// The terms of the loss for one batch.
 #[derive(Debug, Clone)]
 pub struct Forward {
     /// Squared error summed over frames and pixels, mean over the batch.
@@ -72,8 +72,6 @@ pub struct Forward {
     pub kl: Tensor<1>,
     /// (mean ||(alpha, beta)|| - 1)^2 of frame 0.
     pub norm_penalty: Tensor<1>,
-    /// Latent angles (cos, sin) along the rollout [T+1, B, 2].
-    pub angles: Tensor<3>,
 }
 
 impl PendulumVae {
@@ -190,7 +188,6 @@ impl PendulumVae {
             recon: recon.reshape([1]),
             kl: kl.reshape([1]),
             norm_penalty: norm_penalty.reshape([1]),
-            angles: z.narrow(1, 0, 2).reshape([t1, b, 2]),
         }
     }
 }

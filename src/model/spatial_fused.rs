@@ -84,14 +84,22 @@ pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -
                 let (bx, by) = (tx - s * y, ty + c * y);
                 for (j, &x) in xg.iter().enumerate() {
                     if let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) {
-                        let top = pc[k] + fx * (pc[k + 1] - pc[k]);
-                        let bot = pc[k + wp] + fx * (pc[k + wp + 1] - pc[k + wp]);
-                        row[i * w + j] = top + fy * (bot - top);
+                        row[i * w + j] = sample_at(&pc, k, wp, fx, fy).1;
                     }
                 }
             }
         });
     out
+}
+
+/// The four corner values (00, 01, 10, 11) at padded index `k` and their
+/// bilinear blend at fractions (fx, fy).
+#[inline(always)]
+fn sample_at<T: Real>(pc: &[T], k: usize, wp: usize, fx: T, fy: T) -> ([T; 4], T) {
+    let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
+    let top = v[0] + fx * (v[1] - v[0]);
+    let bot = v[2] + fx * (v[3] - v[2]);
+    (v, top + fy * (bot - top))
 }
 
 /// Adds one output pixel's contribution to the gradients: `go` is d loss /
@@ -160,11 +168,7 @@ pub fn sq_error_kernel<T: Real>(
                 let (bx, by) = (tx - s * y, ty + c * y);
                 for (j, &x) in xg.iter().enumerate() {
                     let out = match locate(bx + c * x, by + s * x, h, w) {
-                        Some((k, fx, fy)) => {
-                            let top = pc[k] + fx * (pc[k + 1] - pc[k]);
-                            let bot = pc[k + wp] + fx * (pc[k + wp + 1] - pc[k + wp]);
-                            top + fy * (bot - top)
-                        }
+                        Some((k, fx, fy)) => sample_at(&pc, k, wp, fx, fy).1,
                         None => T::zero(),
                     };
                     let d = out - t[i * w + j];
@@ -216,10 +220,8 @@ pub fn sq_error_with_grads_kernel<T: Real>(
                         acc = acc + tv * tv;
                         continue;
                     };
-                    let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
-                    let top = v[0] + fx * (v[1] - v[0]);
-                    let bot = v[2] + fx * (v[3] - v[2]);
-                    let d = top + fy * (bot - top) - tv;
+                    let (v, out) = sample_at(&pc, k, wp, fx, fy);
+                    let d = out - tv;
                     acc = acc + d * d;
                     accumulate(
                         &mut gpad,
@@ -312,10 +314,8 @@ fn vjp_kernel<T: Real>(
                         let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
                             continue;
                         };
-                        let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
-                        let top = v[0] + fx * (v[1] - v[0]);
-                        let bot = v[2] + fx * (v[3] - v[2]);
-                        let go = grad_out(sample, i * w + j, top + fy * (bot - top));
+                        let (v, out) = sample_at(&pc, k, wp, fx, fy);
+                        let go = grad_out(sample, i * w + j, out);
                         if go != T::zero() {
                             accumulate(&mut gc, &mut dp, k, wp, (fx, fy), v, go, (sx, sy), (x, y));
                         }
@@ -374,6 +374,14 @@ fn with_data<R>(
     }
 }
 
+/// [`with_data`] with one body for both float types (the body is generic
+/// code instantiated twice).
+macro_rules! on_floats {
+    ($ts:expr, |$d:ident| $body:expr) => {
+        with_data($ts, |$d| $body, |$d| $body)
+    };
+}
+
 fn tensor<T: Real + burn::tensor::Element>(v: Vec<T>, shape: Vec<usize>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(v, shape))
 }
@@ -401,11 +409,10 @@ pub trait SpatialBackend: burn::backend::Backend {
 impl SpatialBackend for Flex {
     fn spatial_sample(content: FlexTensor, poses: FlexTensor, h: usize, w: usize) -> FlexTensor {
         let shape = vec![poses.layout().shape()[0], h * w];
-        with_data(
-            &[&content, &poses],
-            |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
-            |d| tensor(forward_kernel(d[0], d[1], h, w), shape.clone()),
-        )
+        on_floats!(&[&content, &poses], |d| tensor(
+            forward_kernel(d[0], d[1], h, w),
+            shape.clone()
+        ))
     }
 
     fn spatial_sq_error(
@@ -416,11 +423,10 @@ impl SpatialBackend for Flex {
         w: usize,
     ) -> FlexTensor {
         let shape = vec![poses.layout().shape()[0]];
-        with_data(
-            &[&content, &poses, &target],
-            |d| tensor(sq_error_kernel(d[0], d[1], d[2], h, w), shape.clone()),
-            |d| tensor(sq_error_kernel(d[0], d[1], d[2], h, w), shape.clone()),
-        )
+        on_floats!(&[&content, &poses, &target], |d| tensor(
+            sq_error_kernel(d[0], d[1], d[2], h, w),
+            shape.clone()
+        ))
     }
 }
 
@@ -450,17 +456,10 @@ impl Backward<Flex, 2> for SqErrorBackward {
         let grad = grads.consume::<Flex>(&ops.node);
         let (gpose, gcontent, hw) = ops.state;
         let n = gpose.layout().shape()[0];
-        let (gc, gp) = with_data(
-            &[&grad, &gpose, &gcontent],
-            |d| {
-                let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
-                (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
-            },
-            |d| {
-                let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
-                (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
-            },
-        );
+        let (gc, gp) = on_floats!(&[&grad, &gpose, &gcontent], |d| {
+            let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
+            (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
+        });
         register(
             grads,
             [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
@@ -485,17 +484,10 @@ impl Backward<Flex, 2> for SampleBackward {
         let grad = grads.consume::<Flex>(&ops.node);
         let (content, poses, h, w) = ops.state;
         let n = poses.layout().shape()[0];
-        let (gc, gp) = with_data(
-            &[&content, &poses, &grad],
-            |d| {
-                let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
-                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
-            },
-            |d| {
-                let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
-                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
-            },
-        );
+        let (gc, gp) = on_floats!(&[&content, &poses, &grad], |d| {
+            let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
+            (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+        });
         register(
             grads,
             [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
@@ -545,25 +537,15 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
         {
             OpsKind::Tracked(prep) => {
                 let n = poses.primitive().layout().shape()[0];
-                let (loss, gpose, gcontent) = with_data(
-                    &[content.primitive(), poses.primitive(), &t],
-                    |d| {
+                let (loss, gpose, gcontent) =
+                    on_floats!(&[content.primitive(), poses.primitive(), &t], |d| {
                         let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
                         (
                             tensor(l, vec![n]),
                             tensor(gp, vec![n, 4]),
                             tensor(gc, vec![n, h * w]),
                         )
-                    },
-                    |d| {
-                        let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
-                        (
-                            tensor(l, vec![n]),
-                            tensor(gp, vec![n, 4]),
-                            tensor(gc, vec![n, h * w]),
-                        )
-                    },
-                );
+                    });
                 prep.finish((gpose, gcontent, h * w), loss)
             }
             OpsKind::UnTracked(prep) => prep.finish(Flex::spatial_sq_error(
