@@ -90,9 +90,9 @@ pub fn per_pixel_mse(
         let (x, u) = batch_tensors(ds, chunk, len, device);
         let [t1, b, px] = x.dims();
         let frame = |i: usize| x.clone().narrow(0, i, 1).reshape([b, px]);
-        let (z0, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(0), frame(1), None);
-        let states = model.rollout(z0, u, t1 - 1, method);
-        let pred = model.decode(Tensor::cat(states, 0)).reshape([t1, b, px]);
+        let pred = model
+            .predict(frame(0), frame(1), u, t1 - 1, method)
+            .reshape([t1, b, px]);
         let sq: f64 = pred.sub(x).powi_scalar(2).sum().into_scalar::<f32>() as f64;
         total += sq;
     }

@@ -74,13 +74,16 @@ pub fn predict(
         let v: Vec<f32> = f.iter().map(|&x| x as f32 / 255.0).collect();
         Tensor::<2>::from_data(TensorData::new(v, [1, px]), &device)
     };
-    let (z0, _) =
-        model.initial_state::<rand_chacha::ChaCha8Rng>(frame(&truth[0]), frame(&truth[1]), None);
     let uu: Vec<f32> = test.control(control).to_vec();
     let ut = Tensor::<2>::from_data(TensorData::new(uu, [1, spec.control_dim()]), &device);
-    let zs = model.rollout(z0, ut, steps, cfg.eval.integrator);
     let pred: Vec<f32> = model
-        .decode(Tensor::cat(zs, 0))
+        .predict(
+            frame(&truth[0]),
+            frame(&truth[1]),
+            ut,
+            steps,
+            cfg.eval.integrator,
+        )
         .try_into_vec_as::<f32>()
         .expect("float tensor");
     let pred: Vec<Vec<u8>> = pred.chunks(px).map(to_u8).collect();

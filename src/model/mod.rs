@@ -143,6 +143,21 @@ impl PendulumVae {
         draw_rotated(content, z.narrow(1, 0, 2), self.side, self.side)
     }
 
+    /// Deterministic prediction: encodes the means of frames x0 and x1
+    /// ([B, H*W] each), rolls the dynamics `steps` frames under u [B, m] and
+    /// decodes them all: [(steps + 1) * B, H*W], time-major.
+    pub fn predict(
+        &self,
+        x0: Tensor<2>,
+        x1: Tensor<2>,
+        u: Tensor<2>,
+        steps: usize,
+        method: Integrator,
+    ) -> Tensor<2> {
+        let (z0, _) = self.initial_state::<rand_chacha::ChaCha8Rng>(x0, x1, None);
+        self.decode(Tensor::cat(self.rollout(z0, u, steps, method), 0))
+    }
+
     /// The training forward pass on a window x [T+1, B, H*W] with controls
     /// u [B, 1]: encode frames 0 and 1, roll out T steps, decode all.
     pub fn forward<R: Rng>(
