@@ -10,7 +10,8 @@
   </option>
   <statistic center="0 0 0" extent="2.2"/>
   <visual>
-    <global offwidth="32" offheight="32"/>
+    <!-- Drawn 4x larger and box-filtered to 32 x 32 (SystemSpec supersample). -->
+    <global offwidth="128" offheight="128"/>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="4" numquads="1"/>
     <headlight active="1" ambient="1 1 1" diffuse="0 0 0" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>

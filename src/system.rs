@@ -66,6 +66,9 @@ pub struct ImageSpec {
     pub width: usize,
     /// World size of the square view, metres.
     pub view_m: f64,
+    /// Anti-aliasing: render this many times larger per side and box-filter
+    /// down (1: hard-edged frames of pure 0 and 255).
+    pub supersample: usize,
 }
 
 impl ImageSpec {
@@ -143,6 +146,9 @@ static PENDULUM: SystemSpec = SystemSpec {
         height: 32,
         width: 32,
         view_m: 4.4,
+        // The reference's pendulum frames are grey-level (anti-aliased), and a
+        // rotated content image can match those; hard 1.45 px edges it cannot.
+        supersample: 4,
     },
     objects: &[ObjectSpec {
         name: "rod",
@@ -175,6 +181,7 @@ static CARTPOLE: SystemSpec = SystemSpec {
         height: 64,
         width: 64,
         view_m: 4.8,
+        supersample: 1,
     },
     objects: &[
         ObjectSpec {
@@ -215,6 +222,7 @@ static ACROBOT: SystemSpec = SystemSpec {
         height: 64,
         width: 64,
         view_m: 4.4,
+        supersample: 1,
     },
     objects: &[
         ObjectSpec {

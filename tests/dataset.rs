@@ -283,6 +283,7 @@ fn truncated_foreign_and_mismatched_files_are_refused() {
     let hdr = String::from_utf8(raw[8..8 + hdr_len].to_vec()).unwrap();
     let fixed = hdr
         .replace("\"system\":\"cartpole\"", "\"system\":\"pendulum\"")
+        .replace("\"supersample\":\"1\"", "\"supersample\":\"4\"")
         .replace(
             &SystemKind::Cartpole.spec().mjcf_sha256(),
             &SystemKind::Pendulum.spec().mjcf_sha256(),
@@ -298,6 +299,23 @@ fn truncated_foreign_and_mismatched_files_are_refused() {
     let p = dir.path().join("old.safetensors");
     data::save_dataset(&p, &old).unwrap();
     assert!(load_err(&p).contains("different pendulum model"));
+
+    // Frames drawn with another anti-aliasing factor than this build's.
+    let p = dir.path().join("hard.safetensors");
+    data::save_dataset(&p, &train).unwrap();
+    let raw = std::fs::read(&p).unwrap();
+    let hdr_len = u64::from_le_bytes(raw[..8].try_into().unwrap()) as usize;
+    let hdr = String::from_utf8(raw[8..8 + hdr_len].to_vec()).unwrap();
+    let relabelled = hdr.replace("\"supersample\":\"4\"", "\"supersample\":\"1\"");
+    assert_ne!(relabelled, hdr);
+    let mut raw = raw;
+    raw.splice(8..8 + hdr_len, relabelled.bytes());
+    std::fs::write(&p, raw).unwrap();
+    assert!(
+        load_err(&p).contains("anti-aliased with supersample 1"),
+        "{}",
+        load_err(&p)
+    );
 
     assert!(load_err(&dir.path().join("missing.safetensors")).contains("No such file"));
 }

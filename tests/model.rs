@@ -262,3 +262,26 @@ fn the_identity_pose_reproduces_the_content() {
         assert!((a - b).abs() < 1e-6);
     }
 }
+
+#[test]
+fn fast_f32_tanh_and_expm1_match_f64_to_float_precision() {
+    use lagvae::model::activation_fused::{expm1_neg_f32, tanh_f32};
+    let (mut worst_tanh, mut worst_expm1) = (0.0f64, 0.0f64);
+    for i in 0..=200_000 {
+        let x = -12.0 + 24.0 * i as f64 / 200_000.0;
+        let t = (tanh_f32(x as f32) as f64 - x.tanh()).abs();
+        worst_tanh = worst_tanh.max(t);
+        if x <= 0.0 {
+            let e = x.exp_m1();
+            // Relative near 0 (no cancellation allowed), absolute far out.
+            let err = (expm1_neg_f32(x as f32) as f64 - e).abs() / e.abs().max(1e-30).min(1.0);
+            worst_expm1 = worst_expm1.max(err);
+        }
+    }
+    assert!(worst_tanh < 5e-7, "tanh: max abs error {worst_tanh:e}");
+    assert!(worst_expm1 < 5e-7, "expm1: max rel error {worst_expm1:e}");
+    assert_eq!(tanh_f32(0.0), 0.0);
+    assert_eq!(tanh_f32(f32::INFINITY), 1.0);
+    assert_eq!(expm1_neg_f32(f32::NEG_INFINITY), -1.0);
+    assert_eq!(expm1_neg_f32(0.0), 0.0);
+}

@@ -5,8 +5,9 @@ mod common;
 use common::{axis_angle, axis_error, centroid, pixel_at};
 use std::f64::consts::FRAC_PI_2;
 
-/// "About a pixel": the rods are 1.5-3 px wide and rasterise without
-/// anti-aliasing, so a row can gain a pixel and move the centroid.
+/// "About a pixel": the rods are 1.5-3 px wide and the hard-edged ones
+/// rasterise without anti-aliasing, so a row can gain a pixel and move the
+/// centroid.
 const TOL_PX: f64 = 1.25;
 /// Axis direction error allowed for a rod 14-20 px long.
 const TOL_AXIS: f64 = 0.08;
@@ -28,6 +29,8 @@ fn state_of(spec: &SystemSpec, q: &[f64]) -> Vec<f64> {
 
 #[test]
 fn frames_have_the_paper_sizes_and_flat_colours() {
+    // Hard-edged systems hold only 0 and 255; an anti-aliased one (drawn s
+    // times larger) holds coverage levels k / s^2 and some true greys.
     let sizes = [
         (SystemKind::Pendulum, 32 * 32),
         (SystemKind::Cartpole, 3 * 64 * 64),
@@ -44,11 +47,21 @@ fn frames_have_the_paper_sizes_and_flat_colours() {
             }
             let f = r.render_state(&mut sim, &state_of(spec, &q)).unwrap();
             assert_eq!(f.len(), len);
-            // No anti-aliasing, lights or shading: only 0 and full intensity.
+            // No lights or shading: only coverage levels of full intensity.
+            let s2 = (spec.image.supersample * spec.image.supersample) as u32;
+            let levels: Vec<u8> = (0..=s2).map(|k| ((k * 255 + s2 / 2) / s2) as u8).collect();
             assert!(
-                f.iter().all(|&v| v == 0 || v == 255),
-                "{kind} at {q:?}: grey levels present"
+                f.iter().all(|v| levels.contains(v)),
+                "{kind} at {q:?}: a value off the {} coverage levels",
+                s2 + 1
             );
+            assert!(f.contains(&255), "{kind} at {q:?}: nothing fully lit");
+            if spec.image.supersample > 1 {
+                assert!(
+                    f.iter().any(|&v| v > 0 && v < 255),
+                    "{kind} at {q:?}: no anti-aliased edge"
+                );
+            }
             if spec.image.channels == 3 {
                 assert!(
                     f[2 * 64 * 64..].iter().all(|&v| v == 0),

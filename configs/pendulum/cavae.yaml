@@ -14,10 +14,10 @@ train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper
   lr: 1.0e-3
-  lr_steps: []            # e.g. [[150, 3.0e-4], [250, 1.0e-4]]: lr from that epoch on
+  lr_steps: [[120, 3.0e-4], [200, 1.0e-4]]  # [epoch, lr]: lr from that epoch on (the paper: constant)
   adam_epsilon: 1.0e-8    # PyTorch's default
   batch: 512
-  epochs: 400
+  epochs: 300
   lambda: 0.01            # weight of (mean ||(alpha, beta)|| - 1)^2
   lambda_anneal: false    # true: lambda = min(epoch / 8000, 0.375)
   homogeneous_controls: true

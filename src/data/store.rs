@@ -3,7 +3,7 @@
 //!
 //! Tensors: `images` u8 [U, N, T, C, H, W], `states` f32 [U, N, T, S],
 //! `controls` f32 [U, m], `time` f32 [T]; the header's metadata names the
-//! system, seed, dt, generator and the MJCF's hash. The header is written here
+//! system, seed, dt, generator, the MJCF's hash and the anti-aliasing factor. The header is written here
 //! (not by the safetensors crate) because the crate orders metadata keys by
 //! hash-map iteration, which would make files differ run to run.
 use crate::error::{Error, Result};
@@ -16,7 +16,7 @@ use std::path::Path;
 /// Value of the `format` metadata key of every lagvae data set.
 pub const FORMAT: &str = "lagvae-dataset";
 /// Version of the layout described above.
-pub const FORMAT_VERSION: &str = "1";
+pub const FORMAT_VERSION: &str = "2";
 
 /// Provenance of a data set split.
 #[derive(Debug, Clone, PartialEq)]
@@ -191,6 +191,7 @@ fn header_and_parts(ds: &DataSet) -> Result<(Vec<u8>, Vec<Vec<u8>>)> {
     meta.insert("split", ds.meta.split.clone());
     meta.insert("state_layout", spec.state_names().join(","));
     meta.insert("control_layout", spec.control_names.join(","));
+    meta.insert("supersample", spec.image.supersample.to_string());
 
     // f32 tensors first so each starts 4-byte aligned; the u8 images last.
     let parts: Vec<(&str, &str, Vec<usize>, Vec<u8>)> = vec![
@@ -307,6 +308,16 @@ pub fn load_dataset(path: &Path) -> Result<DataSet> {
                 "made from a different {} model (MJCF sha256 {hash}, this build has {}); regenerate it with `lagvae generate`",
                 spec.name,
                 spec.mjcf_sha256()
+            ),
+        ));
+    }
+    let drawn = get("supersample")?;
+    if drawn != spec.image.supersample.to_string() {
+        return Err(bad(
+            path,
+            format!(
+                "frames anti-aliased with supersample {drawn}, this build draws {} frames with {}; regenerate it with `lagvae generate`",
+                spec.name, spec.image.supersample
             ),
         ));
     }

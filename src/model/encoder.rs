@@ -48,6 +48,17 @@ impl AngleEncoder {
     }
 }
 
+impl AngleCode {
+    /// Rows `start..start + len` of every field.
+    pub fn rows(&self, start: usize, len: usize) -> Self {
+        Self {
+            raw: self.raw.clone().narrow(0, start, len),
+            mean: self.mean.clone().narrow(0, start, len),
+            kappa: self.kappa.clone().narrow(0, start, len),
+        }
+    }
+}
+
 /// Angular velocity from the mean directions of two successive frames
 /// (paper-facts section 3): (-(cos1 - cos0) sin0 + (sin1 - sin0) cos0) / dt.
 pub fn angular_velocity(m0: Tensor<2>, m1: Tensor<2>, dt: f64) -> Tensor<2> {

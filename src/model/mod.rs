@@ -3,6 +3,7 @@
 //! ([`integrate`]), the spatial transformer ([`spatial`]), and the
 //! coordinate-aware encoder ([`encoder`]) and decoder ([`decoder`]).
 //! [`PendulumVae`] composes them for the pendulum.
+pub mod activation_fused;
 pub mod decoder;
 pub mod distributions;
 pub mod encoder;
@@ -22,6 +23,15 @@ use integrate::{rollout, Integrator};
 use lagrangian::{derivative, Embedding, LearnedParts, PartsHidden};
 use rand::Rng;
 use spatial::{sq_error_shared, Pose};
+
+/// Whether `device` is burn's flex CPU backend, where the fused kernels of
+/// [`spatial_fused`] and [`activation_fused`] apply.
+pub(crate) fn is_flex(device: &Device) -> bool {
+    matches!(
+        device.clone().without_autodiff().as_dispatch(),
+        burn::backend::DispatchDevice::Flex(_)
+    )
+}
 
 /// Sizes and choices of the model (the `model:` section of a config).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -111,8 +121,11 @@ impl PendulumVae {
         x1: Tensor<2>,
         rng: Option<&mut R>,
     ) -> (Tensor<2>, AngleCode) {
-        let c0 = self.encode(x0);
-        let c1 = self.encode(x1);
+        // Both frames through the encoder as one batch: one larger matmul per
+        // layer instead of two.
+        let b = x0.dims()[0];
+        let both = self.encode(Tensor::cat(vec![x0, x1], 0));
+        let (c0, c1) = (both.rows(0, b), both.rows(b, b));
         let q0 = match rng {
             Some(rng) if self.variational => VonMises {
                 mean: c0.mean.clone(),

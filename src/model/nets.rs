@@ -2,6 +2,7 @@
 //! mass-matrix nets built on it. burn has no double backward, so derivatives
 //! of V(q) and M(q) with respect to q are pushed forward through the layers
 //! (JVPs) as ordinary tensor ops; one ordinary backward then trains them.
+use super::activation_fused::{self, Kind};
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::activation;
@@ -19,21 +20,25 @@ pub enum Act {
 
 impl Act {
     fn apply(self, z: Tensor<2>) -> Tensor<2> {
+        if super::is_flex(&z.device()) {
+            let kind = match self {
+                Act::Tanh => Kind::Tanh,
+                Act::Elu => Kind::Elu,
+            };
+            return activation_fused::apply(kind, z);
+        }
         match self {
             Act::Tanh => z.tanh(),
             Act::Elu => activation::elu(z, 1.0),
         }
     }
 
-    /// Derivative at pre-activation `z`, given `h = apply(z)`.
-    fn deriv(self, z: Tensor<2>, h: Tensor<2>) -> Tensor<2> {
+    /// Derivative at the pre-activation, as a function of the output `h`.
+    fn deriv(self, h: Tensor<2>) -> Tensor<2> {
         match self {
             Act::Tanh => h.clone().mul(h).neg().add_scalar(1.0),
-            // elu'(z) = 1 for z > 0, e^z = h + 1 otherwise.
-            Act::Elu => {
-                let pos = z.greater_elem(0.0);
-                h.add_scalar(1.0).mask_fill(pos, 1.0)
-            }
+            // elu'(z) = 1 for z > 0 (h > 0), e^z = h + 1 <= 1 otherwise.
+            Act::Elu => h.add_scalar(1.0).clamp_max(1.0),
         }
     }
 }
@@ -122,8 +127,8 @@ impl Mlp {
             let d_out = w.dims()[1];
             t = t.reshape([k * b, d_in]).matmul(w).reshape([k, b, d_out]);
             if self.activated(i) {
-                let hz = self.act.apply(z.clone());
-                let d = self.act.deriv(z, hz.clone());
+                let hz = self.act.apply(z);
+                let d = self.act.deriv(hz.clone());
                 t = t.mul(d.unsqueeze::<3>());
                 h = hz;
             } else {

@@ -80,7 +80,7 @@ impl Pose {
 /// sample's pose: [N, H*W]. On burn's flex CPU backend this is the fused
 /// kernel of [`super::spatial_fused`]; elsewhere the generic version.
 pub fn sample_shared(content: Tensor<1>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
-    if is_flex(&content.device()) {
+    if super::is_flex(&content.device()) {
         let poses = pose.packed();
         return super::spatial_fused::sample(content, poses, h, w);
     }
@@ -97,7 +97,7 @@ pub fn sq_error_shared(
     h: usize,
     w: usize,
 ) -> Tensor<1> {
-    if is_flex(&content.device()) {
+    if super::is_flex(&content.device()) {
         let poses = pose.packed();
         return super::spatial_fused::sq_error(content, poses, target, h, w);
     }
@@ -107,13 +107,6 @@ pub fn sq_error_shared(
         .powi_scalar(2)
         .sum_dim(1)
         .reshape([n])
-}
-
-fn is_flex(device: &Device) -> bool {
-    matches!(
-        device.clone().without_autodiff().as_dispatch(),
-        burn::backend::DispatchDevice::Flex(_)
-    )
 }
 
 /// [`sample_shared`] built from generic tensor ops: runs on any device.

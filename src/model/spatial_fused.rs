@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 /// Float types the kernels run in (f32 for training, f64 for gradient checks).
 pub trait Real:
-    num_traits::Float + num_traits::AsPrimitive<usize> + Send + Sync + Copy + 'static
+    num_traits::Float + num_traits::AsPrimitive<i32> + Default + Send + Sync + Copy + 'static
 {
 }
 impl Real for f32 {}
@@ -40,26 +40,6 @@ fn padded<T: Real>(content: &[T], h: usize, w: usize) -> Vec<T> {
     p
 }
 
-/// Where a sample point (xs, ys) falls: the padded index of its top-left
-/// corner and the fractional offsets; None when all four corners are outside
-/// (the sample is zero, and so is its gradient). Rejects NaN too.
-#[inline(always)]
-fn locate<T: Real>(xs: T, ys: T, h: usize, w: usize) -> Option<(usize, T, T)> {
-    let half = r::<T>(0.5);
-    let ix = (xs + T::one()) * r::<T>(w as f64) * half - half;
-    let iy = (ys + T::one()) * r::<T>(h as f64) * half - half;
-    let m1 = -T::one();
-    if !(ix > m1 && ix < r::<T>(w as f64) && iy > m1 && iy < r::<T>(h as f64)) {
-        return None;
-    }
-    // ix > -1, so truncating ix + 1 floors it (plus one: the padded index).
-    let xp: usize = (ix + T::one()).as_();
-    let yp: usize = (iy + T::one()).as_();
-    let fx = ix + T::one() - r::<T>(xp as f64);
-    let fy = iy + T::one() - r::<T>(yp as f64);
-    Some((yp * (w + 2) + xp, fx, fy))
-}
-
 /// Normalised coordinates of the pixel centres of a size-n axis
 /// (align_corners = false).
 fn grid<T: Real>(n: usize) -> Vec<T> {
@@ -68,72 +48,224 @@ fn grid<T: Real>(n: usize) -> Vec<T> {
         .collect()
 }
 
-/// out[n, p] = bilinear sample of `content` (h x w, zero outside) at pose
-/// n's grid point p; poses are rows (cos, sin, tx, ty).
-pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -> Vec<T> {
-    let hw = h * w;
-    let wp = w + 2;
-    let pc = padded(content, h, w);
-    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
-    let mut out = vec![T::zero(); poses.len() / 4 * hw];
-    out.par_chunks_mut(hw)
-        .zip(poses.par_chunks(4))
-        .for_each(|(row, p)| {
-            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-            for (i, &y) in yg.iter().enumerate() {
-                let (bx, by) = (tx - s * y, ty + c * y);
-                for (j, &x) in xg.iter().enumerate() {
-                    if let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) {
-                        row[i * w + j] = sample_at(&pc, k, wp, fx, fy).1;
-                    }
-                }
-            }
-        });
-    out
+/// Sum of a slice in 8 interleaved lanes, so the compiler can keep them in
+/// one vector register (a single running sum cannot be reordered).
+#[inline(always)]
+fn sum_lanes<T: Real>(a: &[T]) -> T {
+    let mut lanes = [T::zero(); 8];
+    let chunks = a.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (l, &v) in lanes.iter_mut().zip(c) {
+            *l = *l + v;
+        }
+    }
+    let mut s = T::zero();
+    for &v in lanes.iter().chain(rest) {
+        s = s + v;
+    }
+    s
 }
 
-/// The four corner values (00, 01, 10, 11) at padded index `k` and their
-/// bilinear blend at fractions (fx, fy).
+/// Sum of a * b in 8 interleaved lanes.
 #[inline(always)]
-fn sample_at<T: Real>(pc: &[T], k: usize, wp: usize, fx: T, fy: T) -> ([T; 4], T) {
-    let v = [pc[k], pc[k + 1], pc[k + wp], pc[k + wp + 1]];
-    let top = v[0] + fx * (v[1] - v[0]);
-    let bot = v[2] + fx * (v[3] - v[2]);
-    (v, top + fy * (bot - top))
+fn dot_lanes<T: Real>(a: &[T], b: &[T]) -> T {
+    let mut lanes = [T::zero(); 8];
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let whole = n / 8 * 8;
+    for (ca, cb) in a[..whole].chunks_exact(8).zip(b[..whole].chunks_exact(8)) {
+        for ((l, &x), &y) in lanes.iter_mut().zip(ca).zip(cb) {
+            *l = *l + x * y;
+        }
+    }
+    let mut s = T::zero();
+    for &v in &lanes {
+        s = s + v;
+    }
+    for j in whole..n {
+        s = s + a[j] * b[j];
+    }
+    s
 }
 
-/// Adds one output pixel's contribution to the gradients: `go` is d loss /
-/// d out at a sample point with padded corner index `k`, fractions (fx, fy),
-/// corner values `v` (00, 01, 10, 11) and grid coordinates (x, y); the content
-/// gradient goes into the padded buffer `gpad`, the pose gradient into `dp`
-/// (d cos, d sin, d tx, d ty).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn accumulate<T: Real>(
-    gpad: &mut [T],
-    dp: &mut [T; 4],
-    k: usize,
-    wp: usize,
-    f: (T, T),
-    v: [T; 4],
-    go: T,
-    scale: (T, T),
-    xy: (T, T),
-) {
-    let ((fx, fy), (sx, sy), (x, y)) = (f, scale, xy);
-    let (gx0, gx1) = (T::one() - fx, fx);
-    let (gy0, gy1) = (T::one() - fy, fy);
-    gpad[k] = gpad[k] + go * gx0 * gy0;
-    gpad[k + 1] = gpad[k + 1] + go * gx1 * gy0;
-    gpad[k + wp] = gpad[k + wp] + go * gx0 * gy1;
-    gpad[k + wp + 1] = gpad[k + wp + 1] + go * gx1 * gy1;
-    let [v00, v01, v10, v11] = v;
-    let gxs = go * sx * (gy0 * (v01 - v00) + gy1 * (v11 - v10));
-    let gys = go * sy * (gx0 * (v10 - v00) + gx1 * (v11 - v01));
-    dp[0] = dp[0] + gxs * x + gys * y;
-    dp[1] = dp[1] + gys * x - gxs * y;
-    dp[2] = dp[2] + gxs;
-    dp[3] = dp[3] + gys;
+/// One output row's sample points and their four corner values, computed in
+/// branch-free passes the compiler vectorises (the gathers and scatters stay
+/// scalar). A point off the image (or NaN, or inf) gets corner index 0 and
+/// mask 0, so its value and gradients are multiplied away.
+struct Row<T> {
+    /// Padded index of the top-left corner.
+    k: Vec<i32>,
+    /// Fractional offsets.
+    fx: Vec<T>,
+    fy: Vec<T>,
+    /// 1 on the image, 0 off it.
+    m: Vec<T>,
+    /// Corner values 00, 01, 10, 11.
+    v: [Vec<T>; 4],
+    /// Per-pixel scratch: output value, then the loss gradient.
+    go: Vec<T>,
+    /// Per-pixel corner weights times the gradient, and the x / y gradients.
+    wt: [Vec<T>; 4],
+    gx: Vec<T>,
+    gy: Vec<T>,
+}
+
+/// The geometry shared by all kernels: image size, grid, content padding.
+struct Geometry<T> {
+    h: usize,
+    w: usize,
+    xg: Vec<T>,
+    yg: Vec<T>,
+    /// d(pixel x) / d(normalised x), and for y.
+    sx: T,
+    sy: T,
+}
+
+impl<T: Real> Geometry<T> {
+    fn new(h: usize, w: usize) -> Self {
+        Self {
+            h,
+            w,
+            xg: grid(w),
+            yg: grid(h),
+            sx: r(w as f64 / 2.0),
+            sy: r(h as f64 / 2.0),
+        }
+    }
+
+    fn wp(&self) -> usize {
+        self.w + 2
+    }
+
+    fn row(&self) -> Row<T> {
+        let z = || vec![T::zero(); self.w];
+        Row {
+            k: vec![0; self.w],
+            fx: z(),
+            fy: z(),
+            m: z(),
+            v: [z(), z(), z(), z()],
+            go: z(),
+            wt: [z(), z(), z(), z()],
+            gx: z(),
+            gy: z(),
+        }
+    }
+}
+
+impl<T: Real> Row<T> {
+    /// Locates row `i` of pose (c, s, tx, ty) on the padded content `pc`
+    /// and gathers the corners; leaves each pixel's bilinear value in `go`.
+    #[inline(always)]
+    fn sample(&mut self, g: &Geometry<T>, pc: &[T], pose: &[T], i: usize) {
+        let (c, s, tx, ty) = (pose[0], pose[1], pose[2], pose[3]);
+        let y = g.yg[i];
+        let (bx, by) = (tx - s * y, ty + c * y);
+        let (w, wp) = (g.w, g.wp() as i32);
+        let (wf, hf) = (r::<T>(w as f64), r::<T>(g.h as f64));
+        let (half, one, m1) = (r::<T>(0.5), T::one(), -T::one());
+        let xg = &g.xg[..w];
+        let (k, fx, fy, m) = (
+            &mut self.k[..w],
+            &mut self.fx[..w],
+            &mut self.fy[..w],
+            &mut self.m[..w],
+        );
+        for j in 0..w {
+            let ix = (bx + c * xg[j] + one) * g.sx - half;
+            let iy = (by + s * xg[j] + one) * g.sy - half;
+            let ok = ix > m1 && ix < wf && iy > m1 && iy < hf;
+            // ix > -1, so floor(ix + 1) >= 0 is the padded column.
+            let ix1 = if ok { ix + one } else { one };
+            let iy1 = if ok { iy + one } else { one };
+            let (x0, y0) = (ix1.floor(), iy1.floor());
+            fx[j] = ix1 - x0;
+            fy[j] = iy1 - y0;
+            let (xi, yi): (i32, i32) = (x0.as_(), y0.as_());
+            k[j] = yi * wp + xi;
+            m[j] = if ok { one } else { T::zero() };
+        }
+        let wpu = g.wp();
+        let [v0, v1, v2, v3] = &mut self.v;
+        for j in 0..w {
+            // One range check for the four corners.
+            let kk = self.k[j] as usize;
+            let q = &pc[kk..kk + wpu + 2];
+            v0[j] = q[0];
+            v1[j] = q[1];
+            v2[j] = q[wpu];
+            v3[j] = q[wpu + 1];
+        }
+        let (v0, v1, v2, v3) = (&v0[..w], &v1[..w], &v2[..w], &v3[..w]);
+        let (fx, fy, m, out) = (
+            &self.fx[..w],
+            &self.fy[..w],
+            &self.m[..w],
+            &mut self.go[..w],
+        );
+        for j in 0..w {
+            let top = v0[j] + fx[j] * (v1[j] - v0[j]);
+            let bot = v2[j] + fx[j] * (v3[j] - v2[j]);
+            out[j] = m[j] * (top + fy[j] * (bot - top));
+        }
+    }
+
+    /// Adds the gradients of row `i` given d loss / d value in `go` (already
+    /// masked): the content's into the padded buffer `gpad`, the pose's
+    /// (d cos, d sin, d tx, d ty) into `dp`.
+    #[inline(always)]
+    fn accumulate(&mut self, g: &Geometry<T>, gpad: &mut [T], dp: &mut [T; 4], i: usize) {
+        let w = g.w;
+        let one = T::one();
+        let (fx, fy, go) = (&self.fx[..w], &self.fy[..w], &self.go[..w]);
+        let [v0, v1, v2, v3] = &self.v;
+        let (v0, v1, v2, v3) = (&v0[..w], &v1[..w], &v2[..w], &v3[..w]);
+        let [w0, w1, w2, w3] = &mut self.wt;
+        let (w0, w1, w2, w3) = (&mut w0[..w], &mut w1[..w], &mut w2[..w], &mut w3[..w]);
+        let (gx, gy) = (&mut self.gx[..w], &mut self.gy[..w]);
+        for j in 0..w {
+            let (gx0, gy0) = (one - fx[j], one - fy[j]);
+            w0[j] = go[j] * gx0 * gy0;
+            w1[j] = go[j] * fx[j] * gy0;
+            w2[j] = go[j] * gx0 * fy[j];
+            w3[j] = go[j] * fx[j] * fy[j];
+            gx[j] = go[j] * g.sx * (gy0 * (v1[j] - v0[j]) + fy[j] * (v3[j] - v2[j]));
+            gy[j] = go[j] * g.sy * (gx0 * (v2[j] - v0[j]) + fx[j] * (v3[j] - v1[j]));
+        }
+        let y = g.yg[i];
+        let (sgx, sgy) = (sum_lanes(gx), sum_lanes(gy));
+        dp[0] = dp[0] + dot_lanes(gx, &g.xg) + y * sgy;
+        dp[1] = dp[1] + dot_lanes(gy, &g.xg) - y * sgx;
+        dp[2] = dp[2] + sgx;
+        dp[3] = dp[3] + sgy;
+        let wp = g.wp();
+        for j in 0..w {
+            let kk = self.k[j] as usize;
+            let q = &mut gpad[kk..kk + wp + 2];
+            q[0] = q[0] + w0[j];
+            q[1] = q[1] + w1[j];
+            q[wp] = q[wp] + w2[j];
+            q[wp + 1] = q[wp + 1] + w3[j];
+        }
+    }
+
+    /// Turns the values in `go` into the squared error's gradient against
+    /// target row `t`, 2 (value - t) masked; returns the row's squared error.
+    #[inline(always)]
+    fn sq_error_grad(&mut self, t: &[T]) -> T {
+        let w = t.len();
+        let (go, m) = (&mut self.go[..w], &self.m[..w]);
+        let two = r::<T>(2.0);
+        // Reuse gx as scratch for the squared differences.
+        let d2 = &mut self.gx[..w];
+        for j in 0..w {
+            let d = go[j] - t[j];
+            d2[j] = d * d;
+            go[j] = two * d * m[j];
+        }
+        sum_lanes(d2)
+    }
 }
 
 /// The padded gradient buffer without its border (which only collected
@@ -145,6 +277,67 @@ fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
     }
 }
 
+/// One sample of [`sq_error_with_grads_kernel`]: its squared error, and its
+/// local gradients into `gpad` (padded content) and `dp` (pose).
+#[multiversion::multiversion(targets = "simd")]
+fn sq_error_grads_one<T: Real>(
+    g: &Geometry<T>,
+    pc: &[T],
+    pose: &[T],
+    t: &[T],
+    row: &mut Row<T>,
+    gpad: &mut [T],
+    dp: &mut [T; 4],
+) -> T {
+    let mut acc = T::zero();
+    for i in 0..g.h {
+        row.sample(g, pc, pose, i);
+        acc = acc + row.sq_error_grad(&t[i * g.w..(i + 1) * g.w]);
+        row.accumulate(g, gpad, dp, i);
+    }
+    acc
+}
+
+/// One sample of [`forward_kernel`] into `out` (h*w), or with a target its
+/// squared error only.
+#[multiversion::multiversion(targets = "simd")]
+fn sample_one<T: Real>(
+    g: &Geometry<T>,
+    pc: &[T],
+    pose: &[T],
+    row: &mut Row<T>,
+    out: &mut [T],
+    target: Option<&[T]>,
+) -> T {
+    let mut acc = T::zero();
+    for i in 0..g.h {
+        row.sample(g, pc, pose, i);
+        match target {
+            Some(t) => acc = acc + row.sq_error_grad(&t[i * g.w..(i + 1) * g.w]),
+            None => out[i * g.w..(i + 1) * g.w].copy_from_slice(&row.go[..g.w]),
+        }
+    }
+    acc
+}
+
+/// out[n, p] = bilinear sample of `content` (h x w, zero outside) at pose
+/// n's grid point p; poses are rows (cos, sin, tx, ty).
+pub fn forward_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -> Vec<T> {
+    let hw = h * w;
+    let g = Geometry::new(h, w);
+    let pc = padded(content, h, w);
+    let mut out = vec![T::zero(); poses.len() / 4 * hw];
+    out.par_chunks_mut(hw)
+        .zip(poses.par_chunks(4))
+        .for_each_init(
+            || g.row(),
+            |row, (o, p)| {
+                sample_one(&g, &pc, p, row, o, None);
+            },
+        );
+    out
+}
+
 /// Per-sample squared error of [`forward_kernel`]'s output against `target`
 /// (N*h*w): [N], without materialising the output.
 pub fn sq_error_kernel<T: Real>(
@@ -154,29 +347,15 @@ pub fn sq_error_kernel<T: Real>(
     h: usize,
     w: usize,
 ) -> Vec<T> {
-    let hw = h * w;
-    let wp = w + 2;
+    let g = Geometry::new(h, w);
     let pc = padded(content, h, w);
-    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
     poses
         .par_chunks(4)
-        .zip(target.par_chunks(hw))
-        .map(|(p, t)| {
-            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-            let mut acc = T::zero();
-            for (i, &y) in yg.iter().enumerate() {
-                let (bx, by) = (tx - s * y, ty + c * y);
-                for (j, &x) in xg.iter().enumerate() {
-                    let out = match locate(bx + c * x, by + s * x, h, w) {
-                        Some((k, fx, fy)) => sample_at(&pc, k, wp, fx, fy).1,
-                        None => T::zero(),
-                    };
-                    let d = out - t[i * w + j];
-                    acc = acc + d * d;
-                }
-            }
-            acc
-        })
+        .zip(target.par_chunks(h * w))
+        .map_init(
+            || g.row(),
+            |row, (p, t)| sample_one(&g, &pc, p, row, &mut [], Some(t)),
+        )
         .collect()
 }
 
@@ -192,12 +371,9 @@ pub fn sq_error_with_grads_kernel<T: Real>(
     w: usize,
 ) -> (Vec<T>, Vec<T>, Vec<T>) {
     let hw = h * w;
-    let wp = w + 2;
     let n = poses.len() / 4;
+    let g = Geometry::new(h, w);
     let pc = padded(content, h, w);
-    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
-    let (sx, sy) = (r::<T>(w as f64 / 2.0), r::<T>(h as f64 / 2.0));
-    let two = r::<T>(2.0);
     let mut loss = vec![T::zero(); n];
     let mut gpose = vec![T::zero(); 4 * n];
     let mut gcontent = vec![T::zero(); n * hw];
@@ -205,41 +381,16 @@ pub fn sq_error_with_grads_kernel<T: Real>(
         .zip(gpose.par_chunks_mut(4))
         .zip(gcontent.par_chunks_mut(hw))
         .zip(poses.par_chunks(4).zip(target.par_chunks(hw)))
-        .for_each(|(((l, gp), gc), (p, t))| {
-            let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-            // The padded layout's border absorbs out-of-image corners; the
-            // row is compacted to h*w at the end.
-            let mut gpad = vec![T::zero(); (h + 2) * wp];
-            let mut acc = T::zero();
-            let mut dp = [T::zero(); 4];
-            for (i, &y) in yg.iter().enumerate() {
-                let (bx, by) = (tx - s * y, ty + c * y);
-                for (j, &x) in xg.iter().enumerate() {
-                    let tv = t[i * w + j];
-                    let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
-                        acc = acc + tv * tv;
-                        continue;
-                    };
-                    let (v, out) = sample_at(&pc, k, wp, fx, fy);
-                    let d = out - tv;
-                    acc = acc + d * d;
-                    accumulate(
-                        &mut gpad,
-                        &mut dp,
-                        k,
-                        wp,
-                        (fx, fy),
-                        v,
-                        two * d,
-                        (sx, sy),
-                        (x, y),
-                    );
-                }
-            }
-            *l = acc;
-            gp.copy_from_slice(&dp);
-            unpad_into(&gpad, h, w, gc);
-        });
+        .for_each_init(
+            || (g.row(), vec![T::zero(); (h + 2) * g.wp()]),
+            |(row, gpad), (((l, gp), gc), (p, t))| {
+                gpad.fill(T::zero());
+                let mut dp = [T::zero(); 4];
+                *l = sq_error_grads_one(&g, &pc, p, t, row, gpad, &mut dp);
+                gp.copy_from_slice(&dp);
+                unpad_into(gpad, h, w, gc);
+            },
+        );
     (loss, gpose, gcontent)
 }
 
@@ -280,63 +431,27 @@ pub fn weigh_local_grads<T: Real>(
     (gc, gp)
 }
 
-/// Vector-Jacobian product of the sampler: gradients of the content (h*w)
-/// and the poses (N*4), where `grad_out(n, p, out)` is the gradient of the
-/// loss with respect to output pixel p of sample n, whose value is `out`.
-fn vjp_kernel<T: Real>(
-    content: &[T],
-    poses: &[T],
-    h: usize,
-    w: usize,
-    grad_out: &(impl Fn(usize, usize, T) -> T + Sync),
-) -> (Vec<T>, Vec<T>) {
-    let hw = h * w;
-    let wp = w + 2;
-    let n = poses.len() / 4;
-    let pc = padded(content, h, w);
-    let (xg, yg) = (grid::<T>(w), grid::<T>(h));
-    let (sx, sy) = (r::<T>(w as f64 / 2.0), r::<T>(h as f64 / 2.0));
-    // Each chunk of samples accumulates its own (padded) content gradient.
-    let chunk = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
-    let parts: Vec<(Vec<T>, Vec<T>)> = poses
-        .par_chunks(4 * chunk)
-        .enumerate()
-        .map(|(ci, ps)| {
-            let mut gc = vec![T::zero(); (h + 2) * wp];
-            let mut gp = vec![T::zero(); ps.len()];
-            for (q, p) in ps.chunks(4).enumerate() {
-                let sample = ci * chunk + q;
-                let (c, s, tx, ty) = (p[0], p[1], p[2], p[3]);
-                let mut dp = [T::zero(); 4];
-                for (i, &y) in yg.iter().enumerate() {
-                    let (bx, by) = (tx - s * y, ty + c * y);
-                    for (j, &x) in xg.iter().enumerate() {
-                        let Some((k, fx, fy)) = locate(bx + c * x, by + s * x, h, w) else {
-                            continue;
-                        };
-                        let (v, out) = sample_at(&pc, k, wp, fx, fy);
-                        let go = grad_out(sample, i * w + j, out);
-                        if go != T::zero() {
-                            accumulate(&mut gc, &mut dp, k, wp, (fx, fy), v, go, (sx, sy), (x, y));
-                        }
-                    }
-                }
-                gp[4 * q..4 * q + 4].copy_from_slice(&dp);
-            }
-            (gc, gp)
-        })
-        .collect();
-    let mut gc_pad = vec![T::zero(); (h + 2) * wp];
-    let mut gp = Vec::with_capacity(4 * n);
-    for (c, p) in parts {
-        for (a, b) in gc_pad.iter_mut().zip(c) {
-            *a = *a + b;
+/// One sample of [`backward_kernel`]: its pose gradient into `dp`, its
+/// content gradient added to `gpad`, from the output gradient `go` (h*w).
+#[multiversion::multiversion(targets = "simd")]
+fn vjp_one<T: Real>(
+    g: &Geometry<T>,
+    pc: &[T],
+    pose: &[T],
+    grad: &[T],
+    row: &mut Row<T>,
+    gpad: &mut [T],
+    dp: &mut [T; 4],
+) {
+    for i in 0..g.h {
+        row.sample(g, pc, pose, i);
+        let w = g.w;
+        let gr = &grad[i * w..(i + 1) * w];
+        for ((o, &gv), &m) in row.go[..w].iter_mut().zip(gr).zip(&row.m[..w]) {
+            *o = gv * m;
         }
-        gp.extend(p);
+        row.accumulate(g, gpad, dp, i);
     }
-    let mut gc = vec![T::zero(); hw];
-    unpad_into(&gc_pad, h, w, &mut gc);
-    (gc, gp)
 }
 
 /// Vector-Jacobian product of [`forward_kernel`]: gradients of the content
@@ -349,7 +464,37 @@ pub fn backward_kernel<T: Real>(
     w: usize,
 ) -> (Vec<T>, Vec<T>) {
     let hw = h * w;
-    vjp_kernel(content, poses, h, w, &|n, p, _| grad[n * hw + p])
+    let n = poses.len() / 4;
+    let g = Geometry::new(h, w);
+    let pc = padded(content, h, w);
+    // Each chunk of samples accumulates its own (padded) content gradient.
+    let chunk = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
+    let parts: Vec<(Vec<T>, Vec<T>)> = poses
+        .par_chunks(4 * chunk)
+        .zip(grad.par_chunks(hw * chunk))
+        .map(|(ps, gs)| {
+            let mut row = g.row();
+            let mut gc = vec![T::zero(); (h + 2) * g.wp()];
+            let mut gp = vec![T::zero(); ps.len()];
+            for ((p, go), dpo) in ps.chunks(4).zip(gs.chunks(hw)).zip(gp.chunks_mut(4)) {
+                let mut dp = [T::zero(); 4];
+                vjp_one(&g, &pc, p, go, &mut row, &mut gc, &mut dp);
+                dpo.copy_from_slice(&dp);
+            }
+            (gc, gp)
+        })
+        .collect();
+    let mut gc_pad = vec![T::zero(); (h + 2) * g.wp()];
+    let mut gp = Vec::with_capacity(4 * n);
+    for (c, p) in parts {
+        for (a, b) in gc_pad.iter_mut().zip(c) {
+            *a = *a + b;
+        }
+        gp.extend(p);
+    }
+    let mut gc = vec![T::zero(); hw];
+    unpad_into(&gc_pad, h, w, &mut gc);
+    (gc, gp)
 }
 
 /// Runs `f` on the tensors' data as f32 or f64, whichever they hold.

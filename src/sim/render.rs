@@ -6,9 +6,14 @@
 //! (its geom group) avoids that at twice the cost. The fast path draws all in
 //! one pass with the later objects half transparent and nearer the camera, and
 //! thresholds each channel; the tests check it equals drawing them alone.
+//!
+//! Systems whose frames are anti-aliased (the pendulum, as in the reference's
+//! grey-level frames) are drawn `supersample` times larger, thresholded there,
+//! and box-filtered down: a pixel's value is the share of it the object covers.
+//! Thresholding before filtering keeps the one-pass trick exact.
 use crate::error::{Error, Result};
 use crate::sim::Simulator;
-use crate::system::SystemSpec;
+use crate::system::{ImageSpec, SystemSpec};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 
@@ -27,8 +32,8 @@ impl FrameRenderer {
             .name_to_id(MjtObjBase::mjOBJ_CAMERA, "front")
             .ok_or_else(|| Error::Render(format!("{} model has no camera 'front'", spec.name)))?;
         let renderer = MjRenderer::builder()
-            .width(spec.image.width as u32)
-            .height(spec.image.height as u32)
+            .width((spec.image.width * spec.image.supersample) as u32)
+            .height((spec.image.height * spec.image.supersample) as u32)
             .rgb(true)
             .depth(false)
             .camera(MjvCamera::new_fixed(cam))
@@ -49,14 +54,9 @@ impl FrameRenderer {
         let img = self.spec.image;
         let plane = img.height * img.width;
         self.draw(sim, None)?;
-        let rgb = self.rgb()?;
-        // Frames have no anti-aliasing, so "channel > 0" is exactly "object
-        // present", whether it was drawn opaque or blended.
         for obj in self.spec.objects {
             let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
-            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
-                *d = if px[obj.channel.min(2)] > 0 { 255 } else { 0 };
-            }
+            coverage_into(self.rgb()?, img, obj.channel.min(2), dst);
         }
         for ch in 0..img.channels {
             if !self.spec.objects.iter().any(|o| o.channel == ch) {
@@ -74,11 +74,8 @@ impl FrameRenderer {
         out.fill(0);
         for obj in self.spec.objects {
             self.draw(sim, Some(obj.geom_group))?;
-            let rgb = self.rgb()?;
             let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
-            for (d, px) in dst.iter_mut().zip(rgb.chunks_exact(3)) {
-                *d = if px[obj.channel.min(2)] > 0 { 255 } else { 0 };
-            }
+            coverage_into(self.rgb()?, self.spec.image, obj.channel.min(2), dst);
         }
         Ok(())
     }
@@ -128,6 +125,29 @@ impl FrameRenderer {
         let mut out = vec![0; self.frame_len()];
         self.render_into(sim, &mut out)?;
         Ok(out)
+    }
+}
+
+/// Writes one channel of the frame: for each output pixel, the share of its
+/// `supersample`^2 render pixels where `rgb_channel` is lit, as 0..=255.
+/// Renders have no anti-aliasing, so "value > 0" is exactly "object present",
+/// whether it was drawn opaque or blended.
+fn coverage_into(rgb: &[u8], img: ImageSpec, rgb_channel: usize, dst: &mut [u8]) {
+    let s = img.supersample;
+    let row_px = img.width * s;
+    let full = (s * s) as u32;
+    for (y, dst_row) in dst.chunks_exact_mut(img.width).enumerate() {
+        for (x, d) in dst_row.iter_mut().enumerate() {
+            let mut lit = 0u32;
+            for sy in 0..s {
+                let start = ((y * s + sy) * row_px + x * s) * 3;
+                lit += rgb[start..start + 3 * s]
+                    .chunks_exact(3)
+                    .filter(|px| px[rgb_channel] > 0)
+                    .count() as u32;
+            }
+            *d = ((lit * 255 + full / 2) / full) as u8;
+        }
     }
 }
 

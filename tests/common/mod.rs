@@ -14,22 +14,23 @@ pub fn uniform(rng: &mut ChaCha8Rng, n: usize, a: f64) -> Vec<f64> {
     (0..n).map(|_| rng.random_range(-a..a)).collect()
 }
 
-/// Centroid (world x, world z) and pixel count of one channel of a frame,
-/// for a camera centred on the origin.
+/// Centroid (world x, world z) and covered area in pixels (the sum of the
+/// intensities over 255, rounded) of one channel of a frame, for a camera
+/// centred on the origin. Intensity-weighted, so anti-aliased edges count by
+/// their coverage.
 pub fn centroid(frame: &[u8], img: ImageSpec, channel: usize) -> Option<(f64, f64, usize)> {
     let plane = img.height * img.width;
     let px = img.view_m / img.width as f64;
-    let (mut sx, mut sz, mut n) = (0.0, 0.0, 0usize);
+    let (mut sx, mut sz, mut n) = (0.0, 0.0, 0.0);
     for r in 0..img.height {
         for c in 0..img.width {
-            if frame[channel * plane + r * img.width + c] > 127 {
-                sx += (c as f64 + 0.5 - img.width as f64 / 2.0) * px;
-                sz += (img.height as f64 / 2.0 - r as f64 - 0.5) * px;
-                n += 1;
-            }
+            let w = frame[channel * plane + r * img.width + c] as f64 / 255.0;
+            sx += w * (c as f64 + 0.5 - img.width as f64 / 2.0) * px;
+            sz += w * (img.height as f64 / 2.0 - r as f64 - 0.5) * px;
+            n += w;
         }
     }
-    (n > 0).then(|| (sx / n as f64, sz / n as f64, n))
+    (n > 0.0).then(|| (sx / n, sz / n, n.round() as usize))
 }
 
 /// Direction (radians, modulo pi, measured from world +x toward +z) of the
@@ -41,13 +42,12 @@ pub fn axis_angle(frame: &[u8], img: ImageSpec, channel: usize) -> f64 {
     let (mut sxx, mut szz, mut sxz) = (0.0, 0.0, 0.0);
     for r in 0..img.height {
         for c in 0..img.width {
-            if frame[channel * plane + r * img.width + c] > 127 {
-                let x = (c as f64 + 0.5 - img.width as f64 / 2.0) * px - mx;
-                let z = (img.height as f64 / 2.0 - r as f64 - 0.5) * px - mz;
-                sxx += x * x;
-                szz += z * z;
-                sxz += x * z;
-            }
+            let w = frame[channel * plane + r * img.width + c] as f64 / 255.0;
+            let x = (c as f64 + 0.5 - img.width as f64 / 2.0) * px - mx;
+            let z = (img.height as f64 / 2.0 - r as f64 - 0.5) * px - mz;
+            sxx += w * x * x;
+            szz += w * z * z;
+            sxz += w * x * z;
         }
     }
     0.5 * (2.0 * sxz).atan2(sxx - szz)
