@@ -9,7 +9,9 @@ use lagvae::model::distributions::kl_vm_uniform;
 use lagvae::model::lagrangian::{
     derivative, Embedding, LagrangianParts, LearnedParts, PartsHidden,
 };
-use lagvae::model::spatial::{sample_shared, sample_shared_generic, Pose};
+use lagvae::model::spatial::{
+    sample_each, sample_each_generic, sample_shared, sample_shared_generic, Pose,
+};
 use lagvae::system::CoordKind;
 use rand::Rng;
 use std::sync::OnceLock;
@@ -85,11 +87,14 @@ fn spatial_transformer_gradients_match_finite_differences() {
     let ad = plain.clone().autodiff();
     let (h, w, n) = (8, 8, 3);
     let mut rng = common::rng(30);
-    let (content, poses) = random_sampler_inputs(&mut rng, h * w, n, (0.7, 1.3));
+    let (shared, poses) = random_sampler_inputs(&mut rng, h * w, n, (0.7, 1.3));
+    let own: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
     let weights: Vec<f64> = (0..n * h * w)
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
-    for fused in [true, false] {
+    // One content image for all poses, or one per pose (attention windows).
+    for (fused, each) in [(true, false), (false, false), (true, true), (false, true)] {
+        let content = if each { own.clone() } else { shared.clone() };
         // sum(out * weights) of the sampler, from tensors on any device.
         let loss = |content: Tensor<1>, pt: Tensor<2>| -> Tensor<1> {
             let dev = content.device();
@@ -100,16 +105,17 @@ fn spatial_transformer_gradients_match_finite_differences() {
                 tx: col(2),
                 ty: col(3),
             };
-            let out = if fused {
-                sample_shared(content, &pose, h, w)
-            } else {
-                sample_shared_generic(content, &pose, h, w)
+            let out = match (fused, each) {
+                (true, false) => sample_shared(content, &pose, h, w),
+                (false, false) => sample_shared_generic(content, &pose, h, w),
+                (true, true) => sample_each(content.reshape([n, h * w]), &pose, h, w),
+                (false, true) => sample_each_generic(content.reshape([n, h * w]), &pose, h, w),
             };
             out.mul(tensor2(&weights, [n, h * w], &dev)).sum()
         };
         let on = |c: &[f64], p: &[f64], dev: &Device| {
             (
-                Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev),
+                Tensor::<1>::from_data(TensorData::new(c.to_vec(), [c.len()]), dev),
                 tensor2(p, [n, 4], dev),
             )
         };
@@ -126,7 +132,11 @@ fn spatial_transformer_gradients_match_finite_differences() {
             let (c, p) = on(&content, x, &plain);
             host(loss(c, p))[0]
         };
-        let name = if fused { "fused" } else { "generic" };
+        let name = format!(
+            "{} {}",
+            if fused { "fused" } else { "generic" },
+            if each { "per-sample" } else { "shared" }
+        );
         assert_close(
             &format!("{name} d/dcontent"),
             &gc,

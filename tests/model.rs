@@ -5,7 +5,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 use lagvae::model::distributions::{log_i0_and_ratio_f64, VonMises};
 use lagvae::model::integrate::{rollout, Integrator};
 use lagvae::model::lagrangian::{derivative, Embedding, LagrangianParts};
-use lagvae::model::spatial::{sample_shared, sample_shared_generic, Pose};
+use lagvae::model::spatial::{
+    sample_each, sample_each_generic, sample_shared, sample_shared_generic, Pose,
+};
 use lagvae::physics::TrueModel;
 use lagvae::system::{CoordKind, SystemKind};
 use rand::{Rng, SeedableRng};
@@ -245,9 +247,32 @@ fn the_spatial_transformer_is_finite_for_any_pose_and_both_paths_agree() {
         ty: t2(r(0.8), [m, 1]),
     };
     let a = host(sample_shared(content.clone(), &pose, h, w));
-    let b = host(sample_shared_generic(content, &pose, h, w));
+    let b = host(sample_shared_generic(content.clone(), &pose, h, w));
     for (x, y) in a.iter().zip(&b) {
         assert!((x - y).abs() < 1e-5, "fused {x} vs generic {y}");
+    }
+    // One image per pose (attention windows): image n sampled at pose n,
+    // equal to the shared sampler of that image alone.
+    let own: Vec<f32> = (0..m * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let images = t2(own.clone(), [m, h * w]);
+    let a = host(sample_each(images.clone(), &pose, h, w));
+    let b = host(sample_each_generic(images, &pose, h, w));
+    for k in [0, 7, m - 1] {
+        let one = Tensor::<1>::from_floats(&own[k * h * w..(k + 1) * h * w], &device());
+        let single = Pose {
+            cos: pose.cos.clone().narrow(0, k, 1),
+            sin: pose.sin.clone().narrow(0, k, 1),
+            tx: pose.tx.clone().narrow(0, k, 1),
+            ty: pose.ty.clone().narrow(0, k, 1),
+        };
+        let want = host(sample_shared(one, &single, h, w));
+        for (i, w_) in want.iter().enumerate() {
+            let (x, y) = (a[k * h * w + i], b[k * h * w + i]);
+            assert!(
+                (x - w_).abs() < 1e-5 && (y - w_).abs() < 1e-5,
+                "sample {k} px {i}: fused {x}, generic {y}, alone {w_}"
+            );
+        }
     }
 }
 

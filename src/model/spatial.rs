@@ -111,10 +111,47 @@ pub fn sq_error_shared(
 
 /// [`sample_shared`] built from generic tensor ops: runs on any device.
 pub fn sample_shared_generic(content: Tensor<1>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
+    let hw = h * w;
+    sample_generic(content.reshape([1, hw]), pose, h, w)
+}
+
+/// Samples image n of `content` [N, H*W] at pose n: [N, H*W]. The attention
+/// windows of the encoders (each frame moved by its own encoded offset). On
+/// flex a fused kernel, elsewhere generic tensor ops.
+pub fn sample_each(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
+    if super::is_flex(&content.device()) {
+        return super::spatial_fused::sample_each(content, pose.packed(), h, w);
+    }
+    sample_generic(content, pose, h, w)
+}
+
+/// [`sample_each`] built from generic tensor ops: runs on any device.
+pub fn sample_each_generic(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
+    sample_generic(content, pose, h, w)
+}
+
+/// The generic sampler: `content` is [1, H*W] (shared by all poses) or
+/// [N, H*W] (one image per pose).
+fn sample_generic(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
     let device = content.device();
     let (xg, yg) = base_grid(h, w, &device);
     let [n, _] = pose.cos.dims();
     let hw = h * w;
+    let [images, _] = content.dims();
+    assert!(
+        images == 1 || images == n,
+        "spatial transformer: {images} content images for {n} poses"
+    );
+    // Row offsets into the flattened content: 0 when shared.
+    let base: Tensor<2> = if images == 1 {
+        Tensor::<2>::zeros([n, 1], &device)
+    } else {
+        Tensor::<1, Int>::arange(0..n as i64, &device)
+            .float()
+            .mul_scalar(hw as f64)
+            .reshape([n, 1])
+    };
+    let content = content.reshape([images * hw]);
     let xs = pose
         .cos
         .clone()
@@ -154,7 +191,12 @@ pub fn sample_shared_generic(content: Tensor<1>, pose: &Pose, h: usize, w: usize
             .bool_and(yc.clone().lower_elem(h as f64));
         let xi = xc.clamp(0.0, (w - 1) as f64);
         let yi = yc.clamp(0.0, (h - 1) as f64);
-        let idx: Tensor<1, Int> = yi.mul_scalar(w as f64).add(xi).reshape([n * hw]).int();
+        let idx: Tensor<1, Int> = yi
+            .mul_scalar(w as f64)
+            .add(xi)
+            .add(base.clone())
+            .reshape([n * hw])
+            .int();
         let v = content.clone().select(0, idx).reshape([n, hw]);
         v.mask_fill(inside.bool_not(), 0.0)
     };

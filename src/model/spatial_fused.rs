@@ -497,6 +497,57 @@ pub fn backward_kernel<T: Real>(
     (gc, gp)
 }
 
+/// out[n] = bilinear sample of image n of `content` (N*h*w) at pose n.
+pub fn forward_each_kernel<T: Real>(content: &[T], poses: &[T], h: usize, w: usize) -> Vec<T> {
+    let hw = h * w;
+    let g = Geometry::new(h, w);
+    let mut out = vec![T::zero(); poses.len() / 4 * hw];
+    out.par_chunks_mut(hw)
+        .zip(poses.par_chunks(4).zip(content.par_chunks(hw)))
+        .for_each_init(
+            || g.row(),
+            |row, (o, (p, c))| {
+                sample_one(&g, &padded(c, h, w), p, row, o, None);
+            },
+        );
+    out
+}
+
+/// Vector-Jacobian product of [`forward_each_kernel`]: gradients of the
+/// content (N*h*w) and the poses (N*4) from the output gradient (N*h*w).
+pub fn backward_each_kernel<T: Real>(
+    content: &[T],
+    poses: &[T],
+    grad: &[T],
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>) {
+    let hw = h * w;
+    let n = poses.len() / 4;
+    let g = Geometry::new(h, w);
+    let mut gc = vec![T::zero(); n * hw];
+    let mut gp = vec![T::zero(); 4 * n];
+    gc.par_chunks_mut(hw)
+        .zip(gp.par_chunks_mut(4))
+        .zip(
+            content
+                .par_chunks(hw)
+                .zip(poses.par_chunks(4))
+                .zip(grad.par_chunks(hw)),
+        )
+        .for_each_init(
+            || (g.row(), vec![T::zero(); (h + 2) * g.wp()]),
+            |(row, gpad), ((gcn, gpn), ((c, p), go))| {
+                gpad.fill(T::zero());
+                let mut dp = [T::zero(); 4];
+                vjp_one(&g, &padded(c, h, w), p, go, row, gpad, &mut dp);
+                gpn.copy_from_slice(&dp);
+                unpad_into(gpad, h, w, gcn);
+            },
+        );
+    (gc, gp)
+}
+
 /// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
 fn with_data<R>(
     ts: &[&FlexTensor],
@@ -541,6 +592,13 @@ pub trait SpatialBackend: burn::backend::Backend {
         h: usize,
         w: usize,
     ) -> FloatTensor<Self>;
+    /// Image n of content [N, h*w] sampled at pose n of poses [N, 4]: [N, h*w].
+    fn spatial_sample_each(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self>;
     /// Per-sample squared error of `spatial_sample` against `target` [N, h*w]: [N].
     fn spatial_sq_error(
         content: FloatTensor<Self>,
@@ -556,6 +614,19 @@ impl SpatialBackend for Flex {
         let shape = vec![poses.layout().shape()[0], h * w];
         on_floats!(&[&content, &poses], |d| tensor(
             forward_kernel(d[0], d[1], h, w),
+            shape.clone()
+        ))
+    }
+
+    fn spatial_sample_each(
+        content: FlexTensor,
+        poses: FlexTensor,
+        h: usize,
+        w: usize,
+    ) -> FlexTensor {
+        let shape = vec![poses.layout().shape()[0], h * w];
+        on_floats!(&[&content, &poses], |d| tensor(
+            forward_each_kernel(d[0], d[1], h, w),
             shape.clone()
         ))
     }
@@ -613,8 +684,11 @@ impl Backward<Flex, 2> for SqErrorBackward {
     }
 }
 
+/// Backward of the samplers; `each`: one content image per pose.
 #[derive(Debug)]
-struct SampleBackward;
+struct SampleBackward {
+    each: bool,
+}
 
 impl Backward<Flex, 2> for SampleBackward {
     type State = (FlexTensor, FlexTensor, usize, usize);
@@ -629,15 +703,53 @@ impl Backward<Flex, 2> for SampleBackward {
         let grad = grads.consume::<Flex>(&ops.node);
         let (content, poses, h, w) = ops.state;
         let n = poses.layout().shape()[0];
+        let each = self.each;
         let (gc, gp) = on_floats!(&[&content, &poses, &grad], |d| {
-            let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
-            (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            if each {
+                let (gc, gp) = backward_each_kernel(d[0], d[1], d[2], h, w);
+                (tensor(gc, vec![n, h * w]), tensor(gp, vec![n, 4]))
+            } else {
+                let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
+                (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
+            }
         });
         register(
             grads,
             [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
             [gc, gp],
         );
+    }
+}
+
+/// The autodiff wrapper of both samplers.
+fn autodiff_sample<C: CheckpointStrategy>(
+    each: bool,
+    content: FloatTensor<Autodiff<Flex, C>>,
+    poses: FloatTensor<Autodiff<Flex, C>>,
+    h: usize,
+    w: usize,
+) -> FloatTensor<Autodiff<Flex, C>> {
+    let run = |c: FlexTensor, p: FlexTensor| {
+        if each {
+            Flex::spatial_sample_each(c, p, h, w)
+        } else {
+            Flex::spatial_sample(c, p, h, w)
+        }
+    };
+    match (SampleBackward { each })
+        .prepare::<C>([content.node(), poses.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let c = content.primitive().clone();
+            let p = poses.primitive().clone();
+            let out = run(c.clone(), p.clone());
+            prep.finish((c, p, h, w), out)
+        }
+        OpsKind::UnTracked(prep) => {
+            prep.finish(run(content.into_primitive(), poses.into_primitive()))
+        }
     }
 }
 
@@ -648,24 +760,15 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
         h: usize,
         w: usize,
     ) -> FloatTensor<Self> {
-        match SampleBackward
-            .prepare::<C>([content.node(), poses.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let c = content.primitive().clone();
-                let p = poses.primitive().clone();
-                let out = Flex::spatial_sample(c.clone(), p.clone(), h, w);
-                prep.finish((c, p, h, w), out)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(Flex::spatial_sample(
-                content.into_primitive(),
-                poses.into_primitive(),
-                h,
-                w,
-            )),
-        }
+        autodiff_sample::<C>(false, content, poses, h, w)
+    }
+    fn spatial_sample_each(
+        content: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        h: usize,
+        w: usize,
+    ) -> FloatTensor<Self> {
+        autodiff_sample::<C>(true, content, poses, h, w)
     }
     fn spatial_sq_error(
         content: FloatTensor<Self>,
@@ -725,6 +828,17 @@ pub fn sq_error(
 /// Samples `content` [h*w] at `poses` [N, 4] with the fused flex kernel.
 pub fn sample(content: Tensor<1>, poses: Tensor<2>, h: usize, w: usize) -> Tensor<2> {
     Tensor::<2>::from_dispatch(<Dispatch as SpatialBackend>::spatial_sample(
+        content.into_dispatch(),
+        poses.into_dispatch(),
+        h,
+        w,
+    ))
+}
+
+/// Samples image n of `content` [N, h*w] at pose n of `poses` [N, 4] with
+/// the fused flex kernel.
+pub fn sample_each(content: Tensor<2>, poses: Tensor<2>, h: usize, w: usize) -> Tensor<2> {
+    Tensor::<2>::from_dispatch(<Dispatch as SpatialBackend>::spatial_sample_each(
         content.into_dispatch(),
         poses.into_dispatch(),
         h,
