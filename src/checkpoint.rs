@@ -2,7 +2,7 @@
 //! written into a fresh folder that then replaces the old one by renames, so
 //! a checkpoint is whole or absent, never half-written.
 use crate::error::{Error, Result};
-use crate::model::PendulumVae;
+use crate::model::CaVae;
 use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use std::path::{Path, PathBuf};
@@ -49,7 +49,7 @@ fn record_err(path: &Path, e: impl std::fmt::Display) -> Error {
 /// Writes a checkpoint to `dir` (e.g. RUN/checkpoints/latest) atomically.
 pub fn save(
     dir: &Path,
-    model: &PendulumVae,
+    model: &CaVae,
     optim: Option<&ModuleOptimizer>,
     state: &TrainState,
 ) -> Result<()> {
@@ -122,9 +122,9 @@ pub fn load_state(dir: &Path) -> Result<TrainState> {
 /// Loads a checkpoint into `model` (and `optim` when given).
 pub fn load(
     dir: &Path,
-    model: PendulumVae,
+    model: CaVae,
     optim: Option<ModuleOptimizer>,
-) -> Result<(PendulumVae, Option<ModuleOptimizer>, TrainState)> {
+) -> Result<(CaVae, Option<ModuleOptimizer>, TrainState)> {
     let dir = readable(dir)
         .ok_or_else(|| Error::invalid(dir.display().to_string(), "no checkpoint here"))?;
     let state: TrainState =

@@ -395,10 +395,20 @@ fn eval(a: EvalArgs) -> Result<()> {
         r.test_mse * 1e3
     );
     println!("| windows | {} | {} |", r.windows.0, r.windows.1);
-    println!(
-        "angle fit: sign {:+}, offset {:.3} rad; test error median {:.4} rad, p90 {:.4} rad; corr(V learned, V true) = {:.4}",
-        r.angle.sign, r.angle.offset, r.angle.median_error, r.angle.p90_error, r.potential_corr
-    );
+    for c in &r.coordinates {
+        let unit = match c.kind {
+            lagvae::system::CoordKind::Angle => "rad",
+            lagvae::system::CoordKind::Position => "m",
+        };
+        println!(
+            "{}: fit scale {:+.4}, offset {:.3} {unit}; test error median {:.4} {unit}, p90 {:.4} {unit}",
+            c.name, c.scale, c.offset, c.median_error, c.p90_error
+        );
+    }
+    if let Some(l) = r.link_length_m {
+        println!("learned link length: {l:.3} m");
+    }
+    println!("corr(V learned, V true) = {:.4}", r.potential_corr);
     eprintln!("wrote {}", path.display());
     Ok(())
 }

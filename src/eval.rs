@@ -1,12 +1,14 @@
 //! Evaluation of a trained run: the paper's per-pixel MSE on train and test
-//! windows (RK4 rollouts), and how interpretable the learned coordinate is
-//! (angle error after an offset/sign fit, learned V against the true V).
+//! windows (RK4 rollouts), and how interpretable the learned coordinates are
+//! (errors after an offset/sign fit per angle and an offset/scale fit per
+//! position, learned V against the true V).
 use crate::checkpoint;
 use crate::config::Config;
 use crate::data::windows::{all_windows, batch_tensors};
 use crate::data::DataSet;
 use crate::error::{Error, Result};
-use crate::model::{integrate::Integrator, PendulumVae};
+use crate::model::{integrate::Integrator, CaVae};
+use crate::system::{Anchor, CoordKind};
 use crate::physics::TrueModel;
 use crate::train::{load_split_or_generate, new_model, RunDir};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -30,24 +32,45 @@ pub struct EvalReport {
     pub test_mse: f64,
     /// Windows evaluated (train, test).
     pub windows: (usize, usize),
-    /// Learned-vs-true angle after the fit.
-    pub angle: AngleFit,
-    /// Pearson correlation of the learned V with the true potential over a
-    /// grid of true angles (after the same fit).
+    /// Learned-vs-true coordinates after the fit, one per coordinate.
+    pub coordinates: Vec<CoordFit>,
+    /// Pearson correlation of the learned V with the true potential at the
+    /// test frames' true configurations (mapped through the fits).
     pub potential_corr: f64,
+    /// The learned link length in metres, for systems with one.
+    pub link_length_m: Option<f64>,
 }
 
-/// The fit true = sign * learned + offset (on train) and its errors (on test).
+/// The fit of one true coordinate from its learned one (on train) and its
+/// errors (on test): true = sign * learned + offset for an angle (circular
+/// errors), true = scale * learned + offset for a position.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct AngleFit {
-    /// +1 or -1.
-    pub sign: f64,
-    /// Radians.
+pub struct CoordFit {
+    /// Coordinate name; `abs` marks an absolute angle (a link hanging from
+    /// another, compared with the sum of the true angles up the chain).
+    pub name: String,
+    /// Angle or position.
+    pub kind: CoordKind,
+    /// +-1 for an angle, the least-squares scale for a position.
+    pub scale: f64,
+    /// Radians or metres.
     pub offset: f64,
-    /// Median circular error on test frames, radians.
+    /// Median error on test frames (radians, or metres).
     pub median_error: f64,
-    /// 90th percentile of the circular error on test frames, radians.
+    /// 90th percentile of the error on test frames.
     pub p90_error: f64,
+}
+
+impl CoordFit {
+    /// The true coordinate predicted from a learned one.
+    pub fn apply(&self, learned: f64) -> f64 {
+        self.scale * learned + self.offset
+    }
+
+    /// The learned coordinate that maps to `truth`.
+    pub fn invert(&self, truth: f64) -> f64 {
+        (truth - self.offset) / self.scale
+    }
 }
 
 /// The evaluation device (no autodiff).
@@ -56,7 +79,7 @@ pub fn eval_device() -> Device {
 }
 
 /// Loads the run's best checkpoint (or its latest) on `device`.
-pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, PendulumVae, String)> {
+pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, String)> {
     let cfg = run.load_config()?;
     let dir = if checkpoint::exists(&run.best()) {
         run.best()
@@ -77,7 +100,7 @@ pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, PendulumVae,
 /// Per-pixel MSE of the windows of `ds`: squared error summed over frames,
 /// channels and pixels, averaged over windows, divided by H * W * frames.
 pub fn per_pixel_mse(
-    model: &PendulumVae,
+    model: &CaVae,
     ds: &DataSet,
     len: usize,
     method: Integrator,
@@ -110,16 +133,19 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v[i]
 }
 
-/// Learned angles (encoder means) and true angles of every frame of `ds`.
-pub fn learned_and_true_angles(
-    model: &PendulumVae,
+/// Learned coordinates (encoder means) and the true ones of every frame of
+/// `ds`: ([coordinate][frame], [coordinate][frame]). The truth of an object
+/// hanging from a link end is its absolute angle (the sum up the chain).
+pub fn learned_and_true(
+    model: &CaVae,
     ds: &DataSet,
     device: &Device,
-) -> (Vec<f64>, Vec<f64>) {
-    let px = ds.spec().image.len();
-    let s = ds.spec().state_dim();
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let spec = ds.spec();
+    let px = spec.image.len();
+    let (s, n) = (spec.state_dim(), spec.nq());
     let frames = ds.n_controls * ds.n_traj * ds.n_frames;
-    let mut learned = Vec::with_capacity(frames);
+    let mut learned = vec![Vec::with_capacity(frames); n];
     for start in (0..frames).step_by(1024) {
         let end = (start + 1024).min(frames);
         let x: Vec<f32> = ds.images[start * px..end * px]
@@ -127,17 +153,41 @@ pub fn learned_and_true_angles(
             .map(|&v| v as f32 / 255.0)
             .collect();
         let x = Tensor::<2>::from_data(TensorData::new(x, [end - start, px]), device);
-        let code = model.encode(x);
-        let m: Vec<f32> = code.mean.try_into_vec_as::<f32>().expect("float tensor");
-        learned.extend(m.chunks(2).map(|cs| (cs[1] as f64).atan2(cs[0] as f64)));
+        let q: Vec<f32> = model.coordinates(x).try_into_vec_as::<f32>().expect("float tensor");
+        for row in q.chunks(n) {
+            for (j, &v) in row.iter().enumerate() {
+                learned[j].push(v as f64);
+            }
+        }
     }
-    let truth = (0..frames).map(|i| ds.states[i * s] as f64).collect();
+    let truth = (0..n)
+        .map(|j| {
+            (0..frames)
+                .map(|i| object_truth(spec, j, &ds.states[i * s..i * s + n]))
+                .collect()
+        })
+        .collect();
     (learned, truth)
 }
 
-/// Fits true = sign * learned + offset on `fit` and measures it on `test`.
-pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> AngleFit {
-    let mut best: Option<(f64, AngleFit)> = None;
+/// The true value of coordinate j as its object shows it: the joint angle,
+/// or for an object hanging from a link end the absolute angle.
+fn object_truth(spec: &crate::system::SystemSpec, j: usize, q: &[f32]) -> f64 {
+    let obj = spec
+        .objects
+        .iter()
+        .find(|o| o.coordinate == j)
+        .expect("every coordinate has an object");
+    match obj.anchor {
+        Anchor::LinkEnd(k) => object_truth(spec, k, q) + q[j] as f64,
+        _ => q[j] as f64,
+    }
+}
+
+/// Fits true = sign * learned + offset on `fit` and measures it on `test`
+/// (circular errors): the angle fit.
+pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
+    let mut best: Option<(f64, CoordFit)> = None;
     for sign in [1.0, -1.0] {
         // The circular mean of the differences is the least-squares offset on S^1.
         let (sx, cx) = fit.0.iter().zip(fit.1).fold((0.0, 0.0), |(s, c), (l, t)| {
@@ -153,8 +203,10 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> AngleFit {
         };
         let train_med = percentile(err(fit), 0.5);
         let e = err(test);
-        let candidate = AngleFit {
-            sign,
+        let candidate = CoordFit {
+            name: String::new(),
+            kind: CoordKind::Angle,
+            scale: sign,
             offset,
             median_error: percentile(e.clone(), 0.5),
             p90_error: percentile(e, 0.9),
@@ -166,25 +218,88 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> AngleFit {
     best.expect("two candidates").1
 }
 
-/// Pearson correlation of the learned V with the true V over true angles,
-/// mapping each true angle to the learned one through the fit.
-pub fn potential_correlation(
-    model: &PendulumVae,
-    fit: &AngleFit,
-    cfg: &Config,
-    device: &Device,
-) -> Result<f64> {
-    let kind = cfg.system_kind()?;
-    let truth = TrueModel::new(kind);
-    let n = 256;
-    let phis: Vec<f64> = (0..n)
-        .map(|i| -PI + 2.0 * PI * i as f64 / n as f64)
-        .collect();
-    let learned: Vec<f32> = phis
+/// Least-squares true = scale * learned + offset on `fit`, measured on
+/// `test` (absolute errors): the position fit.
+pub fn fit_positions(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
+    let n = fit.0.len() as f64;
+    let (ml, mt) = (fit.0.iter().sum::<f64>() / n, fit.1.iter().sum::<f64>() / n);
+    let cov: f64 = fit.0.iter().zip(fit.1).map(|(l, t)| (l - ml) * (t - mt)).sum();
+    let var: f64 = fit.0.iter().map(|l| (l - ml).powi(2)).sum();
+    let scale = if var > 0.0 { cov / var } else { 0.0 };
+    let offset = mt - scale * ml;
+    let e: Vec<f64> = test
+        .0
         .iter()
-        .map(|&p| (fit.sign * (p - fit.offset)) as f32)
+        .zip(test.1)
+        .map(|(l, t)| (t - scale * l - offset).abs())
         .collect();
-    let q = Tensor::<2>::from_data(TensorData::new(learned, [n, 1]), device);
+    CoordFit {
+        name: String::new(),
+        kind: CoordKind::Position,
+        scale,
+        offset,
+        median_error: percentile(e.clone(), 0.5),
+        p90_error: percentile(e, 0.9),
+    }
+}
+
+/// The fits of every coordinate (learned and true from [`learned_and_true`]).
+pub fn fit_coordinates(
+    spec: &crate::system::SystemSpec,
+    fit: &(Vec<Vec<f64>>, Vec<Vec<f64>>),
+    test: &(Vec<Vec<f64>>, Vec<Vec<f64>>),
+) -> Vec<CoordFit> {
+    spec.coordinates
+        .iter()
+        .enumerate()
+        .map(|(j, c)| {
+            let pair = |d: &(Vec<Vec<f64>>, Vec<Vec<f64>>)| (d.0[j].clone(), d.1[j].clone());
+            let (fl, ft) = pair(fit);
+            let (tl, tt) = pair(test);
+            let mut f = match c.kind {
+                CoordKind::Angle => fit_angles((&fl, &ft), (&tl, &tt)),
+                CoordKind::Position => fit_positions((&fl, &ft), (&tl, &tt)),
+            };
+            let absolute = spec
+                .objects
+                .iter()
+                .any(|o| o.coordinate == j && matches!(o.anchor, Anchor::LinkEnd(_)));
+            f.name = if absolute {
+                format!("{} (abs)", c.name)
+            } else {
+                c.name.to_string()
+            };
+            f
+        })
+        .collect()
+}
+
+/// Pearson correlation of the learned V with the true V at the true
+/// configurations of up to 2048 frames of `ds`, each mapped to learned
+/// coordinates through the inverse fits.
+pub fn potential_correlation(
+    model: &CaVae,
+    fits: &[CoordFit],
+    ds: &DataSet,
+    device: &Device,
+) -> f64 {
+    let spec = ds.spec();
+    let truth = TrueModel::new(spec.kind);
+    let (s, n) = (spec.state_dim(), spec.nq());
+    let frames = ds.n_controls * ds.n_traj * ds.n_frames;
+    let step = frames.div_ceil(2048).max(1);
+    let picked: Vec<usize> = (0..frames).step_by(step).collect();
+    let mut learned = Vec::with_capacity(picked.len() * n);
+    let mut true_v = Vec::with_capacity(picked.len());
+    for &i in &picked {
+        let q = &ds.states[i * s..i * s + n];
+        for (j, f) in fits.iter().enumerate() {
+            learned.push(f.invert(object_truth(spec, j, q)) as f32);
+        }
+        let qf: Vec<f64> = q.iter().map(|&v| v as f64).collect();
+        true_v.push(truth.potential(&qf));
+    }
+    let q = Tensor::<2>::from_data(TensorData::new(learned, [picked.len(), n]), device);
     let e = model.embedding().embed(q);
     let v: Vec<f64> = model
         .parts()
@@ -194,8 +309,7 @@ pub fn potential_correlation(
         .into_iter()
         .map(|x| x as f64)
         .collect();
-    let t: Vec<f64> = phis.iter().map(|&p| truth.potential(&[p])).collect();
-    Ok(pearson(&v, &t))
+    pearson(&v, &true_v)
 }
 
 /// Pearson correlation coefficient.
@@ -221,10 +335,15 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
     let method = cfg.eval.integrator;
     let (train_mse, n_train) = per_pixel_mse(&model, &train, len, method, &device);
     let (test_mse, n_test) = per_pixel_mse(&model, &test, len, method, &device);
-    let (lt, tt) = learned_and_true_angles(&model, &train, &device);
-    let (ls, ts) = learned_and_true_angles(&model, &test, &device);
-    let angle = fit_angles((&lt, &tt), (&ls, &ts));
-    let potential_corr = potential_correlation(&model, &angle, &cfg, &device)?;
+    let spec = train.spec();
+    let fit = learned_and_true(&model, &train, &device);
+    let held = learned_and_true(&model, &test, &device);
+    let coordinates = fit_coordinates(spec, &fit, &held);
+    let potential_corr = potential_correlation(&model, &coordinates, &test, &device);
+    // Normalised image units are half the view per unit.
+    let link_length_m = model.link_length().map(|l| {
+        l.try_into_vec_as::<f32>().expect("float tensor")[0] as f64 * spec.image.view_m / 2.0
+    });
     Ok(EvalReport {
         system: cfg.system.clone(),
         checkpoint: ckpt,
@@ -233,7 +352,8 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
         train_mse,
         test_mse,
         windows: (n_train, n_test),
-        angle,
+        coordinates,
         potential_corr,
+        link_length_m,
     })
 }

@@ -27,7 +27,8 @@ pub enum SystemKind {
 }
 
 /// How a generalised coordinate lives: on the circle or on the line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum CoordKind {
     /// An angle in radians (S^1).
     Angle,
@@ -53,6 +54,27 @@ pub struct ObjectSpec {
     pub geom_group: usize,
     /// Image channel that holds the object (also the channel of its colour).
     pub channel: usize,
+    /// The coordinate the object's encoder gives and its decoder draws: an
+    /// angle rotates the object about its anchor, a position moves it along x.
+    pub coordinate: usize,
+    /// Where the object hangs: its encoder reads its channel with the anchor
+    /// moved to the centre (an attention window), its decoder draws it there.
+    pub anchor: Anchor,
+}
+
+/// Where an object's own frame sits in the picture, from the coordinates of
+/// objects encoded before it (normalised image units: x right, y down,
+/// [-1, 1] across the view).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Anchor {
+    /// The centre of the view (a pivot, or a cart's rail).
+    Centre,
+    /// On the rail at position coordinate k: (r_k, 0) (a pole on its cart).
+    Track(usize),
+    /// At the end of the link of angle coordinate k, l (sin q_k, cos q_k),
+    /// with a learned link length l; the object's angle is then absolute
+    /// (the acrobot's second link).
+    LinkEnd(usize),
 }
 
 /// Size of one frame, channel first.
@@ -154,6 +176,8 @@ static PENDULUM: SystemSpec = SystemSpec {
         name: "rod",
         geom_group: 1,
         channel: 0,
+        coordinate: 0,
+        anchor: Anchor::Centre,
     }],
     initial_ranges: &[(-PI, PI), (-0.5, 0.5)],
     state_bounds: &[None, None],
@@ -188,11 +212,15 @@ static CARTPOLE: SystemSpec = SystemSpec {
             name: "cart",
             geom_group: 1,
             channel: 0,
+            coordinate: 0,
+            anchor: Anchor::Centre,
         },
         ObjectSpec {
             name: "pole",
             geom_group: 2,
             channel: 1,
+            coordinate: 1,
+            anchor: Anchor::Track(0),
         },
     ],
     initial_ranges: &[(-2.2, 2.2), (-REF_PI, REF_PI), (-0.1, 0.1), (-0.2, 0.2)],
@@ -229,11 +257,15 @@ static ACROBOT: SystemSpec = SystemSpec {
             name: "link1",
             geom_group: 1,
             channel: 0,
+            coordinate: 0,
+            anchor: Anchor::Centre,
         },
         ObjectSpec {
             name: "link2",
             geom_group: 2,
             channel: 1,
+            coordinate: 1,
+            anchor: Anchor::LinkEnd(0),
         },
     ],
     initial_ranges: &[

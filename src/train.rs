@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::data::windows::{batch_tensors, epoch_batches};
 use crate::data::{load_dataset, DataSet};
 use crate::error::{Error, Result};
-use crate::model::PendulumVae;
+use crate::model::CaVae;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
 use rand::SeedableRng;
@@ -151,18 +151,8 @@ pub fn load_split_or_generate(cfg: &Config, split: &str) -> Result<DataSet> {
 }
 
 /// A new model for the config's system.
-pub fn new_model(cfg: &Config, device: &Device) -> Result<PendulumVae> {
-    let spec = cfg.system_kind()?.spec();
-    if spec.nq() != 1 || spec.image.channels != 1 || spec.image.height != spec.image.width {
-        return Err(Error::invalid(
-            "system",
-            format!(
-                "{} is not built yet: this model covers the pendulum",
-                spec.name
-            ),
-        ));
-    }
-    Ok(PendulumVae::new(&cfg.model, spec.image.width, device))
+pub fn new_model(cfg: &Config, device: &Device) -> Result<CaVae> {
+    Ok(CaVae::new(&cfg.model, cfg.system_kind()?, device))
 }
 
 /// The RNG of step `step`'s latent samples.

@@ -4,7 +4,7 @@
 //! training in this binary draws from burn's seeded generator meanwhile.
 use lagvae::config::Config;
 use lagvae::data::{self, GenerateOptions};
-use lagvae::eval::{eval_device, fit_angles, learned_and_true_angles};
+use lagvae::eval::{eval_device, fit_angles, learned_and_true};
 use lagvae::system::SystemKind;
 use lagvae::train::{load_split, new_model, train, RunDir, StepLog};
 use std::path::Path;
@@ -19,11 +19,11 @@ fn config(data: &Path, seed: u64, epochs: usize) -> Config {
     Config::load(Path::new("configs/pendulum/cavae.yaml"), &sets).unwrap()
 }
 
-fn angle_error(cfg: &Config, model: &lagvae::model::PendulumVae) -> f64 {
+fn angle_error(cfg: &Config, model: &lagvae::model::CaVae) -> f64 {
     let dev = eval_device();
     let ds = load_split(cfg, "train").unwrap();
-    let (l, t) = learned_and_true_angles(model, &ds, &dev);
-    fit_angles((&l, &t), (&l, &t)).median_error
+    let (l, t) = learned_and_true(model, &ds, &dev);
+    fit_angles((&l[0], &t[0]), (&l[0], &t[0])).median_error
 }
 
 fn read_log(run: &RunDir) -> Vec<StepLog> {

@@ -1,7 +1,6 @@
 //! Coordinate-aware decoder: one learned content image per object, placed in
 //! the frame by the spatial transformer at the latent coordinates.
 use crate::model::nets::{Act, Init, Mlp};
-use crate::model::spatial::{sample_shared, Pose};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
@@ -32,12 +31,4 @@ impl ContentNet {
         let pixels = out.dims()[1];
         out.reshape([pixels])
     }
-}
-
-/// Draws a rotating object (the pendulum rod): the content rotated by each
-/// latent angle (cos, sin) [N, 2]; returns [N, H*W].
-pub fn draw_rotated(content: Tensor<1>, angle: Tensor<2>, h: usize, w: usize) -> Tensor<2> {
-    let c = angle.clone().narrow(1, 0, 1);
-    let s = angle.narrow(1, 1, 1);
-    sample_shared(content, &Pose::rotation(c, s), h, w)
 }

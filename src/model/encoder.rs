@@ -1,66 +1,180 @@
 //! Coordinate-aware encoders: an MLP per object reads that object's channel
-//! and gives the parameters of its coordinate's distribution.
+//! and gives the parameters of its coordinate's distribution, a von Mises
+//! for an angle, a Gaussian for a position.
+use crate::model::distributions::{Gaussian, VonMises};
 use crate::model::nets::{Act, Init, Mlp};
+use crate::system::CoordKind;
 use burn::module::Module;
 use burn::tensor::activation::softplus;
 use burn::tensor::{Device, Tensor};
+use rand::Rng;
 
-/// Encoder of one angle: (alpha, beta) and kappa = softplus(.) + 1 of a von
-/// Mises distribution, from an image channel flattened to [B, H*W].
+/// Encoder of one coordinate from one image channel flattened to [B, H*W]:
+/// `pixels -> hidden -> hidden -> 3` (alpha, beta, kappa) for an angle or
+/// `-> 2` (mean, variance) for a position, ELU (the reference's encoder).
 #[derive(Module, Debug)]
-pub struct AngleEncoder {
+pub struct CoordEncoder {
     net: Mlp,
+    #[module(skip)]
+    kind: CoordKind,
 }
 
-/// What an angle encoder says about a batch of images.
+/// What an encoder says about one coordinate over a batch.
 #[derive(Debug, Clone)]
-pub struct AngleCode {
-    /// Unnormalised (alpha, beta), [B, 2] (its norm is regularised toward 1).
-    pub raw: Tensor<2>,
-    /// Mean direction (cos, sin), [B, 2], unit length.
-    pub mean: Tensor<2>,
-    /// Concentration, [B, 1], >= 1.
-    pub kappa: Tensor<2>,
+pub enum Code {
+    /// A von Mises on S^1.
+    Angle {
+        /// Unnormalised (alpha, beta), [B, 2] (its norm is regularised toward 1).
+        raw: Tensor<2>,
+        /// Mean direction (cos, sin), [B, 2], unit length.
+        mean: Tensor<2>,
+        /// Concentration, [B, 1], >= 1.
+        kappa: Tensor<2>,
+    },
+    /// A Gaussian on the line.
+    Position {
+        /// Mean, tanh(.) in (-1, 1) (normalised image units), [B, 1].
+        mean: Tensor<2>,
+        /// Variance exp(.) + 1e-4, [B, 1].
+        var: Tensor<2>,
+    },
 }
 
-impl AngleEncoder {
-    /// The reference's encoder: `pixels -> hidden -> hidden -> 3`, ELU.
-    pub fn new(pixels: usize, hidden: usize, device: &Device) -> Self {
+impl CoordEncoder {
+    /// An encoder of a `kind` coordinate from `pixels` inputs.
+    pub fn new(kind: CoordKind, pixels: usize, hidden: usize, device: &Device) -> Self {
+        let out = match kind {
+            CoordKind::Angle => 3,
+            CoordKind::Position => 2,
+        };
         Self {
             net: Mlp::new(
-                &[pixels, hidden, hidden, 3],
+                &[pixels, hidden, hidden, out],
                 Act::Elu,
                 false,
                 Init::Default,
                 device,
             ),
+            kind,
         }
     }
 
     /// Encodes images [B, H*W].
-    pub fn forward(&self, x: Tensor<2>) -> AngleCode {
+    pub fn forward(&self, x: Tensor<2>) -> Code {
         let out = self.net.forward(x);
-        let raw = out.clone().narrow(1, 0, 2);
-        let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt();
-        let mean = raw.clone().div(norm.clamp_min(1e-6));
-        let kappa = softplus(out.narrow(1, 2, 1), 1.0).add_scalar(1.0);
-        AngleCode { raw, mean, kappa }
-    }
-}
-
-impl AngleCode {
-    /// Rows `start..start + len` of every field.
-    pub fn rows(&self, start: usize, len: usize) -> Self {
-        Self {
-            raw: self.raw.clone().narrow(0, start, len),
-            mean: self.mean.clone().narrow(0, start, len),
-            kappa: self.kappa.clone().narrow(0, start, len),
+        match self.kind {
+            CoordKind::Angle => {
+                let raw = out.clone().narrow(1, 0, 2);
+                let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt();
+                let mean = raw.clone().div(norm.clamp_min(1e-6));
+                let kappa = softplus(out.narrow(1, 2, 1), 1.0).add_scalar(1.0);
+                Code::Angle { raw, mean, kappa }
+            }
+            CoordKind::Position => Code::Position {
+                mean: out.clone().narrow(1, 0, 1).tanh(),
+                var: out.narrow(1, 1, 1).exp().add_scalar(1e-4),
+            },
         }
     }
 }
 
-/// Angular velocity from the mean directions of two successive frames
-/// (paper-facts section 3): (-(cos1 - cos0) sin0 + (sin1 - sin0) cos0) / dt.
+impl Code {
+    /// The mean in the embedding: (cos, sin) [B, 2] or r [B, 1].
+    pub fn mean_embedding(&self) -> Tensor<2> {
+        match self {
+            Code::Angle { mean, .. } | Code::Position { mean, .. } => mean.clone(),
+        }
+    }
+
+    /// The mean as a coordinate: the angle (atan2) or the position, [B, 1].
+    pub fn mean_coordinate(&self) -> Tensor<2> {
+        match self {
+            Code::Angle { mean, .. } => mean
+                .clone()
+                .narrow(1, 1, 1)
+                .atan2(mean.clone().narrow(1, 0, 1)),
+            Code::Position { mean, .. } => mean.clone(),
+        }
+    }
+
+    /// A reparameterised sample in the embedding.
+    pub fn sample(&self, rng: &mut impl Rng) -> Tensor<2> {
+        match self {
+            Code::Angle { mean, kappa, .. } => VonMises {
+                mean: mean.clone(),
+                kappa: kappa.clone(),
+            }
+            .rsample(rng),
+            Code::Position { mean, var } => Gaussian {
+                mean: mean.clone(),
+                var: var.clone(),
+            }
+            .rsample(rng),
+        }
+    }
+
+    /// KL to the prior (uniform on S^1, N(0, 1) on the line), [B, 1].
+    pub fn kl(&self) -> Tensor<2> {
+        match self {
+            Code::Angle { mean, kappa, .. } => VonMises {
+                mean: mean.clone(),
+                kappa: kappa.clone(),
+            }
+            .kl_to_uniform(),
+            Code::Position { mean, var } => Gaussian {
+                mean: mean.clone(),
+                var: var.clone(),
+            }
+            .kl_to_standard(),
+        }
+    }
+
+    /// (mean ||(alpha, beta)|| - 1)^2 of an angle; None for a position.
+    pub fn norm_penalty(&self) -> Option<Tensor<1>> {
+        match self {
+            Code::Angle { raw, .. } => Some(
+                raw.clone()
+                    .powi_scalar(2)
+                    .sum_dim(1)
+                    .sqrt()
+                    .mean()
+                    .sub_scalar(1.0)
+                    .powi_scalar(2),
+            ),
+            Code::Position { .. } => None,
+        }
+    }
+
+    /// Rows `start..start + len` of every field.
+    pub fn rows(&self, start: usize, len: usize) -> Self {
+        let r = |t: &Tensor<2>| t.clone().narrow(0, start, len);
+        match self {
+            Code::Angle { raw, mean, kappa } => Code::Angle {
+                raw: r(raw),
+                mean: r(mean),
+                kappa: r(kappa),
+            },
+            Code::Position { mean, var } => Code::Position {
+                mean: r(mean),
+                var: r(var),
+            },
+        }
+    }
+}
+
+/// Velocity of a coordinate from the means of two successive frames: for an
+/// angle (-(cos1 - cos0) sin0 + (sin1 - sin0) cos0) / dt (paper-facts
+/// section 3), for a position (r1 - r0) / dt. [B, 1].
+pub fn velocity(c0: &Code, c1: &Code, dt: f64) -> Tensor<2> {
+    let (m0, m1) = (c0.mean_embedding(), c1.mean_embedding());
+    match c0 {
+        Code::Angle { .. } => angular_velocity(m0, m1, dt),
+        Code::Position { .. } => m1.sub(m0).div_scalar(dt),
+    }
+}
+
+/// Angular velocity from the mean directions (cos, sin) of two successive
+/// frames.
 pub fn angular_velocity(m0: Tensor<2>, m1: Tensor<2>, dt: f64) -> Tensor<2> {
     let (c0, s0) = (m0.clone().narrow(1, 0, 1), m0.narrow(1, 1, 1));
     let (c1, s1) = (m1.clone().narrow(1, 0, 1), m1.narrow(1, 1, 1));

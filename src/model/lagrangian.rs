@@ -49,7 +49,7 @@ impl Embedding {
     }
 
     /// Offset of coordinate j in e.
-    fn offset(&self, j: usize) -> usize {
+    pub fn offset(&self, j: usize) -> usize {
         Embedding::new(&self.kinds[..j]).dim()
     }
 

@@ -64,6 +64,17 @@ impl Pose {
         )
     }
 
+    /// An attention window: output pixel p shows the image at p + (x, y),
+    /// so the point (x, y) lands in the centre.
+    pub fn window(x: Tensor<2>, y: Tensor<2>) -> Self {
+        Self {
+            cos: x.ones_like(),
+            sin: x.zeros_like(),
+            tx: x,
+            ty: y,
+        }
+    }
+
     /// A pure rotation (the pendulum's decoder).
     pub fn rotation(c: Tensor<2>, s: Tensor<2>) -> Self {
         let zero = c.zeros_like();

@@ -1,0 +1,347 @@
+//! The Lagrangian coordinate-aware VAE, composed for any system from the
+//! data of its [`SystemSpec`]: one encoder and one content image per object,
+//! each object's coordinate either an angle (von Mises, rotates the object)
+//! or a position (Gaussian, moves it along x), each object hanging from an
+//! [`Anchor`] computed from the coordinates encoded before it.
+//!
+//! image -> per-object coordinates -> Lagrangian rollout -> per-object
+//! content placed by the spatial transformer.
+use crate::model::decoder::ContentNet;
+use crate::model::encoder::{velocity, Code, CoordEncoder};
+use crate::model::integrate::{rollout, Integrator};
+use crate::model::lagrangian::{derivative, Embedding, LearnedParts};
+use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
+use crate::model::{ModelConfig, Variant};
+use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
+use burn::module::{Module, Param};
+use burn::tensor::activation::sigmoid;
+use burn::tensor::{Device, Tensor};
+use rand::Rng;
+
+/// The model. Built by [`CaVae::new`], which checks the system description
+/// once, so the forward pass has no shape surprises.
+#[derive(Module, Debug)]
+pub struct CaVae {
+    /// One per object, in the spec's object order.
+    encoders: Vec<CoordEncoder>,
+    /// One per object.
+    contents: Vec<ContentNet>,
+    parts: LearnedParts,
+    /// Logit of the link length l = sigmoid(.), for systems with a link end.
+    link: Option<Param<Tensor<1>>>,
+    #[module(skip)]
+    emb: Embedding,
+    #[module(skip)]
+    system: SystemKind,
+    #[module(skip)]
+    variational: bool,
+}
+
+/// The terms of the loss for one batch.
+#[derive(Debug, Clone)]
+pub struct Forward {
+    /// Squared error summed over frames, channels and pixels, mean over the batch.
+    pub recon: Tensor<1>,
+    /// KL of the frame-0 latents to the prior, summed over coordinates, mean
+    /// over the batch (0 for caAE).
+    pub kl: Tensor<1>,
+    /// Sum over angles of (mean ||(alpha, beta)|| - 1)^2 of frame 0.
+    pub norm_penalty: Tensor<1>,
+}
+
+/// Errors in a system description that the model cannot be built from.
+fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
+    let n = spec.coordinates.len();
+    let mut seen = vec![false; n];
+    for (i, obj) in spec.objects.iter().enumerate() {
+        if obj.coordinate >= n || seen[obj.coordinate] {
+            return Err(format!(
+                "object {i} ({}) has coordinate {}: each of the {n} coordinates needs exactly one object",
+                obj.name, obj.coordinate
+            ));
+        }
+        if obj.channel >= spec.image.channels {
+            return Err(format!(
+                "object {} draws into channel {} of a {}-channel image",
+                obj.name, obj.channel, spec.image.channels
+            ));
+        }
+        let need = match obj.anchor {
+            Anchor::Centre => None,
+            Anchor::Track(k) => Some((k, CoordKind::Position)),
+            Anchor::LinkEnd(k) => Some((k, CoordKind::Angle)),
+        };
+        if let Some((k, kind)) = need {
+            if k >= n || !seen[k] || spec.coordinates[k].kind != kind {
+                return Err(format!(
+                    "object {} hangs from coordinate {k}, which must be a {kind:?} encoded by an earlier object",
+                    obj.name
+                ));
+            }
+        }
+        seen[obj.coordinate] = true;
+    }
+    if seen.iter().any(|s| !s) {
+        return Err("a coordinate has no object".into());
+    }
+    Ok(())
+}
+
+impl CaVae {
+    /// A freshly initialised model of `system`.
+    ///
+    /// Panics with the reason if the system's tables are inconsistent (a
+    /// programming error, caught by the tests for every system).
+    pub fn new(cfg: &ModelConfig, system: SystemKind, device: &Device) -> Self {
+        let spec = system.spec();
+        if let Err(why) = check_layout(spec) {
+            panic!("{}: cannot build the model: {why}", spec.name);
+        }
+        let kinds: Vec<CoordKind> = spec.coordinates.iter().map(|c| c.kind).collect();
+        let emb = Embedding::new(&kinds);
+        let hw = spec.image.height * spec.image.width;
+        let encoders = spec
+            .objects
+            .iter()
+            .map(|o| CoordEncoder::new(kinds[o.coordinate], hw, cfg.encoder_hidden, device))
+            .collect();
+        let contents = spec
+            .objects
+            .iter()
+            .map(|_| ContentNet::new(hw, cfg.content_hidden, device))
+            .collect();
+        let has_link = spec
+            .objects
+            .iter()
+            .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
+        let link = has_link.then(|| Param::from_tensor(Tensor::<1>::zeros([1], device)));
+        Self {
+            encoders,
+            contents,
+            parts: LearnedParts::new(emb.dim(), emb.n(), spec.control_dim(), cfg.dynamics_hidden, device),
+            link,
+            emb,
+            system,
+            variational: cfg.variant == Variant::Cavae,
+        }
+    }
+
+    fn spec(&self) -> &'static SystemSpec {
+        self.system.spec()
+    }
+
+    fn hw(&self) -> usize {
+        let img = self.spec().image;
+        img.height * img.width
+    }
+
+    /// The learned dynamics parts.
+    pub fn parts(&self) -> &LearnedParts {
+        &self.parts
+    }
+
+    /// The latent state embedding.
+    pub fn embedding(&self) -> &Embedding {
+        &self.emb
+    }
+
+    /// The learned link length in normalised image units (None without a link).
+    pub fn link_length(&self) -> Option<Tensor<1>> {
+        self.link.as_ref().map(|l| sigmoid(l.val()))
+    }
+
+    /// Embedding of coordinate k, sliced out of e [N, dim].
+    fn slot(&self, e: &Tensor<2>, k: usize) -> Tensor<2> {
+        let width = match self.emb.kinds()[k] {
+            CoordKind::Angle => 2,
+            CoordKind::Position => 1,
+        };
+        e.clone().narrow(1, self.emb.offset(k), width)
+    }
+
+    /// Where `obj` hangs, (x, y) [N, 1] each, from the embedding of the
+    /// coordinates it depends on (`slot(k)` gives coordinate k's embedding).
+    fn anchor(&self, obj: &ObjectSpec, slot: &dyn Fn(usize) -> Tensor<2>, n: usize, device: &Device) -> (Tensor<2>, Tensor<2>) {
+        let zero = || Tensor::<2>::zeros([n, 1], device);
+        match obj.anchor {
+            Anchor::Centre => (zero(), zero()),
+            Anchor::Track(k) => (slot(k), zero()),
+            Anchor::LinkEnd(k) => {
+                let cs = slot(k);
+                let l = self
+                    .link_length()
+                    .expect("a link-end anchor has a link length")
+                    .reshape([1, 1]);
+                (
+                    cs.clone().narrow(1, 1, 1).mul(l.clone()),
+                    cs.narrow(1, 0, 1).mul(l),
+                )
+            }
+        }
+    }
+
+    /// Encodes frames [B, C*H*W]: one code per coordinate, in coordinate
+    /// order. Objects hanging from another read an attention window centred
+    /// on their anchor at the encoded means.
+    pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
+        let spec = self.spec();
+        let [b, _] = x.dims();
+        let hw = self.hw();
+        let (h, w) = (spec.image.height, spec.image.width);
+        let device = x.device();
+        let mut codes: Vec<Option<Code>> = vec![None; self.emb.n()];
+        for (obj, enc) in spec.objects.iter().zip(&self.encoders) {
+            let channel = x.clone().narrow(1, obj.channel * hw, hw);
+            let input = if obj.anchor == Anchor::Centre {
+                channel
+            } else {
+                let slot = |k: usize| {
+                    codes[k]
+                        .as_ref()
+                        .expect("anchors come from earlier objects (checked at construction)")
+                        .mean_embedding()
+                };
+                let (ax, ay) = self.anchor(obj, &slot, b, &device);
+                sample_each(channel, &Pose::window(ax, ay), h, w)
+            };
+            codes[obj.coordinate] = Some(enc.forward(input));
+        }
+        codes.into_iter().map(|c| c.expect("every coordinate has an object")).collect()
+    }
+
+    /// Learned coordinates of frames [B, C*H*W]: angles (atan2 of the mean
+    /// direction) and positions (the mean), [B, n].
+    pub fn coordinates(&self, x: Tensor<2>) -> Tensor<2> {
+        let codes = self.encode(x);
+        Tensor::cat(codes.iter().map(Code::mean_coordinate).collect(), 1)
+    }
+
+    /// The initial latent state z0 = [e(q0), qdot] from the first two frames
+    /// (q0 sampled for the VAE when `rng` is given, the mean otherwise), and
+    /// the codes of frame 0.
+    pub fn initial_state<R: Rng>(
+        &self,
+        x0: Tensor<2>,
+        x1: Tensor<2>,
+        rng: Option<&mut R>,
+    ) -> (Tensor<2>, Vec<Code>) {
+        // Both frames through the encoders as one batch: one larger matmul
+        // per layer instead of two.
+        let b = x0.dims()[0];
+        let both = self.encode(Tensor::cat(vec![x0, x1], 0));
+        let c0: Vec<Code> = both.iter().map(|c| c.rows(0, b)).collect();
+        let c1: Vec<Code> = both.iter().map(|c| c.rows(b, b)).collect();
+        let e0: Vec<Tensor<2>> = match rng {
+            Some(rng) if self.variational => c0.iter().map(|c| c.sample(rng)).collect(),
+            _ => c0.iter().map(Code::mean_embedding).collect(),
+        };
+        let qdot: Vec<Tensor<2>> = c0.iter().zip(&c1).map(|(a, b)| velocity(a, b, DT)).collect();
+        let z0 = Tensor::cat(vec![Tensor::cat(e0, 1), Tensor::cat(qdot, 1)], 1);
+        (z0, c0)
+    }
+
+    /// Rolls the latent state forward `steps` frames under controls u [B, m].
+    pub fn rollout(&self, z0: Tensor<2>, u: Tensor<2>, steps: usize, method: Integrator) -> Vec<Tensor<2>> {
+        let f = |z: Tensor<2>| derivative(&self.parts, &self.emb, z, u.clone());
+        rollout(&f, z0, DT, steps, method)
+    }
+
+    /// The pose of every object for latent states z [N, dim + n].
+    fn poses(&self, z: &Tensor<2>) -> Vec<Pose> {
+        let [n, _] = z.dims();
+        let device = z.device();
+        let e = z.clone().narrow(1, 0, self.emb.dim());
+        let slot = |k: usize| self.slot(&e, k);
+        self.spec()
+            .objects
+            .iter()
+            .map(|obj| {
+                let (mut ax, ay) = self.anchor(obj, &slot, n, &device);
+                let own = slot(obj.coordinate);
+                match self.emb.kinds()[obj.coordinate] {
+                    CoordKind::Angle => Pose::placing(own.clone().narrow(1, 0, 1), own.narrow(1, 1, 1), ax, ay),
+                    CoordKind::Position => {
+                        ax = ax.add(own);
+                        Pose::placing(ax.ones_like(), ax.zeros_like(), ax, ay)
+                    }
+                }
+            })
+            .collect()
+    }
+
+    /// Decodes latent states [N, dim + n] into frames [N, C*H*W] (channels
+    /// without an object stay black).
+    pub fn decode(&self, z: Tensor<2>) -> Tensor<2> {
+        let spec = self.spec();
+        let (h, w) = (spec.image.height, spec.image.width);
+        let [n, _] = z.dims();
+        let device = z.device();
+        let poses = self.poses(&z);
+        let mut channels: Vec<Option<Tensor<2>>> = vec![None; spec.image.channels];
+        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&poses) {
+            channels[obj.channel] = Some(sample_shared(content.content(&device), pose, h, w));
+        }
+        let channels = channels
+            .into_iter()
+            .map(|c| c.unwrap_or_else(|| Tensor::<2>::zeros([n, h * w], &device)))
+            .collect();
+        Tensor::cat(channels, 1)
+    }
+
+    /// Deterministic prediction: encodes the means of frames x0 and x1
+    /// ([B, C*H*W] each), rolls the dynamics `steps` frames under u [B, m]
+    /// and decodes them all: [(steps + 1) * B, C*H*W], time-major.
+    pub fn predict(&self, x0: Tensor<2>, x1: Tensor<2>, u: Tensor<2>, steps: usize, method: Integrator) -> Tensor<2> {
+        let (z0, _) = self.initial_state::<rand_chacha::ChaCha8Rng>(x0, x1, None);
+        self.decode(Tensor::cat(self.rollout(z0, u, steps, method), 0))
+    }
+
+    /// The training forward pass on a window x [T+1, B, C*H*W] with
+    /// controls u [B, m]: encode frames 0 and 1, roll out T steps, and the
+    /// squared error of every decoded frame, without keeping the frames.
+    pub fn forward<R: Rng>(&self, x: Tensor<3>, u: Tensor<2>, method: Integrator, rng: &mut R) -> Forward {
+        let spec = self.spec();
+        let (h, w) = (spec.image.height, spec.image.width);
+        let hw = h * w;
+        let [t1, b, px] = x.dims();
+        let frame = |i: usize| x.clone().narrow(0, i, 1).reshape([b, px]);
+        let (z0, code0) = self.initial_state(frame(0), frame(1), Some(rng));
+        let z = Tensor::cat(self.rollout(z0, u, t1 - 1, method), 0);
+        let device = z.device();
+        let target = x.reshape([t1 * b, px]);
+        let mut per_frame: Option<Tensor<1>> = None;
+        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&self.poses(&z)) {
+            let t = target.clone().narrow(1, obj.channel * hw, hw);
+            let err = sq_error_shared(content.content(&device), pose, t, h, w);
+            per_frame = Some(match per_frame {
+                Some(acc) => acc.add(err),
+                None => err,
+            });
+        }
+        let recon = per_frame
+            .expect("a system has objects")
+            .reshape([t1, b])
+            .sum_dim(0)
+            .mean();
+        let kl = if self.variational {
+            let total = code0
+                .iter()
+                .map(Code::kl)
+                .reduce(|a, b| a.add(b))
+                .expect("a system has coordinates");
+            total.mean()
+        } else {
+            recon.zeros_like()
+        };
+        let norm_penalty = code0
+            .iter()
+            .filter_map(Code::norm_penalty)
+            .reduce(|a, b| a.add(b))
+            .unwrap_or_else(|| recon.zeros_like());
+        Forward {
+            recon: recon.reshape([1]),
+            kl: kl.reshape([1]),
+            norm_penalty: norm_penalty.reshape([1]),
+        }
+    }
+}
