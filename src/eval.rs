@@ -8,8 +8,8 @@ use crate::data::windows::{all_windows, batch_tensors};
 use crate::data::DataSet;
 use crate::error::{Error, Result};
 use crate::model::{integrate::Integrator, CaVae};
-use crate::system::{Anchor, CoordKind};
 use crate::physics::TrueModel;
+use crate::system::{Anchor, CoordKind};
 use crate::train::{load_split_or_generate, new_model, RunDir};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::f64::consts::PI;
@@ -153,7 +153,10 @@ pub fn learned_and_true(
             .map(|&v| v as f32 / 255.0)
             .collect();
         let x = Tensor::<2>::from_data(TensorData::new(x, [end - start, px]), device);
-        let q: Vec<f32> = model.coordinates(x).try_into_vec_as::<f32>().expect("float tensor");
+        let q: Vec<f32> = model
+            .coordinates(x)
+            .try_into_vec_as::<f32>()
+            .expect("float tensor");
         for row in q.chunks(n) {
             for (j, &v) in row.iter().enumerate() {
                 learned[j].push(v as f64);
@@ -223,7 +226,12 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
 pub fn fit_positions(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
     let n = fit.0.len() as f64;
     let (ml, mt) = (fit.0.iter().sum::<f64>() / n, fit.1.iter().sum::<f64>() / n);
-    let cov: f64 = fit.0.iter().zip(fit.1).map(|(l, t)| (l - ml) * (t - mt)).sum();
+    let cov: f64 = fit
+        .0
+        .iter()
+        .zip(fit.1)
+        .map(|(l, t)| (l - ml) * (t - mt))
+        .sum();
     let var: f64 = fit.0.iter().map(|l| (l - ml).powi(2)).sum();
     let scale = if var > 0.0 { cov / var } else { 0.0 };
     let offset = mt - scale * ml;

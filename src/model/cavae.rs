@@ -49,8 +49,21 @@ pub struct Forward {
     pub norm_penalty: Tensor<1>,
 }
 
+/// The attention window of an object hanging from an anchor: image n of
+/// `channel` [B, H*W] moved so that (x_n, y_n) ([B, 1] each, normalised
+/// units) lands in the centre, zeros shifted in. Differentiable in the anchor.
+pub fn attention_window(
+    channel: Tensor<2>,
+    x: Tensor<2>,
+    y: Tensor<2>,
+    h: usize,
+    w: usize,
+) -> Tensor<2> {
+    sample_each(channel, &Pose::window(x, y), h, w)
+}
+
 /// Errors in a system description that the model cannot be built from.
-fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
+pub fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
     let n = spec.coordinates.len();
     let mut seen = vec![false; n];
     for (i, obj) in spec.objects.iter().enumerate() {
@@ -118,7 +131,13 @@ impl CaVae {
         Self {
             encoders,
             contents,
-            parts: LearnedParts::new(emb.dim(), emb.n(), spec.control_dim(), cfg.dynamics_hidden, device),
+            parts: LearnedParts::new(
+                emb.dim(),
+                emb.n(),
+                spec.control_dim(),
+                cfg.dynamics_hidden,
+                device,
+            ),
             link,
             emb,
             system,
@@ -161,7 +180,13 @@ impl CaVae {
 
     /// Where `obj` hangs, (x, y) [N, 1] each, from the embedding of the
     /// coordinates it depends on (`slot(k)` gives coordinate k's embedding).
-    fn anchor(&self, obj: &ObjectSpec, slot: &dyn Fn(usize) -> Tensor<2>, n: usize, device: &Device) -> (Tensor<2>, Tensor<2>) {
+    fn anchor(
+        &self,
+        obj: &ObjectSpec,
+        slot: &dyn Fn(usize) -> Tensor<2>,
+        n: usize,
+        device: &Device,
+    ) -> (Tensor<2>, Tensor<2>) {
         let zero = || Tensor::<2>::zeros([n, 1], device);
         match obj.anchor {
             Anchor::Centre => (zero(), zero()),
@@ -202,11 +227,14 @@ impl CaVae {
                         .mean_embedding()
                 };
                 let (ax, ay) = self.anchor(obj, &slot, b, &device);
-                sample_each(channel, &Pose::window(ax, ay), h, w)
+                attention_window(channel, ax, ay, h, w)
             };
             codes[obj.coordinate] = Some(enc.forward(input));
         }
-        codes.into_iter().map(|c| c.expect("every coordinate has an object")).collect()
+        codes
+            .into_iter()
+            .map(|c| c.expect("every coordinate has an object"))
+            .collect()
     }
 
     /// Learned coordinates of frames [B, C*H*W]: angles (atan2 of the mean
@@ -235,13 +263,23 @@ impl CaVae {
             Some(rng) if self.variational => c0.iter().map(|c| c.sample(rng)).collect(),
             _ => c0.iter().map(Code::mean_embedding).collect(),
         };
-        let qdot: Vec<Tensor<2>> = c0.iter().zip(&c1).map(|(a, b)| velocity(a, b, DT)).collect();
+        let qdot: Vec<Tensor<2>> = c0
+            .iter()
+            .zip(&c1)
+            .map(|(a, b)| velocity(a, b, DT))
+            .collect();
         let z0 = Tensor::cat(vec![Tensor::cat(e0, 1), Tensor::cat(qdot, 1)], 1);
         (z0, c0)
     }
 
     /// Rolls the latent state forward `steps` frames under controls u [B, m].
-    pub fn rollout(&self, z0: Tensor<2>, u: Tensor<2>, steps: usize, method: Integrator) -> Vec<Tensor<2>> {
+    pub fn rollout(
+        &self,
+        z0: Tensor<2>,
+        u: Tensor<2>,
+        steps: usize,
+        method: Integrator,
+    ) -> Vec<Tensor<2>> {
         let f = |z: Tensor<2>| derivative(&self.parts, &self.emb, z, u.clone());
         rollout(&f, z0, DT, steps, method)
     }
@@ -259,7 +297,9 @@ impl CaVae {
                 let (mut ax, ay) = self.anchor(obj, &slot, n, &device);
                 let own = slot(obj.coordinate);
                 match self.emb.kinds()[obj.coordinate] {
-                    CoordKind::Angle => Pose::placing(own.clone().narrow(1, 0, 1), own.narrow(1, 1, 1), ax, ay),
+                    CoordKind::Angle => {
+                        Pose::placing(own.clone().narrow(1, 0, 1), own.narrow(1, 1, 1), ax, ay)
+                    }
                     CoordKind::Position => {
                         ax = ax.add(own);
                         Pose::placing(ax.ones_like(), ax.zeros_like(), ax, ay)
@@ -291,7 +331,14 @@ impl CaVae {
     /// Deterministic prediction: encodes the means of frames x0 and x1
     /// ([B, C*H*W] each), rolls the dynamics `steps` frames under u [B, m]
     /// and decodes them all: [(steps + 1) * B, C*H*W], time-major.
-    pub fn predict(&self, x0: Tensor<2>, x1: Tensor<2>, u: Tensor<2>, steps: usize, method: Integrator) -> Tensor<2> {
+    pub fn predict(
+        &self,
+        x0: Tensor<2>,
+        x1: Tensor<2>,
+        u: Tensor<2>,
+        steps: usize,
+        method: Integrator,
+    ) -> Tensor<2> {
         let (z0, _) = self.initial_state::<rand_chacha::ChaCha8Rng>(x0, x1, None);
         self.decode(Tensor::cat(self.rollout(z0, u, steps, method), 0))
     }
@@ -299,7 +346,13 @@ impl CaVae {
     /// The training forward pass on a window x [T+1, B, C*H*W] with
     /// controls u [B, m]: encode frames 0 and 1, roll out T steps, and the
     /// squared error of every decoded frame, without keeping the frames.
-    pub fn forward<R: Rng>(&self, x: Tensor<3>, u: Tensor<2>, method: Integrator, rng: &mut R) -> Forward {
+    pub fn forward<R: Rng>(
+        &self,
+        x: Tensor<3>,
+        u: Tensor<2>,
+        method: Integrator,
+        rng: &mut R,
+    ) -> Forward {
         let spec = self.spec();
         let (h, w) = (spec.image.height, spec.image.width);
         let hw = h * w;

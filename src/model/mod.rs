@@ -14,9 +14,10 @@ pub mod lagrangian;
 pub mod nets;
 pub mod spatial;
 pub mod spatial_fused;
+pub mod true_parts;
 
-pub use cavae::{CaVae, Forward};
 use burn::tensor::Device;
+pub use cavae::{CaVae, Forward};
 use lagrangian::PartsHidden;
 
 /// Whether `device` is burn's flex CPU backend, where the fused kernels of

@@ -1,0 +1,30 @@
+# Lagrangian caVAE on the fully actuated acrobot (paper-facts section 3).
+# Data: lagvae generate --system acrobot --out data/acrobot
+# Link 1: von Mises angle from the red channel; link 2: von Mises absolute
+# angle from the green channel read through an attention window centred on
+# the end of link 1 (learned length l1 = sigmoid(.)).
+system: acrobot
+data: data/acrobot
+model:
+  variant: cavae          # cavae | caae
+  encoder_hidden: 300     # per object: MLP 4096 -> 300 -> 300 -> code, ELU
+  content_hidden: 100     # per object: content MLP 1 -> 100 -> 100 -> 4096, ELU
+  dynamics_hidden:        # tanh MLPs on (cos phi1, sin phi1, cos psi2, sin psi2)
+    mass: 300
+    potential: 100
+    input: 100
+train:
+  t_pred: 4               # windows of 5 frames
+  integrator: euler       # Euler while training, as the paper
+  lr: 1.0e-3
+  lr_steps: []            # [epoch, lr]: lr from that epoch on
+  adam_epsilon: 1.0e-8    # PyTorch's default
+  batch: 256
+  epochs: 1000            # the paper: about 1000
+  lambda: 0.01            # used when lambda_anneal is false
+  lambda_anneal: true     # lambda = min(epoch / 8000, 0.375), as the paper's acrobot
+  homogeneous_controls: true
+  seed: 0
+  threads: 0              # 0: all cores
+eval:
+  integrator: rk4

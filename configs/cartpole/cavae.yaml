@@ -1,0 +1,29 @@
+# Lagrangian caVAE on the fully actuated cartpole (paper-facts section 3).
+# Data: lagvae generate --system cartpole --out data/cartpole
+# Cart: Gaussian position r from the red channel; pole: von Mises angle phi
+# from the green channel read through an attention window centred on the cart.
+system: cartpole
+data: data/cartpole
+model:
+  variant: cavae          # cavae | caae
+  encoder_hidden: 300     # per object: MLP 4096 -> 300 -> 300 -> code, ELU
+  content_hidden: 100     # per object: content MLP 1 -> 100 -> 100 -> 4096, ELU
+  dynamics_hidden:        # tanh MLPs on (r, cos phi, sin phi)
+    mass: 300
+    potential: 100
+    input: 100
+train:
+  t_pred: 4               # windows of 5 frames
+  integrator: euler       # Euler while training, as the paper
+  lr: 1.0e-3
+  lr_steps: []            # [epoch, lr]: lr from that epoch on
+  adam_epsilon: 1.0e-8    # PyTorch's default
+  batch: 1024
+  epochs: 500
+  lambda: 0.01            # weight of (mean ||(alpha, beta)|| - 1)^2
+  lambda_anneal: false    # true: lambda = min(epoch / 8000, 0.375)
+  homogeneous_controls: true
+  seed: 0
+  threads: 0              # 0: all cores
+eval:
+  integrator: rk4

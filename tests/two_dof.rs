@@ -1,0 +1,287 @@
+//! The two-degree-of-freedom systems: the Lagrangian layer on the true
+//! cartpole and acrobot, the attention windows on rendered frames, the
+//! model's layout checks, and short trainings.
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use lagvae::model::cavae::{attention_window, check_layout};
+use lagvae::model::lagrangian::derivative;
+use lagvae::model::true_parts::TrueParts;
+use lagvae::physics::TrueModel;
+use lagvae::sim::{FrameRenderer, Simulator};
+use lagvae::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec};
+use rand::Rng;
+
+fn device() -> Device {
+    Device::flex()
+}
+
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.try_into_vec_as::<f32>().unwrap()
+}
+
+/// Latent [e(q), qdot] rows of true states.
+fn latent(spec: &SystemSpec, states: &[Vec<f64>]) -> Tensor<2> {
+    let n = spec.nq();
+    let mut v = Vec::new();
+    for s in states {
+        for (j, c) in spec.coordinates.iter().enumerate() {
+            match c.kind {
+                CoordKind::Angle => v.extend([s[j].cos() as f32, s[j].sin() as f32]),
+                CoordKind::Position => v.push(s[j] as f32),
+            }
+        }
+        v.extend(s[n..].iter().map(|&x| x as f32));
+    }
+    let width = v.len() / states.len();
+    Tensor::<2>::from_data(TensorData::new(v, [states.len(), width]), &device())
+}
+
+#[test]
+fn the_lagrangian_layer_on_the_true_parts_gives_the_simulators_accelerations() {
+    let mut rng = common::rng(40);
+    for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
+        let spec = kind.spec();
+        let parts = TrueParts::new(kind);
+        let truth = TrueModel::new(kind);
+        let mut sim = Simulator::new(spec).unwrap();
+        let b = 64;
+        let states: Vec<Vec<f64>> = (0..b)
+            .map(|_| common::uniform(&mut rng, spec.state_dim(), 3.0))
+            .collect();
+        let us: Vec<Vec<f64>> = (0..b)
+            .map(|_| common::uniform(&mut rng, spec.control_dim(), 5.0))
+            .collect();
+        let u = Tensor::<2>::from_data(
+            TensorData::new(
+                us.iter().flatten().map(|&x| x as f32).collect::<Vec<_>>(),
+                [b, spec.control_dim()],
+            ),
+            &device(),
+        );
+        let dz = host(derivative(
+            &parts,
+            parts.embedding(),
+            latent(spec, &states),
+            u,
+        ));
+        let width = dz.len() / b;
+        let n = spec.nq();
+        for (i, (s, u)) in states.iter().zip(&us).enumerate() {
+            sim.set(s, u).unwrap();
+            let mujoco = sim.acceleration();
+            let closed = truth.acceleration(s, u);
+            for j in 0..n {
+                let got = dz[i * width + width - n + j] as f64;
+                let tol = 1e-3 * (1.0 + mujoco[j].abs());
+                assert!(
+                    (got - mujoco[j]).abs() < tol && (got - closed[j]).abs() < tol,
+                    "{kind} state {s:?} u {u:?}: qdd[{j}] layer {got}, MuJoCo {}, closed form {}",
+                    mujoco[j],
+                    closed[j]
+                );
+            }
+        }
+    }
+}
+
+/// One channel of a rendered frame at state q (zero velocities), as [1, H*W].
+fn channel(kind: SystemKind, q: &[f64], ch: usize) -> Vec<f32> {
+    let spec = kind.spec();
+    let mut sim = Simulator::new(spec).unwrap();
+    let mut r = FrameRenderer::new(&sim).unwrap();
+    let mut s = q.to_vec();
+    s.resize(spec.state_dim(), 0.0);
+    let f = r.render_state(&mut sim, &s).unwrap();
+    let hw = spec.image.height * spec.image.width;
+    f[ch * hw..(ch + 1) * hw]
+        .iter()
+        .map(|&v| v as f32 / 255.0)
+        .collect()
+}
+
+fn crop(kind: SystemKind, img: &[f32], x: f64, y: f64) -> Vec<f32> {
+    let spec = kind.spec();
+    let (h, w) = (spec.image.height, spec.image.width);
+    let t = |v: f64| Tensor::<2>::from_data(TensorData::new(vec![v as f32], [1, 1]), &device());
+    let c = Tensor::<2>::from_data(TensorData::new(img.to_vec(), [1, h * w]), &device());
+    host(attention_window(c, t(x), t(y), h, w))
+}
+
+/// Intensity-weighted centroid in pixels (column, row).
+fn centroid(img: &[f32], w: usize) -> (f64, f64) {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for (i, &v) in img.iter().enumerate() {
+        let v = v as f64;
+        sx += v * (i % w) as f64;
+        sy += v * (i / w) as f64;
+        n += v;
+    }
+    assert!(n > 0.0, "empty image");
+    (sx / n, sy / n)
+}
+
+#[test]
+fn attention_windows_centre_the_pole_on_its_cart_and_link_2_on_the_elbow() {
+    // Cartpole: 64 px over 4.8 m. Moving the window by a whole number of
+    // pixels is exact: the crop equals the pole drawn with the cart at 0.
+    let (kind, w) = (SystemKind::Cartpole, 64);
+    let px_m = 4.8 / 64.0;
+    for (px, phi) in [(12.0, 0.4), (-17.0, -2.5), (5.0, 3.0)] {
+        let r = px * px_m;
+        let got = crop(kind, &channel(kind, &[r, phi], 1), r / 2.4, 0.0);
+        let want = channel(kind, &[0.0, phi], 1);
+        let diff = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(
+            diff < 1e-4,
+            "cart at {r} m, phi {phi}: crop differs from the centred pole by {diff}"
+        );
+    }
+    // Any offset: the window moves the pole's centroid by exactly the anchor
+    // (bilinear shifts keep centroids), and what it centres is the cart:
+    // the pole's centre sits 0.7 m from the window centre along phi.
+    // Carts within 1 m of the centre, so the 1.4 m pole stays in view.
+    let mut rng = common::rng(41);
+    for _ in 0..10 {
+        let (r, phi) = (rng.random_range(-0.95..0.95), rng.random_range(-3.1..3.1));
+        let img = channel(kind, &[r, phi], 1);
+        let before = centroid(&img, w);
+        let got = centroid(&crop(kind, &img, r / 2.4, 0.0), w);
+        let shift = r / 2.4 * 32.0;
+        assert!(
+            (got.0 - (before.0 - shift)).abs() < 0.02 && (got.1 - before.1).abs() < 0.02,
+            "cart at {r:.3}: the window moved the centroid from {before:?} to {got:?}, not by {shift:.3} px"
+        );
+        let centre = (31.5 + 0.7 * phi.sin() / px_m, 31.5 - 0.7 * phi.cos() / px_m);
+        let err = ((got.0 - centre.0).powi(2) + (got.1 - centre.1).powi(2)).sqrt();
+        assert!(
+            err < 1.0,
+            "cart at {r:.3}, phi {phi:.3}: pole centre {got:?}, expected {centre:?}"
+        );
+    }
+    // Acrobot: link 2's window at the true elbow l1 (sin phi1, cos phi1)
+    // (1 m of a 2.2 m half-view) puts the elbow in the centre: link 2's
+    // centre is 0.5 m from it along the absolute angle phi1 + phi2.
+    let kind = SystemKind::Acrobot;
+    let px_m = 4.4 / 64.0;
+    for _ in 0..10 {
+        let (p1, p2) = (rng.random_range(-3.1..3.1), rng.random_range(-3.1..3.1));
+        let l = 1.0 / 2.2;
+        let (ax, ay) = (l * f64::sin(p1), l * f64::cos(p1));
+        let img = channel(kind, &[p1, p2], 1);
+        let before = centroid(&img, w);
+        let got = centroid(&crop(kind, &img, ax, ay), w);
+        assert!(
+            (got.0 - (before.0 - ax * 32.0)).abs() < 0.02
+                && (got.1 - (before.1 - ay * 32.0)).abs() < 0.02,
+            "acrobot at ({p1:.3}, {p2:.3}): the window moved link 2 from {before:?} to {got:?}"
+        );
+        let psi = p1 + p2;
+        let centre = (31.5 + 0.5 * psi.sin() / px_m, 31.5 + 0.5 * psi.cos() / px_m);
+        let err = ((got.0 - centre.0).powi(2) + (got.1 - centre.1).powi(2)).sqrt();
+        assert!(err < 1.0, "acrobot at ({p1:.3}, {p2:.3}): link-2 centre {got:?}, expected {centre:?} ({err:.2} px)");
+    }
+}
+
+#[test]
+fn every_system_has_a_buildable_layout_and_bad_layouts_are_named() {
+    for kind in SystemKind::ALL {
+        check_layout(kind.spec()).unwrap_or_else(|e| panic!("{kind}: {e}"));
+    }
+    let base = SystemKind::Acrobot.spec();
+    let with = |objects: Vec<ObjectSpec>| SystemSpec {
+        objects: Box::leak(objects.into_boxed_slice()),
+        ..*base
+    };
+    let (o1, o2) = (base.objects[0], base.objects[1]);
+    // Link 2 before the link it hangs from.
+    let e = check_layout(&with(vec![o2, o1])).unwrap_err();
+    assert!(e.contains("link2") && e.contains("earlier object"), "{e}");
+    // Two objects for one coordinate.
+    let e = check_layout(&with(vec![
+        o1,
+        ObjectSpec {
+            coordinate: 0,
+            anchor: Anchor::Centre,
+            ..o2
+        },
+    ]))
+    .unwrap_err();
+    assert!(e.contains("coordinate 0"), "{e}");
+    // A channel the image does not have.
+    let e = check_layout(&with(vec![o1, ObjectSpec { channel: 5, ..o2 }])).unwrap_err();
+    assert!(e.contains("channel 5"), "{e}");
+    // A pole hanging from an angle, as if it were a cart.
+    let e = check_layout(&with(vec![
+        o1,
+        ObjectSpec {
+            anchor: Anchor::Track(0),
+            ..o2
+        },
+    ]))
+    .unwrap_err();
+    assert!(e.contains("Position"), "{e}");
+}
+
+#[test]
+fn short_trainings_lower_the_loss_of_both_systems() {
+    use lagvae::config::Config;
+    use lagvae::data::{self, GenerateOptions};
+    use lagvae::train::{train, RunDir};
+    let dir = tempfile::tempdir().unwrap();
+    for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
+        let data_dir = dir.path().join(kind.name());
+        std::fs::create_dir_all(&data_dir).unwrap();
+        let opts = GenerateOptions {
+            trajectories: 8,
+            seed: 6,
+            ..GenerateOptions::paper(kind)
+        };
+        let g = data::generate(&opts, &|_| {}).unwrap();
+        data::save_datasets(&[
+            (&data_dir.join("train.safetensors"), &g.train),
+            (&data_dir.join("test.safetensors"), &g.test),
+        ])
+        .unwrap();
+        let epochs = 8;
+        let sets = [
+            format!("data={}", data_dir.display()),
+            format!("train.epochs={epochs}"),
+            "train.batch=64".into(),
+            "model.encoder_hidden=32".into(),
+            "model.content_hidden=32".into(),
+            "model.dynamics_hidden.mass=16".into(),
+            "model.dynamics_hidden.potential=16".into(),
+            "model.dynamics_hidden.input=16".into(),
+        ];
+        let path = format!("configs/{}/cavae.yaml", kind.name());
+        let cfg = Config::load(std::path::Path::new(&path), &sets).unwrap();
+        let run = RunDir::new(dir.path().join(format!("run-{kind}")));
+        let mut losses = Vec::new();
+        let state = train(&cfg, &run, false, &mut |s| losses.push((s.epoch, s.loss))).unwrap();
+        assert_eq!(state.epoch, epochs as u64);
+        let mean = |e: u64| {
+            let v: Vec<f64> = losses
+                .iter()
+                .filter(|(x, _)| *x == e)
+                .map(|(_, l)| *l)
+                .collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (first, last) = (mean(0), mean(epochs as u64 - 1));
+        eprintln!("{kind}: loss {first:.2} -> {last:.2}");
+        assert!(
+            last.is_finite() && last < 0.7 * first,
+            "{kind}: loss {first:.2} -> {last:.2}"
+        );
+        // The trained run evaluates end to end: finite MSE, a fit per coordinate.
+        let report = lagvae::eval::evaluate(&run, None).unwrap();
+        assert!(report.test_mse.is_finite() && report.test_mse > 0.0);
+        assert_eq!(report.coordinates.len(), 2);
+        assert_eq!(report.link_length_m.is_some(), kind == SystemKind::Acrobot);
+    }
+}
