@@ -10,12 +10,12 @@
 #     then times all three default data sets back to back. Writes
 #     results/bench_generate.json and results/bench_generate.md.
 #
-#   scripts/bench.sh train-step [SYSTEM]
+#   scripts/bench.sh train-step [SYSTEM|all] [STEPS]
 #     Times the full training step (forward, backward, Adam) of the caVAE with
 #     `lagvae bench train-step` and, in the same run, benches/torch_reference.py
 #     (PyTorch eager on CPU, the reference algorithm with double backward),
-#     both at batch 512 with all cores; prints both and the ratio and writes
-#     results/bench_train_step.json and results/bench_train_step.md.
+#     both at batch 512 with all cores, median of STEPS (30) steps; prints both
+#     and the ratio and writes results/bench_train_step_SYSTEM.{json,md}.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -23,8 +23,8 @@ cd "$root"
 what="${1:-}"
 case "$what" in
   generate) system="${2:-cartpole}" ;;
-  train-step) system="${2:-pendulum}" ;;
-  *) echo "usage: scripts/bench.sh generate|train-step [SYSTEM]" >&2; exit 2 ;;
+  train-step) system="${2:-pendulum}"; steps="${3:-30}" ;;
+  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS]" >&2; exit 2 ;;
 esac
 
 cargo build --release --locked --quiet
@@ -41,38 +41,42 @@ cores="$(nproc)"
 
 if [ "$what" = train-step ]; then
   need_py torch torch
+  if [ "$system" = all ]; then systems="pendulum cartpole acrobot"; else systems="$system"; fi
+  for system in $systems; do
   echo "[bench] lagvae bench train-step --system $system --threads $cores"
-  ours=$("$bin" bench train-step --system "$system" --threads "$cores" --json)
+  ours=$("$bin" bench train-step --system "$system" --threads "$cores" --steps "$steps" --json)
   echo "$ours"
-  echo "[bench] benches/torch_reference.py --threads $cores"
-  theirs=$("$venv/bin/python" benches/torch_reference.py --threads "$cores")
+  echo "[bench] benches/torch_reference.py --system $system --threads $cores"
+  theirs=$("$venv/bin/python" benches/torch_reference.py --system "$system" --threads "$cores" --steps "$steps")
   echo "$theirs"
   python3 - "$ours" "$theirs" "$cores" <<'PY'
 import json, subprocess, sys, datetime
 ours, theirs, cores = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3])
 cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
 ratio = theirs["median_ms"] / ours["median_ms"]
-res = {"command": f"scripts/bench.sh train-step {ours['system']}", "date": datetime.date.today().isoformat(),
+system = ours["system"]
+res = {"command": f"scripts/bench.sh train-step {system}", "date": datetime.date.today().isoformat(),
        "machine": f"{cores} cores, {cpu}", "lagvae": ours, "pytorch": theirs, "speedup_vs_pytorch": round(ratio, 2)}
-print(f"lagvae {ours['median_ms']:.1f} ms/step, PyTorch {theirs['median_ms']:.1f} ms/step: {ratio:.2f}x")
-with open("results/bench_train_step.json", "w") as f:
+print(f"{system}: lagvae {ours['median_ms']:.1f} ms/step, PyTorch {theirs['median_ms']:.1f} ms/step: {ratio:.2f}x")
+with open(f"results/bench_train_step_{system}.json", "w") as f:
     json.dump(res, f, indent=2); f.write("\n")
-with open("results/bench_train_step.md", "w") as f:
-    f.write(f"""# Training-step benchmark
+with open(f"results/bench_train_step_{system}.md", "w") as f:
+    f.write(f"""# Training-step benchmark: {system}
 
 Command: `{res['command']}` ({res['date']}, {res['machine']}).
 
-Full training step (forward, backward, Adam) of the {ours['system']} Lagrangian caVAE, batch {ours['batch']},
-{cores} threads, median of {ours['steps']} steps after warm-up.
+Full training step (forward, backward, Adam) of the {system} Lagrangian caVAE, batch {ours['batch']},
+{cores} threads, median of {ours['steps']} steps after warm-up, random sparse frames of the real shape.
 
 | implementation | median ms | min | max |
 |---|---|---|---|
-| lagvae (burn 0.22 flex, fused spatial transformer) | {ours['median_ms']:.1f} | {ours['min_ms']:.1f} | {ours['max_ms']:.1f} |
+| lagvae (burn 0.22 flex, fused spatial transformer and activations) | {ours['median_ms']:.1f} | {ours['min_ms']:.1f} | {ours['max_ms']:.1f} |
 | benches/torch_reference.py (PyTorch {theirs['torch']} eager, double backward) | {theirs['median_ms']:.1f} | {theirs['min_ms']:.1f} | {theirs['max_ms']:.1f} |
 
 lagvae is {ratio:.2f}x the speed of the PyTorch reference.
 """)
 PY
+  done
   exit 0
 fi
 

@@ -335,3 +335,44 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
         1e-5,
     );
 }
+
+#[test]
+fn the_sparse_input_first_layer_equals_the_dense_one_in_value_and_gradient() {
+    use lagvae::model::linear_fused::linear_of_data;
+    let ad = device().autodiff();
+    let mut rng = common::rng(33);
+    let (n, d, h) = (37, 50, 19);
+    // Frames: mostly zeros, some full and some partial intensities.
+    let x: Vec<f64> = (0..n * d)
+        .map(|_| match rng.random_range(0..10) {
+            0 => 1.0,
+            1 => rng.random_range(0.0..1.0),
+            _ => 0.0,
+        })
+        .collect();
+    let w: Vec<f64> = (0..d * h).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let b: Vec<f64> = (0..h).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let weights: Vec<f64> = (0..n * h).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let run = |sparse: bool| {
+        let xt = tensor2(&x, [n, d], &ad);
+        let wt = tensor2(&w, [d, h], &ad).require_grad();
+        let bt = Tensor::<1>::from_data(TensorData::new(b.clone(), [h]), &ad).require_grad();
+        let y = if sparse {
+            linear_of_data(xt, wt.clone(), bt.clone())
+        } else {
+            xt.matmul(wt.clone()).add(bt.clone().unsqueeze::<2>())
+        };
+        let loss = y.clone().mul(tensor2(&weights, [n, h], &ad)).sum();
+        let grads = loss.backward();
+        (
+            host(y),
+            host(wt.grad(&grads).unwrap()),
+            host(bt.grad(&grads).unwrap()),
+        )
+    };
+    let (ys, ws, bs) = run(true);
+    let (yd, wd, bd) = run(false);
+    assert_close("y", &ys, &yd, 1e-12);
+    assert_close("dW", &ws, &wd, 1e-12);
+    assert_close("db", &bs, &bd, 1e-12);
+}

@@ -217,7 +217,8 @@ impl CaVae {
         let mut codes: Vec<Option<Code>> = vec![None; self.emb.n()];
         for (obj, enc) in spec.objects.iter().zip(&self.encoders) {
             let channel = x.clone().narrow(1, obj.channel * hw, hw);
-            let input = if obj.anchor == Anchor::Centre {
+            let data = obj.anchor == Anchor::Centre;
+            let input = if data {
                 channel
             } else {
                 let slot = |k: usize| {
@@ -229,7 +230,7 @@ impl CaVae {
                 let (ax, ay) = self.anchor(obj, &slot, b, &device);
                 attention_window(channel, ax, ay, h, w)
             };
-            codes[obj.coordinate] = Some(enc.forward(input));
+            codes[obj.coordinate] = Some(enc.forward(input, data));
         }
         codes
             .into_iter()

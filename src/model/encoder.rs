@@ -59,9 +59,14 @@ impl CoordEncoder {
         }
     }
 
-    /// Encodes images [B, H*W].
-    pub fn forward(&self, x: Tensor<2>) -> Code {
-        let out = self.net.forward(x);
+    /// Encodes images [B, H*W]; `data`: x is a data frame (no gradient flows
+    /// to it, so the first layer may skip its zeros), not an attention window.
+    pub fn forward(&self, x: Tensor<2>, data: bool) -> Code {
+        let out = if data {
+            self.net.forward_data(x)
+        } else {
+            self.net.forward(x)
+        };
         match self.kind {
             CoordKind::Angle => {
                 let raw = out.clone().narrow(1, 0, 2);

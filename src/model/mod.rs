@@ -11,6 +11,7 @@ pub mod distributions;
 pub mod encoder;
 pub mod integrate;
 pub mod lagrangian;
+pub mod linear_fused;
 pub mod nets;
 pub mod spatial;
 pub mod spatial_fused;
@@ -21,7 +22,7 @@ pub use cavae::{CaVae, Forward};
 use lagrangian::PartsHidden;
 
 /// Whether `device` is burn's flex CPU backend, where the fused kernels of
-/// [`spatial_fused`] and [`activation_fused`] apply.
+/// [`spatial_fused`], [`activation_fused`] and [`linear_fused`] apply.
 pub(crate) fn is_flex(device: &Device) -> bool {
     matches!(
         device.clone().without_autodiff().as_dispatch(),

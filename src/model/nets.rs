@@ -114,6 +114,31 @@ impl Mlp {
         h
     }
 
+    /// [`Self::forward`] for data inputs (frames): no gradient flows to `x`,
+    /// and on flex the first layer skips x's zeros
+    /// ([`super::linear_fused`]). Same values as `forward(x.detach())`.
+    pub fn forward_data(&self, x: Tensor<2>) -> Tensor<2> {
+        let first = &self.layers[0];
+        let (Some(bias), true) = (first.bias.as_ref(), super::is_flex(&x.device())) else {
+            return self.forward(x.detach());
+        };
+        let z = super::linear_fused::linear_of_data(x, first.weight.val(), bias.val());
+        let mut h = if self.activated(0) {
+            self.act.apply(z)
+        } else {
+            z
+        };
+        for (i, layer) in self.layers.iter().enumerate().skip(1) {
+            let z = layer.forward(h);
+            h = if self.activated(i) {
+                self.act.apply(z)
+            } else {
+                z
+            };
+        }
+        h
+    }
+
     /// Output and its directional derivatives: `x` [B, d_in] and `k` tangent
     /// directions `t` [K, B, d_in] give ([B, d_out], [K, B, d_out]).
     pub fn forward_jvp(&self, x: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
