@@ -187,8 +187,9 @@ pub fn train(
         None
     };
     if let Some(done) = resumed_from {
-        // What was trained must not change: only the epoch budget, and the
-        // learning rates of epochs not yet run, may differ.
+        // What was trained must not change: only the epoch budget, the
+        // learning rates of epochs not yet run, and the thread count (an
+        // execution detail: sums may then differ in the last bits) may differ.
         let saved = run.load_config()?;
         let past = |c: &Config| (0..done).map(|e| c.lr_at(e).to_bits()).collect::<Vec<_>>();
         let (mut a, mut b) = (saved.clone(), cfg.clone());
@@ -196,12 +197,13 @@ pub fn train(
             c.train.epochs = 0;
             c.train.lr_steps.clear();
             c.train.lr = 0.0;
+            c.train.threads = 0;
         }
         if a != b || past(&saved) != past(cfg) {
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs and the learning rates of epochs from {done} on may change)",
+                    "the config differs from the one saved in {} (only train.epochs, train.threads and the learning rates of epochs from {done} on may change)",
                     run.config().display()
                 ),
             ));

@@ -274,66 +274,69 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
     let mut rng = common::rng(31);
     let (content, poses) = random_sampler_inputs(&mut rng, h * w, n, (1.0, 1.0 + 1e-9));
     let target: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
-    let wts = [0.5, -1.0, 2.0];
-    // sum_n wts[n] * ||sample_n - target_n||^2, fused or through the plain sampler.
-    let loss = |c: Tensor<1>, pt: Tensor<2>, fused: bool| -> Tensor<1> {
-        let dev = c.device();
-        let col = |j: usize| pt.clone().narrow(1, j, 1);
-        let pose = Pose {
-            cos: col(0),
-            sin: col(1),
-            tx: col(2),
-            ty: col(3),
+    // Unequal weights (an exact recomputation in the backward) and equal
+    // ones (a mean over the batch: the saved gradient sum).
+    for wts in [[0.5, -1.0, 2.0], [0.25; 3]] {
+        // sum_n wts[n] * ||sample_n - target_n||^2, fused or through the plain sampler.
+        let loss = |c: Tensor<1>, pt: Tensor<2>, fused: bool| -> Tensor<1> {
+            let dev = c.device();
+            let col = |j: usize| pt.clone().narrow(1, j, 1);
+            let pose = Pose {
+                cos: col(0),
+                sin: col(1),
+                tx: col(2),
+                ty: col(3),
+            };
+            let t = tensor2(&target, [n, h * w], &dev);
+            let per = if fused {
+                sq_error_shared(c, &pose, t, h, w)
+            } else {
+                sample_shared_generic(c, &pose, h, w)
+                    .sub(t)
+                    .powi_scalar(2)
+                    .sum_dim(1)
+                    .reshape([n])
+            };
+            per.mul(Tensor::<1>::from_data(
+                TensorData::new(wts.to_vec(), [n]),
+                &dev,
+            ))
+            .sum()
         };
-        let t = tensor2(&target, [n, h * w], &dev);
-        let per = if fused {
-            sq_error_shared(c, &pose, t, h, w)
-        } else {
-            sample_shared_generic(c, &pose, h, w)
-                .sub(t)
-                .powi_scalar(2)
-                .sum_dim(1)
-                .reshape([n])
+        let on = |c: &[f64], p: &[f64], dev: &Device| {
+            (
+                Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev),
+                tensor2(p, [n, 4], dev),
+            )
         };
-        per.mul(Tensor::<1>::from_data(
-            TensorData::new(wts.to_vec(), [n]),
-            &dev,
-        ))
-        .sum()
-    };
-    let on = |c: &[f64], p: &[f64], dev: &Device| {
-        (
-            Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev),
-            tensor2(p, [n, 4], dev),
-        )
-    };
-    let (c, p) = on(&content, &poses, &plain);
-    let fused_value = host(loss(c.clone(), p.clone(), true))[0];
-    let plain_value = host(loss(c, p, false))[0];
-    assert!((fused_value - plain_value).abs() < 1e-10 * (1.0 + plain_value.abs()));
-    let (c, p) = on(&content, &poses, &ad);
-    let (c, p) = (c.require_grad(), p.require_grad());
-    let grads = loss(c.clone(), p.clone(), true).backward();
-    let f_c = |x: &[f64]| {
-        let (c, p) = on(x, &poses, &plain);
-        host(loss(c, p, true))[0]
-    };
-    let f_p = |x: &[f64]| {
-        let (c, p) = on(&content, x, &plain);
-        host(loss(c, p, true))[0]
-    };
-    assert_close(
-        "sq-error d/dcontent",
-        &host(c.grad(&grads).unwrap()),
-        &fd(&f_c, &content, 1e-6),
-        1e-6,
-    );
-    assert_close(
-        "sq-error d/dpose",
-        &host(p.grad(&grads).unwrap()),
-        &fd(&f_p, &poses, 1e-7),
-        1e-5,
-    );
+        let (c, p) = on(&content, &poses, &plain);
+        let fused_value = host(loss(c.clone(), p.clone(), true))[0];
+        let plain_value = host(loss(c, p, false))[0];
+        assert!((fused_value - plain_value).abs() < 1e-10 * (1.0 + plain_value.abs()));
+        let (c, p) = on(&content, &poses, &ad);
+        let (c, p) = (c.require_grad(), p.require_grad());
+        let grads = loss(c.clone(), p.clone(), true).backward();
+        let f_c = |x: &[f64]| {
+            let (c, p) = on(x, &poses, &plain);
+            host(loss(c, p, true))[0]
+        };
+        let f_p = |x: &[f64]| {
+            let (c, p) = on(&content, x, &plain);
+            host(loss(c, p, true))[0]
+        };
+        assert_close(
+            &format!("sq-error d/dcontent, weights {wts:?}"),
+            &host(c.grad(&grads).unwrap()),
+            &fd(&f_c, &content, 1e-6),
+            1e-6,
+        );
+        assert_close(
+            &format!("sq-error d/dpose, weights {wts:?}"),
+            &host(p.grad(&grads).unwrap()),
+            &fd(&f_p, &poses, 1e-7),
+            1e-5,
+        );
+    }
 }
 
 #[test]
@@ -375,4 +378,37 @@ fn the_sparse_input_first_layer_equals_the_dense_one_in_value_and_gradient() {
     assert_close("y", &ys, &yd, 1e-12);
     assert_close("dW", &ws, &wd, 1e-12);
     assert_close("db", &bs, &bd, 1e-12);
+}
+
+#[test]
+fn attention_window_pose_gradients_need_no_content_gradient() {
+    // Frames under a window are data: the backward then skips the content
+    // gradient, and the pose gradient must not change.
+    let ad = device().autodiff();
+    let (h, w, n) = (8, 8, 4);
+    let mut rng = common::rng(34);
+    let (_, poses) = random_sampler_inputs(&mut rng, h * w, n, (0.8, 1.2));
+    let images: Vec<f64> = (0..n * h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    let weights: Vec<f64> = (0..n * h * w)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let pose_grad = |track_content: bool| {
+        let mut c = tensor2(&images, [n, h * w], &ad);
+        if track_content {
+            c = c.require_grad();
+        }
+        let p = tensor2(&poses, [n, 4], &ad).require_grad();
+        let col = |j: usize| p.clone().narrow(1, j, 1);
+        let pose = Pose {
+            cos: col(0),
+            sin: col(1),
+            tx: col(2),
+            ty: col(3),
+        };
+        let loss = sample_each(c, &pose, h, w)
+            .mul(tensor2(&weights, [n, h * w], &ad))
+            .sum();
+        host(p.grad(&loss.backward()).unwrap())
+    };
+    assert_close("pose gradient", &pose_grad(false), &pose_grad(true), 1e-12);
 }

@@ -212,10 +212,11 @@ impl<T: Real> Row<T> {
     }
 
     /// Adds the gradients of row `i` given d loss / d value in `go` (already
-    /// masked): the content's into the padded buffer `gpad`, the pose's
-    /// (d cos, d sin, d tx, d ty) into `dp`.
+    /// masked): the content's into the padded buffer `gpad` (skipped when
+    /// None: data images need none), the pose's (d cos, d sin, d tx, d ty)
+    /// into `dp`.
     #[inline(always)]
-    fn accumulate(&mut self, g: &Geometry<T>, gpad: &mut [T], dp: &mut [T; 4], i: usize) {
+    fn accumulate(&mut self, g: &Geometry<T>, gpad: Option<&mut [T]>, dp: &mut [T; 4], i: usize) {
         let w = g.w;
         let one = T::one();
         let (fx, fy, go) = (&self.fx[..w], &self.fy[..w], &self.go[..w]);
@@ -239,6 +240,9 @@ impl<T: Real> Row<T> {
         dp[1] = dp[1] + dot_lanes(gy, &g.xg) - y * sgx;
         dp[2] = dp[2] + sgx;
         dp[3] = dp[3] + sgy;
+        let Some(gpad) = gpad else {
+            return;
+        };
         let wp = g.wp();
         for j in 0..w {
             let kk = self.k[j] as usize;
@@ -277,14 +281,17 @@ fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
     }
 }
 
-/// One sample of [`sq_error_with_grads_kernel`]: its squared error, and its
-/// local gradients into `gpad` (padded content) and `dp` (pose).
+/// One sample of [`sq_error_with_grads_kernel`]: its squared error, and the
+/// gradients of `weight` times it into `gpad` (padded content, added) and
+/// `dp` (pose).
 #[multiversion::multiversion(targets = "simd")]
+#[allow(clippy::too_many_arguments)]
 fn sq_error_grads_one<T: Real>(
     g: &Geometry<T>,
     pc: &[T],
     pose: &[T],
     t: &[T],
+    weight: T,
     row: &mut Row<T>,
     gpad: &mut [T],
     dp: &mut [T; 4],
@@ -293,7 +300,10 @@ fn sq_error_grads_one<T: Real>(
     for i in 0..g.h {
         row.sample(g, pc, pose, i);
         acc = acc + row.sq_error_grad(&t[i * g.w..(i + 1) * g.w]);
-        row.accumulate(g, gpad, dp, i);
+        if weight != T::one() {
+            row.go[..g.w].iter_mut().for_each(|v| *v = *v * weight);
+        }
+        row.accumulate(g, Some(&mut *gpad), dp, i);
     }
     acc
 }
@@ -359,16 +369,23 @@ pub fn sq_error_kernel<T: Real>(
         .collect()
 }
 
-/// [`sq_error_kernel`] with the per-sample local gradients, in one pass:
-/// returns (loss [N], d loss_n / d pose_n [N*4], d loss_n / d content [N*h*w]).
-/// The backward then only weighs them by the incoming per-sample gradients,
-/// which is exact because loss_n depends on the content and on pose n only.
+/// Samples per parallel task of the gradient kernels: fixed, so that the
+/// content-gradient sums do not depend on the thread count.
+const SAMPLES: usize = 32;
+
+/// [`sq_error_kernel`] with gradients, in one pass: returns (loss_n [N],
+/// d loss_n / d pose_n [N*4], sum_n weight_n d loss_n / d content [h*w]),
+/// weights 1 when `weights` is None. The backward of a sum or mean of the
+/// losses (equal weights) needs only the unweighted sum; any other weighting
+/// is recomputed exactly with `weights` (the pose gradients of sample n only
+/// scale, as loss_n depends on pose n alone).
 pub fn sq_error_with_grads_kernel<T: Real>(
     content: &[T],
     poses: &[T],
     target: &[T],
     h: usize,
     w: usize,
+    weights: Option<&[T]>,
 ) -> (Vec<T>, Vec<T>, Vec<T>) {
     let hw = h * w;
     let n = poses.len() / 4;
@@ -376,63 +393,43 @@ pub fn sq_error_with_grads_kernel<T: Real>(
     let pc = padded(content, h, w);
     let mut loss = vec![T::zero(); n];
     let mut gpose = vec![T::zero(); 4 * n];
-    let mut gcontent = vec![T::zero(); n * hw];
-    loss.par_iter_mut()
-        .zip(gpose.par_chunks_mut(4))
-        .zip(gcontent.par_chunks_mut(hw))
-        .zip(poses.par_chunks(4).zip(target.par_chunks(hw)))
-        .for_each_init(
-            || (g.row(), vec![T::zero(); (h + 2) * g.wp()]),
-            |(row, gpad), (((l, gp), gc), (p, t))| {
-                gpad.fill(T::zero());
+    let parts: Vec<Vec<T>> = loss
+        .par_chunks_mut(SAMPLES)
+        .zip(gpose.par_chunks_mut(4 * SAMPLES))
+        .zip(
+            poses
+                .par_chunks(4 * SAMPLES)
+                .zip(target.par_chunks(hw * SAMPLES)),
+        )
+        .enumerate()
+        .map(|(ci, ((ls, gps), (ps, ts)))| {
+            let mut row = g.row();
+            let mut gpad = vec![T::zero(); (h + 2) * g.wp()];
+            let samples = ls
+                .iter_mut()
+                .zip(gps.chunks_mut(4))
+                .zip(ps.chunks(4).zip(ts.chunks(hw)));
+            for (k, ((l, gp), (p, t))) in samples.enumerate() {
+                let weight = weights.map_or(T::one(), |wt| wt[ci * SAMPLES + k]);
                 let mut dp = [T::zero(); 4];
-                *l = sq_error_grads_one(&g, &pc, p, t, row, gpad, &mut dp);
+                *l = sq_error_grads_one(&g, &pc, p, t, weight, &mut row, &mut gpad, &mut dp);
                 gp.copy_from_slice(&dp);
-                unpad_into(gpad, h, w, gc);
-            },
-        );
-    (loss, gpose, gcontent)
-}
-
-/// The backward of [`sq_error_with_grads_kernel`]: weighs the saved local
-/// gradients by the per-sample gradients `g` (N).
-pub fn weigh_local_grads<T: Real>(
-    g: &[T],
-    gpose: &[T],
-    gcontent: &[T],
-    hw: usize,
-) -> (Vec<T>, Vec<T>) {
-    let gp = gpose
-        .chunks(4)
-        .zip(g)
-        .flat_map(|(p, &gn)| p.iter().map(move |&v| v * gn))
-        .collect();
-    let threads = rayon::current_num_threads().max(1);
-    let chunk = g.len().div_ceil(threads).max(1);
-    let gc = g
-        .par_chunks(chunk)
-        .zip(gcontent.par_chunks(chunk * hw))
-        .map(|(gs, rows)| {
-            let mut acc = vec![T::zero(); hw];
-            for (&gn, row) in gs.iter().zip(rows.chunks(hw)) {
-                for (a, &v) in acc.iter_mut().zip(row) {
-                    *a = *a + gn * v;
-                }
             }
-            acc
+            gpad
         })
-        .reduce(
-            || vec![T::zero(); hw],
-            |mut a, b| {
-                a.iter_mut().zip(b).for_each(|(x, y)| *x = *x + y);
-                a
-            },
-        );
-    (gc, gp)
+        .collect();
+    let mut total = vec![T::zero(); (h + 2) * g.wp()];
+    for part in parts {
+        total.iter_mut().zip(part).for_each(|(a, b)| *a = *a + b);
+    }
+    let mut gsum = vec![T::zero(); hw];
+    unpad_into(&total, h, w, &mut gsum);
+    (loss, gpose, gsum)
 }
 
 /// One sample of [`backward_kernel`]: its pose gradient into `dp`, its
-/// content gradient added to `gpad`, from the output gradient `go` (h*w).
+/// content gradient added to `gpad` (when given), from the output gradient
+/// `go` (h*w).
 #[multiversion::multiversion(targets = "simd")]
 fn vjp_one<T: Real>(
     g: &Geometry<T>,
@@ -440,7 +437,7 @@ fn vjp_one<T: Real>(
     pose: &[T],
     grad: &[T],
     row: &mut Row<T>,
-    gpad: &mut [T],
+    mut gpad: Option<&mut [T]>,
     dp: &mut [T; 4],
 ) {
     for i in 0..g.h {
@@ -450,7 +447,7 @@ fn vjp_one<T: Real>(
         for ((o, &gv), &m) in row.go[..w].iter_mut().zip(gr).zip(&row.m[..w]) {
             *o = gv * m;
         }
-        row.accumulate(g, gpad, dp, i);
+        row.accumulate(g, gpad.as_deref_mut(), dp, i);
     }
 }
 
@@ -478,7 +475,7 @@ pub fn backward_kernel<T: Real>(
             let mut gp = vec![T::zero(); ps.len()];
             for ((p, go), dpo) in ps.chunks(4).zip(gs.chunks(hw)).zip(gp.chunks_mut(4)) {
                 let mut dp = [T::zero(); 4];
-                vjp_one(&g, &pc, p, go, &mut row, &mut gc, &mut dp);
+                vjp_one(&g, &pc, p, go, &mut row, Some(&mut gc), &mut dp);
                 dpo.copy_from_slice(&dp);
             }
             (gc, gp)
@@ -521,12 +518,32 @@ pub fn backward_each_kernel<T: Real>(
     grad: &[T],
     h: usize,
     w: usize,
+    want_content: bool,
 ) -> (Vec<T>, Vec<T>) {
     let hw = h * w;
     let n = poses.len() / 4;
     let g = Geometry::new(h, w);
-    let mut gc = vec![T::zero(); n * hw];
+    // Frames under an attention window are data: no content gradient.
+    let mut gc = vec![T::zero(); if want_content { n * hw } else { 0 }];
     let mut gp = vec![T::zero(); 4 * n];
+    if !want_content {
+        gp.par_chunks_mut(4)
+            .zip(
+                content
+                    .par_chunks(hw)
+                    .zip(poses.par_chunks(4))
+                    .zip(grad.par_chunks(hw)),
+            )
+            .for_each_init(
+                || g.row(),
+                |row, (gpn, ((c, p), go))| {
+                    let mut dp = [T::zero(); 4];
+                    vjp_one(&g, &padded(c, h, w), p, go, row, None, &mut dp);
+                    gpn.copy_from_slice(&dp);
+                },
+            );
+        return (gc, gp);
+    }
     gc.par_chunks_mut(hw)
         .zip(gp.par_chunks_mut(4))
         .zip(
@@ -540,7 +557,15 @@ pub fn backward_each_kernel<T: Real>(
             |(row, gpad), ((gcn, gpn), ((c, p), go))| {
                 gpad.fill(T::zero());
                 let mut dp = [T::zero(); 4];
-                vjp_one(&g, &padded(c, h, w), p, go, row, gpad, &mut dp);
+                vjp_one(
+                    &g,
+                    &padded(c, h, w),
+                    p,
+                    go,
+                    row,
+                    Some(&mut gpad[..]),
+                    &mut dp,
+                );
                 gpn.copy_from_slice(&dp);
                 unpad_into(gpad, h, w, gcn);
             },
@@ -658,9 +683,22 @@ fn register(grads: &mut Gradients, parents: [Option<NodeId>; 2], values: [FlexTe
 #[derive(Debug)]
 struct SqErrorBackward;
 
+/// What the squared-error backward keeps: the per-sample pose gradients
+/// [N, 4], the unweighted content-gradient sum [h*w], and the inputs for an
+/// exact recomputation under unequal weights.
+#[derive(Debug, Clone)]
+struct SqErrorState {
+    gpose: FlexTensor,
+    gsum: FlexTensor,
+    content: FlexTensor,
+    poses: FlexTensor,
+    target: FlexTensor,
+    h: usize,
+    w: usize,
+}
+
 impl Backward<Flex, 2> for SqErrorBackward {
-    /// The local gradients d loss_n / d pose_n [N, 4] and d loss_n / d content [N, h*w].
-    type State = (FlexTensor, FlexTensor, usize);
+    type State = SqErrorState;
 
     fn backward(
         self,
@@ -670,12 +708,33 @@ impl Backward<Flex, 2> for SqErrorBackward {
     ) {
         let [node_content, node_poses] = ops.parents;
         let grad = grads.consume::<Flex>(&ops.node);
-        let (gpose, gcontent, hw) = ops.state;
-        let n = gpose.layout().shape()[0];
-        let (gc, gp) = on_floats!(&[&grad, &gpose, &gcontent], |d| {
-            let (gc, gp) = weigh_local_grads(d[0], d[1], d[2], hw);
-            (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
-        });
+        let st = ops.state;
+        let (n, hw) = (st.gpose.layout().shape()[0], st.h * st.w);
+        let (h, w) = (st.h, st.w);
+        let (gc, gp) = on_floats!(
+            &[
+                &grad,
+                &st.gpose,
+                &st.gsum,
+                &st.content,
+                &st.poses,
+                &st.target
+            ],
+            |d| {
+                let (g, gpose, gsum) = (d[0], d[1], d[2]);
+                let gp: Vec<_> = gpose
+                    .chunks(4)
+                    .zip(g)
+                    .flat_map(|(p, &gn)| p.iter().map(move |&v| v * gn))
+                    .collect();
+                let gc = if g.iter().all(|&x| x == g[0]) {
+                    gsum.iter().map(|&v| v * g[0]).collect()
+                } else {
+                    sq_error_with_grads_kernel(d[3], d[4], d[5], h, w, Some(g)).2
+                };
+                (tensor(gc, vec![hw]), tensor(gp, vec![n, 4]))
+            }
+        );
         register(
             grads,
             [node_content.map(|n| n.id), node_poses.map(|n| n.id)],
@@ -704,10 +763,12 @@ impl Backward<Flex, 2> for SampleBackward {
         let (content, poses, h, w) = ops.state;
         let n = poses.layout().shape()[0];
         let each = self.each;
+        let want_content = node_content.is_some();
         let (gc, gp) = on_floats!(&[&content, &poses, &grad], |d| {
             if each {
-                let (gc, gp) = backward_each_kernel(d[0], d[1], d[2], h, w);
-                (tensor(gc, vec![n, h * w]), tensor(gp, vec![n, 4]))
+                let (gc, gp) = backward_each_kernel(d[0], d[1], d[2], h, w, want_content);
+                let rows = if want_content { n } else { 0 };
+                (tensor(gc, vec![rows, h * w]), tensor(gp, vec![n, 4]))
             } else {
                 let (gc, gp) = backward_kernel(d[0], d[1], d[2], h, w);
                 (tensor(gc, vec![h * w]), tensor(gp, vec![n, 4]))
@@ -785,16 +846,25 @@ impl<C: CheckpointStrategy> SpatialBackend for Autodiff<Flex, C> {
         {
             OpsKind::Tracked(prep) => {
                 let n = poses.primitive().layout().shape()[0];
-                let (loss, gpose, gcontent) =
-                    on_floats!(&[content.primitive(), poses.primitive(), &t], |d| {
-                        let (l, gp, gc) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w);
-                        (
-                            tensor(l, vec![n]),
-                            tensor(gp, vec![n, 4]),
-                            tensor(gc, vec![n, h * w]),
-                        )
-                    });
-                prep.finish((gpose, gcontent, h * w), loss)
+                let (c, p) = (content.primitive().clone(), poses.primitive().clone());
+                let (loss, gpose, gsum) = on_floats!(&[&c, &p, &t], |d| {
+                    let (l, gp, gs) = sq_error_with_grads_kernel(d[0], d[1], d[2], h, w, None);
+                    (
+                        tensor(l, vec![n]),
+                        tensor(gp, vec![n, 4]),
+                        tensor(gs, vec![h * w]),
+                    )
+                });
+                let state = SqErrorState {
+                    gpose,
+                    gsum,
+                    content: c,
+                    poses: p,
+                    target: t,
+                    h,
+                    w,
+                };
+                prep.finish(state, loss)
             }
             OpsKind::UnTracked(prep) => prep.finish(Flex::spatial_sq_error(
                 content.into_primitive(),
