@@ -412,3 +412,67 @@ fn attention_window_pose_gradients_need_no_content_gradient() {
     };
     assert_close("pose gradient", &pose_grad(false), &pose_grad(true), 1e-12);
 }
+
+#[test]
+fn the_windowed_first_layer_equals_window_then_dense_layer() {
+    use lagvae::model::linear_fused::window_linear_of_data;
+    let ad = device().autodiff();
+    let (h, w, n, hidden) = (8, 8, 5, 7);
+    let mut rng = common::rng(35);
+    let (_, poses) = random_sampler_inputs(&mut rng, h * w, n, (1.0, 1.0 + 1e-12));
+    // Sparse frames with flat patches, as rendered rods.
+    let images: Vec<f64> = (0..n * h * w)
+        .map(|i| {
+            if (i / 3) % 4 == 0 {
+                1.0
+            } else if i % 7 == 0 {
+                0.5
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let wt: Vec<f64> = (0..h * w * hidden)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let b: Vec<f64> = (0..hidden).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let weights: Vec<f64> = (0..n * hidden)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let run = |fused: bool| {
+        let im = tensor2(&images, [n, h * w], &ad);
+        let p = tensor2(&poses, [n, 4], &ad).require_grad();
+        let wv = tensor2(&wt, [h * w, hidden], &ad).require_grad();
+        let bv = Tensor::<1>::from_data(TensorData::new(b.clone(), [hidden]), &ad).require_grad();
+        let col = |j: usize| p.clone().narrow(1, j, 1);
+        let pose = Pose {
+            cos: col(0),
+            sin: col(1),
+            tx: col(2),
+            ty: col(3),
+        };
+        let y = if fused {
+            window_linear_of_data(im, p.clone(), wv.clone(), bv.clone(), (h, w))
+        } else {
+            sample_each_generic(im, &pose, h, w)
+                .matmul(wv.clone())
+                .add(bv.clone().unsqueeze::<2>())
+        };
+        let grads = y
+            .clone()
+            .mul(tensor2(&weights, [n, hidden], &ad))
+            .sum()
+            .backward();
+        (
+            host(y),
+            host(p.grad(&grads).unwrap()),
+            host(wv.grad(&grads).unwrap()),
+            host(bv.grad(&grads).unwrap()),
+        )
+    };
+    let (a, b_) = (run(true), run(false));
+    assert_close("y", &a.0, &b_.0, 1e-10);
+    assert_close("d pose", &a.1, &b_.1, 1e-9);
+    assert_close("dW", &a.2, &b_.2, 1e-10);
+    assert_close("db", &a.3, &b_.3, 1e-10);
+}

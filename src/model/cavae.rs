@@ -217,9 +217,8 @@ impl CaVae {
         let mut codes: Vec<Option<Code>> = vec![None; self.emb.n()];
         for (obj, enc) in spec.objects.iter().zip(&self.encoders) {
             let channel = x.clone().narrow(1, obj.channel * hw, hw);
-            let data = obj.anchor == Anchor::Centre;
-            let input = if data {
-                channel
+            let code = if obj.anchor == Anchor::Centre {
+                enc.forward(channel)
             } else {
                 let slot = |k: usize| {
                     codes[k]
@@ -228,9 +227,9 @@ impl CaVae {
                         .mean_embedding()
                 };
                 let (ax, ay) = self.anchor(obj, &slot, b, &device);
-                attention_window(channel, ax, ay, h, w)
+                enc.forward_window(channel, &Pose::window(ax, ay), (h, w))
             };
-            codes[obj.coordinate] = Some(enc.forward(input, data));
+            codes[obj.coordinate] = Some(code);
         }
         codes
             .into_iter()

@@ -3,6 +3,7 @@
 //! for an angle, a Gaussian for a position.
 use crate::model::distributions::{Gaussian, VonMises};
 use crate::model::nets::{Act, Init, Mlp};
+use crate::model::spatial::Pose;
 use crate::system::CoordKind;
 use burn::module::Module;
 use burn::tensor::activation::softplus;
@@ -59,14 +60,19 @@ impl CoordEncoder {
         }
     }
 
-    /// Encodes images [B, H*W]; `data`: x is a data frame (no gradient flows
-    /// to it, so the first layer may skip its zeros), not an attention window.
-    pub fn forward(&self, x: Tensor<2>, data: bool) -> Code {
-        let out = if data {
-            self.net.forward_data(x)
-        } else {
-            self.net.forward(x)
-        };
+    /// Encodes data frames [B, H*W] (no gradient flows to them, so the first
+    /// layer may skip their zeros).
+    pub fn forward(&self, x: Tensor<2>) -> Code {
+        self.code(self.net.forward_data(x))
+    }
+
+    /// Encodes the attention windows of data frames [B, h*w] at `pose`.
+    pub fn forward_window(&self, images: Tensor<2>, pose: &Pose, size: (usize, usize)) -> Code {
+        self.code(self.net.forward_window(images, pose, size))
+    }
+
+    /// The code from the network's output.
+    fn code(&self, out: Tensor<2>) -> Code {
         match self.kind {
             CoordKind::Angle => {
                 let raw = out.clone().narrow(1, 0, 2);

@@ -4,7 +4,12 @@
 //! non-zero pixels (row j of W for pixel j), which is exact and skips ~97 %
 //! of the dense matmul's work; registered as a custom autodiff operation of
 //! burn's flex backend with parents W and b.
-use super::spatial_fused::Real;
+//!
+//! The same layer behind an attention window ([`window_linear_of_data`]):
+//! the input is a crop of a data frame at a learned anchor, so the anchor
+//! needs a gradient, but only the pixels on the object's edges depend on it;
+//! their input gradients are dot products with W's rows, not a dense matmul.
+use super::spatial_fused::{dot, forward_each_kernel, pose_grad_each, Real};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -123,6 +128,15 @@ pub trait SparseInputBackend: burn::backend::Backend {
         w: FloatTensor<Self>,
         b: FloatTensor<Self>,
     ) -> FloatTensor<Self>;
+    /// The attention window of data frames [n, h*w] at poses [n, 4], times
+    /// W [h*w, H] plus b [H]: [n, H].
+    fn window_linear(
+        images: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        size: (usize, usize),
+    ) -> FloatTensor<Self>;
 }
 
 fn dims(x: &FlexTensor, w: &FlexTensor) -> (usize, usize, usize) {
@@ -156,9 +170,44 @@ fn run_forward(x: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     }
 }
 
+/// The crop of `images` at `poses` (data: no gradient), as a tensor.
+fn crop(images: &FlexTensor, poses: &FlexTensor, (h, w): (usize, usize)) -> FlexTensor {
+    let (im, po) = (images.to_contiguous(), poses.to_contiguous());
+    let n = po.layout().shape()[0];
+    match im.dtype() {
+        DType::F32 => {
+            let c = forward_each_kernel(
+                im.as_slice::<f32>().expect("f32"),
+                po.as_slice::<f32>().expect("f32"),
+                h,
+                w,
+            );
+            FlexTensor::from_data(TensorData::new(c, vec![n, h * w]))
+        }
+        _ => {
+            let c = forward_each_kernel(
+                im.as_slice::<f64>().expect("f64"),
+                po.as_slice::<f64>().expect("f64"),
+                h,
+                w,
+            );
+            FlexTensor::from_data(TensorData::new(c, vec![n, h * w]))
+        }
+    }
+}
+
 impl SparseInputBackend for Flex {
     fn sparse_input_linear(x: FlexTensor, w: FlexTensor, b: FlexTensor) -> FlexTensor {
         run_forward(&x, &w, &b)
+    }
+    fn window_linear(
+        images: FlexTensor,
+        poses: FlexTensor,
+        w: FlexTensor,
+        b: FlexTensor,
+        size: (usize, usize),
+    ) -> FlexTensor {
+        run_forward(&crop(&images, &poses, size), &w, &b)
     }
 }
 
@@ -212,6 +261,114 @@ impl Backward<Flex, 2> for SparseLinearBackward {
     }
 }
 
+/// What the windowed layer's backward keeps.
+#[derive(Debug, Clone)]
+struct WindowState {
+    /// Non-zeros of the crop (for dW).
+    cols: Saved,
+    images: FlexTensor,
+    poses: FlexTensor,
+    w: FlexTensor,
+    size: (usize, usize),
+}
+
+#[derive(Debug)]
+struct WindowLinearBackward;
+
+/// d loss / d poses [n*4] of the windowed layer from its output gradient g
+/// [n, H] and weights W [h*w, H].
+fn window_pose_grad<T: Real>(
+    images: &[T],
+    poses: &[T],
+    wt: &[T],
+    g: &[T],
+    (h, w): (usize, usize),
+) -> Vec<T> {
+    let hidden = wt.len() / (h * w);
+    let dot = |n: usize, p: usize| {
+        dot(
+            &g[n * hidden..(n + 1) * hidden],
+            &wt[p * hidden..(p + 1) * hidden],
+        )
+    };
+    pose_grad_each(images, poses, h, w, &dot)
+}
+
+/// The three gradients of the windowed layer in one float type.
+fn window_grads<T: Real + burn::tensor::Element>(
+    cols: &Columns<T>,
+    (im, po, wt, g): (&[T], &[T], &[T], &[T]),
+    n: usize,
+    hidden: usize,
+    size: (usize, usize),
+) -> [FlexTensor; 3] {
+    let hw = size.0 * size.1;
+    let dp = window_pose_grad(im, po, wt, g, size);
+    let (dw, db) = backward_kernel(cols, g, n, hidden);
+    [
+        FlexTensor::from_data(TensorData::new(dp, vec![n, 4])),
+        FlexTensor::from_data(TensorData::new(dw, vec![hw, hidden])),
+        FlexTensor::from_data(TensorData::new(db, vec![hidden])),
+    ]
+}
+
+impl Backward<Flex, 3> for WindowLinearBackward {
+    type State = WindowState;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_p, node_w, node_b] = ops.parents;
+        let g = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let st = ops.state;
+        let (n, hidden) = (g.layout().shape()[0], g.layout().shape()[1]);
+        let (im, po, wt) = (
+            st.images.to_contiguous(),
+            st.poses.to_contiguous(),
+            st.w.to_contiguous(),
+        );
+        let out = match &st.cols {
+            Saved::F32(cols) => {
+                fn f(t: &FlexTensor) -> &[f32] {
+                    t.as_slice::<f32>().expect("f32")
+                }
+                window_grads(cols, (f(&im), f(&po), f(&wt), f(&g)), n, hidden, st.size)
+            }
+            Saved::F64(cols) => {
+                fn f(t: &FlexTensor) -> &[f64] {
+                    t.as_slice::<f64>().expect("f64")
+                }
+                window_grads(cols, (f(&im), f(&po), f(&wt), f(&g)), n, hidden, st.size)
+            }
+        };
+        for (node, grad) in [node_p, node_w, node_b].into_iter().zip(out) {
+            if let Some(node) = node {
+                grads.register::<Flex>(node.id, grad);
+            }
+        }
+    }
+}
+
+/// Column lists of a contiguous float tensor [n, d].
+fn columns(x: &FlexTensor) -> Saved {
+    let (n, d) = (x.layout().shape()[0], x.layout().shape()[1]);
+    match x.dtype() {
+        DType::F32 => Saved::F32(Arc::new(Columns::of(
+            x.as_slice::<f32>().expect("f32"),
+            n,
+            d,
+        ))),
+        _ => Saved::F64(Arc::new(Columns::of(
+            x.as_slice::<f64>().expect("f64"),
+            n,
+            d,
+        ))),
+    }
+}
+
 impl<C: CheckpointStrategy> SparseInputBackend for Autodiff<Flex, C> {
     fn sparse_input_linear(
         x: FloatTensor<Self>,
@@ -226,24 +383,44 @@ impl<C: CheckpointStrategy> SparseInputBackend for Autodiff<Flex, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => {
-                let (n, d, h) = dims(&xp, w.primitive());
+                let (n, _, h) = dims(&xp, w.primitive());
                 let xc = xp.to_contiguous();
-                let saved = match xc.dtype() {
-                    DType::F32 => Saved::F32(Arc::new(Columns::of(
-                        xc.as_slice::<f32>().expect("f32"),
-                        n,
-                        d,
-                    ))),
-                    _ => Saved::F64(Arc::new(Columns::of(
-                        xc.as_slice::<f64>().expect("f64"),
-                        n,
-                        d,
-                    ))),
-                };
                 let y = run_forward(&xc, w.primitive(), b.primitive());
-                prep.finish((saved, n, h), y)
+                prep.finish((columns(&xc), n, h), y)
             }
             OpsKind::UnTracked(prep) => prep.finish(run_forward(&xp, w.primitive(), b.primitive())),
+        }
+    }
+
+    fn window_linear(
+        images: FloatTensor<Self>,
+        poses: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        size: (usize, usize),
+    ) -> FloatTensor<Self> {
+        let im = images.into_primitive();
+        match WindowLinearBackward
+            .prepare::<C>([poses.node(), w.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let c = crop(&im, poses.primitive(), size);
+                let y = run_forward(&c, w.primitive(), b.primitive());
+                let state = WindowState {
+                    cols: columns(&c),
+                    images: im,
+                    poses: poses.primitive().clone(),
+                    w: w.primitive().clone(),
+                    size,
+                };
+                prep.finish(state, y)
+            }
+            OpsKind::UnTracked(prep) => {
+                let c = crop(&im, poses.primitive(), size);
+                prep.finish(run_forward(&c, w.primitive(), b.primitive()))
+            }
         }
     }
 }
@@ -254,5 +431,23 @@ pub fn linear_of_data(x: Tensor<2>, w: Tensor<2>, b: Tensor<1>) -> Tensor<2> {
         x.detach().into_dispatch(),
         w.into_dispatch(),
         b.into_dispatch(),
+    ))
+}
+
+/// The attention window of data frames `images` [n, h*w] (detached) at
+/// `poses` [n, 4], times `w` plus `b`, with the fused flex kernels.
+pub fn window_linear_of_data(
+    images: Tensor<2>,
+    poses: Tensor<2>,
+    w: Tensor<2>,
+    b: Tensor<1>,
+    size: (usize, usize),
+) -> Tensor<2> {
+    Tensor::<2>::from_dispatch(<Dispatch as SparseInputBackend>::window_linear(
+        images.detach().into_dispatch(),
+        poses.into_dispatch(),
+        w.into_dispatch(),
+        b.into_dispatch(),
+        size,
     ))
 }

@@ -3,6 +3,7 @@
 //! of V(q) and M(q) with respect to q are pushed forward through the layers
 //! (JVPs) as ordinary tensor ops; one ordinary backward then trains them.
 use super::activation_fused::{self, Kind};
+use super::spatial::{sample_each, Pose};
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::activation;
@@ -123,6 +124,35 @@ impl Mlp {
             return self.forward(x.detach());
         };
         let z = super::linear_fused::linear_of_data(x, first.weight.val(), bias.val());
+        self.rest(z)
+    }
+
+    /// [`Self::forward`] of the attention window of data frames `images`
+    /// [B, h*w] at `pose` (the window's gradient flows to the pose only). On
+    /// flex the window and the first layer are one fused operation
+    /// ([`super::linear_fused::window_linear_of_data`]).
+    pub fn forward_window(
+        &self,
+        images: Tensor<2>,
+        pose: &Pose,
+        size: (usize, usize),
+    ) -> Tensor<2> {
+        let first = &self.layers[0];
+        let (Some(bias), true) = (first.bias.as_ref(), super::is_flex(&images.device())) else {
+            return self.forward(sample_each(images.detach(), pose, size.0, size.1));
+        };
+        let z = super::linear_fused::window_linear_of_data(
+            images,
+            pose.packed(),
+            first.weight.val(),
+            bias.val(),
+            size,
+        );
+        self.rest(z)
+    }
+
+    /// Layers 1.. applied to the first layer's pre-activation `z`.
+    fn rest(&self, z: Tensor<2>) -> Tensor<2> {
         let mut h = if self.activated(0) {
             self.act.apply(z)
         } else {

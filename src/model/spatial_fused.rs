@@ -573,6 +573,69 @@ pub fn backward_each_kernel<T: Real>(
     (gc, gp)
 }
 
+/// Pose gradients of the per-sample sampler [N*4] when the loss gradient of
+/// output pixel p of sample n is `go(n, p)`, asked only where the output
+/// depends on the pose (some corner differs from the others); elsewhere the
+/// derivative is zero and `go` is never called. For attention windows whose
+/// output feeds a layer: the gradient of a pixel costs a dot product, and few
+/// pixels sit on an object's edge.
+pub fn pose_grad_each<T: Real>(
+    images: &[T],
+    poses: &[T],
+    h: usize,
+    w: usize,
+    go: &(impl Fn(usize, usize) -> T + Sync),
+) -> Vec<T> {
+    let hw = h * w;
+    let g = Geometry::new(h, w);
+    let mut gp = vec![T::zero(); poses.len()];
+    gp.par_chunks_mut(4)
+        .enumerate()
+        .zip(images.par_chunks(hw).zip(poses.par_chunks(4)))
+        .for_each_init(
+            || g.row(),
+            |row, ((n, gpn), (img, p))| {
+                let mut dp = [T::zero(); 4];
+                pose_grad_one(&g, &padded(img, h, w), p, n, go, row, &mut dp);
+                gpn.copy_from_slice(&dp);
+            },
+        );
+    gp
+}
+
+/// One sample of [`pose_grad_each`].
+#[multiversion::multiversion(targets = "simd")]
+fn pose_grad_one<T: Real, F: Fn(usize, usize) -> T>(
+    g: &Geometry<T>,
+    pc: &[T],
+    pose: &[T],
+    n: usize,
+    go: &F,
+    row: &mut Row<T>,
+    dp: &mut [T; 4],
+) {
+    let w = g.w;
+    for i in 0..g.h {
+        row.sample(g, pc, pose, i);
+        for j in 0..w {
+            let [v0, v1, v2, v3] = [row.v[0][j], row.v[1][j], row.v[2][j], row.v[3][j]];
+            let flat = v0 == v1 && v0 == v2 && v0 == v3;
+            row.go[j] = if row.m[j] == T::zero() || flat {
+                T::zero()
+            } else {
+                go(n, i * w + j)
+            };
+        }
+        row.accumulate(g, None, dp, i);
+    }
+}
+
+/// Sum of a * b in 8 interleaved lanes (vectorisable), for callers.
+#[inline(always)]
+pub fn dot<T: Real>(a: &[T], b: &[T]) -> T {
+    dot_lanes(a, b)
+}
+
 /// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
 fn with_data<R>(
     ts: &[&FlexTensor],
