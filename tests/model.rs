@@ -299,7 +299,7 @@ fn fast_f32_tanh_and_expm1_match_f64_to_float_precision() {
         if x <= 0.0 {
             let e = x.exp_m1();
             // Relative near 0 (no cancellation allowed), absolute far out.
-            let err = (expm1_neg_f32(x as f32) as f64 - e).abs() / e.abs().max(1e-30).min(1.0);
+            let err = (expm1_neg_f32(x as f32) as f64 - e).abs() / e.abs().clamp(1e-30, 1.0);
             worst_expm1 = worst_expm1.max(err);
         }
     }

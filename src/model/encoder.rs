@@ -21,6 +21,8 @@ pub struct CoordEncoder {
 }
 
 /// What an encoder says about one coordinate over a batch.
+// One tensor handle more in one variant; codes are few and short-lived.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Code {
     /// A von Mises on S^1.
