@@ -55,7 +55,7 @@ ours, theirs, cores = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.
 cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
 ratio = theirs["median_ms"] / ours["median_ms"]
 system = ours["system"]
-res = {"command": f"scripts/bench.sh train-step {system}", "date": datetime.date.today().isoformat(),
+res = {"command": f"scripts/bench.sh train-step {system} {ours['steps']}", "date": datetime.date.today().isoformat(),
        "machine": f"{cores} cores, {cpu}", "lagvae": ours, "pytorch": theirs, "speedup_vs_pytorch": round(ratio, 2)}
 print(f"{system}: lagvae {ours['median_ms']:.1f} ms/step, PyTorch {theirs['median_ms']:.1f} ms/step: {ratio:.2f}x")
 with open(f"results/bench_train_step_{system}.json", "w") as f:
