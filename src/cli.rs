@@ -408,7 +408,10 @@ fn eval(a: EvalArgs) -> Result<()> {
     if let Some(l) = r.link_length_m {
         println!("learned link length: {l:.3} m");
     }
-    println!("corr(V learned, V true) = {:.4}", r.potential_corr);
+    match r.potential_corr {
+        Some(c) => println!("corr(V learned, V true) = {c:.4}"),
+        None => println!("no learned V (MLP dynamics)"),
+    }
     eprintln!("wrote {}", path.display());
     Ok(())
 }

@@ -65,21 +65,30 @@ pub struct EvalConfig {
 }
 
 impl Config {
-    /// Reads `path` and applies `key=value` overrides (dotted keys, YAML values).
+    /// Reads `path` and applies `key=value` overrides (dotted keys, YAML
+    /// values). A file may start from another with `extends: base.yaml`
+    /// (relative to the file; chains allowed): its keys override the base's,
+    /// section by section.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let bad = |why: String| Error::Config {
             path: path.display().to_string(),
             why,
         };
-        // Parse the file itself first, so its errors carry line numbers.
-        let cfg: Config = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let own: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let cfg: Config = if own.get("extends").is_some() {
+            let merged = resolve_extends(path, own, 0)?;
+            serde_yaml::from_value(merged).map_err(|e| bad(e.to_string()))?
+        } else {
+            // From the text itself, so errors carry line numbers.
+            serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?
+        };
         if sets.is_empty() {
             cfg.validate().map_err(|e| bad(e.to_string()))?;
             return Ok(cfg);
         }
-        let mut value: serde_yaml::Value =
-            serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        // Every key, defaults included, so any of them can be set.
+        let mut value = serde_yaml::to_value(&cfg).expect("a config serialises");
         for set in sets {
             apply_set(&mut value, set)?;
         }
@@ -157,6 +166,56 @@ impl Config {
     /// The config as YAML (what a run folder keeps).
     pub fn to_yaml(&self) -> String {
         serde_yaml::to_string(self).expect("configs serialise")
+    }
+}
+
+/// `value` (the YAML of `path`) with its `extends:` chain merged in.
+fn resolve_extends(
+    path: &Path,
+    mut value: serde_yaml::Value,
+    depth: usize,
+) -> Result<serde_yaml::Value> {
+    let bad = |why: String| Error::Config {
+        path: path.display().to_string(),
+        why,
+    };
+    let Some(map) = value.as_mapping_mut() else {
+        return Err(bad("a config is a mapping of sections".into()));
+    };
+    let Some(base) = map.remove("extends") else {
+        return Ok(value);
+    };
+    if depth >= 8 {
+        return Err(bad("'extends' chain deeper than 8 files (a cycle?)".into()));
+    }
+    let name = base
+        .as_str()
+        .ok_or_else(|| bad("'extends' must be a file name".into()))?;
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(name);
+    let text = std::fs::read_to_string(&base_path).map_err(|e| Error::io(&base_path, e))?;
+    let base_value: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| Error::Config {
+        path: base_path.display().to_string(),
+        why: e.to_string(),
+    })?;
+    let mut merged = resolve_extends(&base_path, base_value, depth + 1)?;
+    merge(&mut merged, value);
+    Ok(merged)
+}
+
+/// Overrides `base` with `top`: mappings merge key by key, anything else is replaced.
+fn merge(base: &mut serde_yaml::Value, top: serde_yaml::Value) {
+    match (base, top) {
+        (serde_yaml::Value::Mapping(b), serde_yaml::Value::Mapping(t)) => {
+            for (k, v) in t {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, top) => *slot = top,
     }
 }
 

@@ -35,8 +35,9 @@ pub struct EvalReport {
     /// Learned-vs-true coordinates after the fit, one per coordinate.
     pub coordinates: Vec<CoordFit>,
     /// Pearson correlation of the learned V with the true potential at the
-    /// test frames' true configurations (mapped through the fits).
-    pub potential_corr: f64,
+    /// test frames' true configurations (mapped through the fits); None for
+    /// MLP dynamics, which have no V.
+    pub potential_corr: Option<f64>,
     /// The learned link length in metres, for systems with one.
     pub link_length_m: Option<f64>,
 }
@@ -284,13 +285,15 @@ pub fn fit_coordinates(
 
 /// Pearson correlation of the learned V with the true V at the true
 /// configurations of up to 2048 frames of `ds`, each mapped to learned
-/// coordinates through the inverse fits.
+/// coordinates through the inverse fits (None without a learned V: the MLP
+/// dynamics).
 pub fn potential_correlation(
     model: &CaVae,
     fits: &[CoordFit],
     ds: &DataSet,
     device: &Device,
-) -> f64 {
+) -> Option<f64> {
+    let parts = model.parts()?;
     let spec = ds.spec();
     let truth = TrueModel::new(spec.kind);
     let (s, n) = (spec.state_dim(), spec.nq());
@@ -309,15 +312,14 @@ pub fn potential_correlation(
     }
     let q = Tensor::<2>::from_data(TensorData::new(learned, [picked.len(), n]), device);
     let e = model.embedding().embed(q);
-    let v: Vec<f64> = model
-        .parts()
+    let v: Vec<f64> = parts
         .potential(e)
         .try_into_vec_as::<f32>()
         .expect("float tensor")
         .into_iter()
         .map(|x| x as f64)
         .collect();
-    pearson(&v, &true_v)
+    Some(pearson(&v, &true_v))
 }
 
 /// Pearson correlation coefficient.

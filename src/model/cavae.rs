@@ -7,11 +7,13 @@
 //! image -> per-object coordinates -> Lagrangian rollout -> per-object
 //! content placed by the spatial transformer.
 use crate::model::decoder::ContentNet;
+use crate::model::encoder::{code_of, code_width};
 use crate::model::encoder::{velocity, Code, CoordEncoder};
 use crate::model::integrate::{rollout, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LearnedParts};
+use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
-use crate::model::{ModelConfig, Variant};
+use crate::model::{DecoderKind, DynamicsKind, EncoderKind, ModelConfig, Variant};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
 use burn::tensor::activation::sigmoid;
@@ -29,6 +31,13 @@ pub struct CaVae {
     parts: LearnedParts,
     /// Logit of the link length l = sigmoid(.), for systems with a link end.
     link: Option<Param<Tensor<1>>>,
+    /// tradEncoder: one MLP over all channels, in place of `encoders`.
+    image_encoder: Option<Mlp>,
+    /// tradDecoder: one MLP from the embedding to all channels, in place of
+    /// `contents`.
+    image_decoder: Option<Mlp>,
+    /// MLP dynamics: qddot = MLP(e, qdot, u), in place of `parts`.
+    mlp_dynamics: Option<Mlp>,
     #[module(skip)]
     emb: Embedding,
     #[module(skip)]
@@ -128,9 +137,55 @@ impl CaVae {
             .iter()
             .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
         let link = has_link.then(|| Param::from_tensor(Tensor::<1>::zeros([1], device)));
+        let px = spec.image.len();
+        let (encoders, image_encoder) = match cfg.encoder {
+            EncoderKind::CoordinateAware => (encoders, None),
+            EncoderKind::Mlp => {
+                let out = kinds.iter().map(|&k| code_width(k)).sum();
+                let h = cfg.encoder_hidden;
+                (
+                    Vec::new(),
+                    Some(Mlp::new(
+                        &[px, h, h, out],
+                        Act::Elu,
+                        false,
+                        Init::Default,
+                        device,
+                    )),
+                )
+            }
+        };
+        let (contents, image_decoder) = match cfg.decoder {
+            DecoderKind::CoordinateAware => (contents, None),
+            DecoderKind::Mlp => {
+                let h = cfg.encoder_hidden;
+                let net = Mlp::new(
+                    &[emb.dim(), h, h, px],
+                    Act::Elu,
+                    false,
+                    Init::Default,
+                    device,
+                );
+                (Vec::new(), Some(net))
+            }
+        };
+        let mlp_dynamics = (cfg.dynamics == DynamicsKind::Mlp).then(|| {
+            let h = cfg.dynamics_hidden.mass;
+            let d_in = emb.dim() + emb.n() + spec.control_dim();
+            Mlp::new(
+                &[d_in, h, h, emb.n()],
+                Act::Tanh,
+                false,
+                Init::Orthogonal,
+                device,
+            )
+        });
         Self {
             encoders,
             contents,
+            image_encoder,
+            image_decoder,
+            mlp_dynamics,
             parts: LearnedParts::new(
                 emb.dim(),
                 emb.n(),
@@ -154,9 +209,9 @@ impl CaVae {
         img.height * img.width
     }
 
-    /// The learned dynamics parts.
-    pub fn parts(&self) -> &LearnedParts {
-        &self.parts
+    /// The learned Lagrangian parts (None with MLP dynamics).
+    pub fn parts(&self) -> Option<&LearnedParts> {
+        self.mlp_dynamics.is_none().then_some(&self.parts)
     }
 
     /// The latent state embedding.
@@ -209,6 +264,22 @@ impl CaVae {
     /// order. Objects hanging from another read an attention window centred
     /// on their anchor at the encoded means.
     pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
+        if let Some(net) = &self.image_encoder {
+            // tradEncoder: every coordinate's code from one MLP of the image.
+            let out = net.forward_data(x);
+            let mut at = 0;
+            return self
+                .emb
+                .kinds()
+                .iter()
+                .map(|&k| {
+                    let w = code_width(k);
+                    let code = code_of(k, out.clone().narrow(1, at, w));
+                    at += w;
+                    code
+                })
+                .collect();
+        }
         let spec = self.spec();
         let [b, _] = x.dims();
         let hw = self.hw();
@@ -280,8 +351,21 @@ impl CaVae {
         steps: usize,
         method: Integrator,
     ) -> Vec<Tensor<2>> {
-        let f = |z: Tensor<2>| derivative(&self.parts, &self.emb, z, u.clone());
+        let f = |z: Tensor<2>| match &self.mlp_dynamics {
+            Some(net) => self.mlp_derivative(net, z, u.clone()),
+            None => derivative(&self.parts, &self.emb, z, u.clone()),
+        };
         rollout(&f, z0, DT, steps, method)
+    }
+
+    /// The MLP-dynamics baseline: exact kinematics de/dt from qdot, and
+    /// qddot = MLP(e, qdot, u).
+    fn mlp_derivative(&self, net: &Mlp, z: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
+        let (de, n) = (self.emb.dim(), self.emb.n());
+        let e = z.clone().narrow(1, 0, de);
+        let qd = z.clone().narrow(1, de, n);
+        let qdd = net.forward(Tensor::cat(vec![z, u], 1));
+        Tensor::cat(vec![self.emb.rate(e, qd), qdd], 1)
     }
 
     /// The pose of every object for latent states z [N, dim + n].
@@ -312,6 +396,9 @@ impl CaVae {
     /// Decodes latent states [N, dim + n] into frames [N, C*H*W] (channels
     /// without an object stay black).
     pub fn decode(&self, z: Tensor<2>) -> Tensor<2> {
+        if let Some(net) = &self.image_decoder {
+            return net.forward(z.narrow(1, 0, self.emb.dim()));
+        }
         let spec = self.spec();
         let (h, w) = (spec.image.height, spec.image.width);
         let [n, _] = z.dims();
@@ -363,7 +450,20 @@ impl CaVae {
         let device = z.device();
         let target = x.reshape([t1 * b, px]);
         let mut per_frame: Option<Tensor<1>> = None;
-        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&self.poses(&z)) {
+        if self.image_decoder.is_some() {
+            let err = self
+                .decode(z.clone())
+                .sub(target.clone())
+                .powi_scalar(2)
+                .sum_dim(1);
+            per_frame = Some(err.reshape([t1 * b]));
+        }
+        let poses = if self.image_decoder.is_some() {
+            Vec::new()
+        } else {
+            self.poses(&z)
+        };
+        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&poses) {
             let t = target.clone().narrow(1, obj.channel * hw, hw);
             let err = sq_error_shared(content.content(&device), pose, t, h, w);
             per_frame = Some(match per_frame {

@@ -46,13 +46,9 @@ pub enum Code {
 impl CoordEncoder {
     /// An encoder of a `kind` coordinate from `pixels` inputs.
     pub fn new(kind: CoordKind, pixels: usize, hidden: usize, device: &Device) -> Self {
-        let out = match kind {
-            CoordKind::Angle => 3,
-            CoordKind::Position => 2,
-        };
         Self {
             net: Mlp::new(
-                &[pixels, hidden, hidden, out],
+                &[pixels, hidden, hidden, code_width(kind)],
                 Act::Elu,
                 false,
                 Init::Default,
@@ -75,19 +71,32 @@ impl CoordEncoder {
 
     /// The code from the network's output.
     fn code(&self, out: Tensor<2>) -> Code {
-        match self.kind {
-            CoordKind::Angle => {
-                let raw = out.clone().narrow(1, 0, 2);
-                let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt();
-                let mean = raw.clone().div(norm.clamp_min(1e-6));
-                let kappa = softplus(out.narrow(1, 2, 1), 1.0).add_scalar(1.0);
-                Code::Angle { raw, mean, kappa }
-            }
-            CoordKind::Position => Code::Position {
-                mean: out.clone().narrow(1, 0, 1).tanh(),
-                var: out.narrow(1, 1, 1).exp().add_scalar(1e-4),
-            },
+        code_of(self.kind, out)
+    }
+}
+
+/// Outputs per coordinate of an encoder: (alpha, beta, kappa) or (mean, var).
+pub fn code_width(kind: CoordKind) -> usize {
+    match kind {
+        CoordKind::Angle => 3,
+        CoordKind::Position => 2,
+    }
+}
+
+/// The code of a `kind` coordinate from the [B, code_width] outputs of a net.
+pub fn code_of(kind: CoordKind, out: Tensor<2>) -> Code {
+    match kind {
+        CoordKind::Angle => {
+            let raw = out.clone().narrow(1, 0, 2);
+            let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt();
+            let mean = raw.clone().div(norm.clamp_min(1e-6));
+            let kappa = softplus(out.narrow(1, 2, 1), 1.0).add_scalar(1.0);
+            Code::Angle { raw, mean, kappa }
         }
+        CoordKind::Position => Code::Position {
+            mean: out.clone().narrow(1, 0, 1).tanh(),
+            var: out.narrow(1, 1, 1).exp().add_scalar(1e-4),
+        },
     }
 }
 

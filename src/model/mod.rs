@@ -41,8 +41,55 @@ pub struct ModelConfig {
     pub encoder_hidden: usize,
     /// Hidden width of the content MLPs.
     pub content_hidden: usize,
-    /// Hidden widths of the M, V and g nets.
+    /// Hidden widths of the M, V and g nets (the MLP dynamics use `mass`).
     pub dynamics_hidden: PartsHidden,
+    /// `coordinate_aware` (one MLP per object on its channel, attention
+    /// windows) or `mlp` (one MLP over the whole image: tradEncoder).
+    #[serde(default)]
+    pub encoder: EncoderKind,
+    /// `coordinate_aware` (content images placed by the spatial transformer)
+    /// or `mlp` (one MLP from the latent embedding to the whole image:
+    /// tradDecoder).
+    #[serde(default)]
+    pub decoder: DecoderKind,
+    /// `lagrangian` (M, V, g) or `mlp` (accelerations from an MLP of the
+    /// embedding, velocities and controls: the MLP-dynamics baseline).
+    #[serde(default)]
+    pub dynamics: DynamicsKind,
+}
+
+/// Which encoder.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderKind {
+    /// One MLP per object on its own channel (attention windows for objects
+    /// with an anchor).
+    #[default]
+    CoordinateAware,
+    /// One MLP over all channels giving every coordinate.
+    Mlp,
+}
+
+/// Which decoder.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecoderKind {
+    /// One learned content image per object, placed by the spatial transformer.
+    #[default]
+    CoordinateAware,
+    /// One MLP from the latent embedding to the whole image.
+    Mlp,
+}
+
+/// Which latent dynamics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DynamicsKind {
+    /// The Lagrangian with learned M, V, g.
+    #[default]
+    Lagrangian,
+    /// qddot = MLP(e(q), qdot, u).
+    Mlp,
 }
 
 /// Probabilistic or deterministic latents.

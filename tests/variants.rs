@@ -1,0 +1,137 @@
+//! Every config under configs/ loads, and every variant of every system
+//! builds its model and trains on a tiny data set; `extends` chains merge
+//! and their errors name the file.
+use lagvae::config::Config;
+use lagvae::data::{self, GenerateOptions};
+use lagvae::system::SystemKind;
+use lagvae::train::{train, RunDir};
+use std::path::{Path, PathBuf};
+
+fn yaml_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            yaml_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "yaml") {
+            out.push(p);
+        }
+    }
+}
+
+fn system_configs() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for kind in SystemKind::ALL {
+        yaml_files(&Path::new("configs").join(kind.name()), &mut files);
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn every_config_loads_and_validates() {
+    let files = system_configs();
+    assert!(
+        files.len() >= 18,
+        "expected 6 configs per system, found {files:?}"
+    );
+    for f in &files {
+        let cfg = Config::load(f, &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let system = f.parent().unwrap().file_name().unwrap().to_str().unwrap();
+        assert_eq!(cfg.system, system, "{}", f.display());
+    }
+}
+
+#[test]
+fn every_variant_of_every_system_trains_a_step() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in SystemKind::ALL {
+        let data_dir = dir.path().join(kind.name());
+        std::fs::create_dir_all(&data_dir).unwrap();
+        let opts = GenerateOptions {
+            trajectories: 4,
+            frames: 6,
+            seed: 8,
+            ..GenerateOptions::paper(kind)
+        };
+        let g = data::generate(&opts, &|_| {}).unwrap();
+        data::save_datasets(&[
+            (&data_dir.join("train.safetensors"), &g.train),
+            (&data_dir.join("test.safetensors"), &g.test),
+        ])
+        .unwrap();
+        for f in system_configs()
+            .into_iter()
+            .filter(|f| f.parent().unwrap().ends_with(kind.name()))
+        {
+            let sets = [
+                format!("data={}", data_dir.display()),
+                "train.epochs=1".into(),
+                "train.batch=8".into(),
+                "model.encoder_hidden=8".into(),
+                "model.content_hidden=8".into(),
+                "model.dynamics_hidden.mass=8".into(),
+                "model.dynamics_hidden.potential=8".into(),
+                "model.dynamics_hidden.input=8".into(),
+            ];
+            let cfg = Config::load(&f, &sets).unwrap();
+            let name = f.file_stem().unwrap().to_string_lossy().into_owned();
+            let run = RunDir::new(dir.path().join(format!("{kind}-{name}")));
+            let mut losses = Vec::new();
+            train(&cfg, &run, false, &mut |s| losses.push(s.loss))
+                .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert!(
+                !losses.is_empty() && losses.iter().all(|l| l.is_finite()),
+                "{}: losses {losses:?}",
+                f.display()
+            );
+            // Evaluation works for every variant (no V for the MLP dynamics).
+            let report = lagvae::eval::evaluate(&run, None).unwrap();
+            assert!(report.test_mse.is_finite(), "{}", f.display());
+            assert_eq!(
+                report.potential_corr.is_none(),
+                cfg.model.dynamics == lagvae::model::DynamicsKind::Mlp,
+                "{}",
+                f.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn extends_merges_sections_and_names_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string("configs/pendulum/cavae.yaml").unwrap();
+    std::fs::write(dir.path().join("base.yaml"), base).unwrap();
+    let child = dir.path().join("child.yaml");
+    std::fs::write(
+        &child,
+        "extends: base.yaml\ntrain:\n  lr: 5.0e-4\nmodel:\n  decoder: mlp\n",
+    )
+    .unwrap();
+    let cfg = Config::load(&child, &[]).unwrap();
+    assert_eq!(cfg.train.lr, 5e-4);
+    assert_eq!(
+        cfg.train.batch, 512,
+        "keys not overridden come from the base"
+    );
+    assert_eq!(cfg.model.decoder, lagvae::model::DecoderKind::Mlp);
+    // Defaulted keys can be set too.
+    let cfg = Config::load(&child, &["model.dynamics=mlp".into()]).unwrap();
+    assert_eq!(cfg.model.dynamics, lagvae::model::DynamicsKind::Mlp);
+    // A missing base, a cycle, an unknown key in the child.
+    let missing = dir.path().join("missing.yaml");
+    std::fs::write(&missing, "extends: nowhere.yaml\n").unwrap();
+    let e = Config::load(&missing, &[]).unwrap_err().to_string();
+    assert!(e.contains("nowhere.yaml"), "{e}");
+    let cyc = dir.path().join("cycle.yaml");
+    std::fs::write(&cyc, "extends: cycle.yaml\n").unwrap();
+    let e = Config::load(&cyc, &[]).unwrap_err().to_string();
+    assert!(e.contains("cycle"), "{e}");
+    let typo = dir.path().join("typo.yaml");
+    std::fs::write(&typo, "extends: base.yaml\ntrain:\n  learning_rate: 1.0\n").unwrap();
+    let e = Config::load(&typo, &[]).unwrap_err().to_string();
+    assert!(
+        e.contains("typo.yaml") && e.contains("learning_rate"),
+        "{e}"
+    );
+}
