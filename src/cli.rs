@@ -31,8 +31,28 @@ enum Command {
     Eval(EvalArgs),
     /// Predict a test trajectory far ahead from its first two frames.
     Predict(PredictArgs),
+    /// Run a sweep of trials (systems x variants x grid), or one trial of it.
+    Sweep(SweepArgs),
     /// Benchmarks (timings, not tests).
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct SweepArgs {
+    /// The sweep file (e.g. configs/sweeps/smoke.yaml).
+    file: PathBuf,
+    /// Trials run at once (each a child process with cores / jobs threads).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// List the trials and their state; run nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Only write the report table from the finished trials.
+    #[arg(long)]
+    report: bool,
+    /// Run trial I alone in this process (what the executors call).
+    #[arg(long, value_name = "I")]
+    trial: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -182,6 +202,7 @@ impl Cli {
             Command::Train(a) => train(a),
             Command::Eval(a) => eval(a),
             Command::Predict(a) => predict(a),
+            Command::Sweep(a) => sweep(a),
             Command::Bench(a) => bench(a),
         }
     }
@@ -413,6 +434,89 @@ fn eval(a: EvalArgs) -> Result<()> {
         None => println!("no learned V (MLP dynamics)"),
     }
     eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+fn sweep(a: SweepArgs) -> Result<()> {
+    use lagvae::sweep::{self, Sweep};
+    let sw = Sweep::load(&a.file)?;
+    if let Some(i) = a.trial {
+        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+            if let Some(t) = sw.trials.get(i) {
+                let cfg = lagvae::config::Config::load(&t.config, &t.sets)?;
+                if cfg.train.threads > 0 {
+                    std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
+                }
+            }
+        }
+        let r = sweep::run_trial(&sw, i)?;
+        println!(
+            "trial {i} {}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",
+            sw.trials[i].name,
+            r.train_mse * 1e3,
+            r.test_mse * 1e3
+        );
+        return Ok(());
+    }
+    if a.dry_run {
+        for (i, t) in sw.trials.iter().enumerate() {
+            println!(
+                "{i}\t{:?}\t{}\t{} {}",
+                sw.status(i),
+                t.dir.display(),
+                t.config.display(),
+                t.sets
+                    .iter()
+                    .map(|s| format!("--set {s}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+        }
+        return Ok(());
+    }
+    if !a.report {
+        let exe = std::env::current_exe().context("locating the lagvae binary")?;
+        let cores = lagvae::data::generate::default_workers();
+        let threads = (cores / a.jobs.max(1)).max(1);
+        let total = sw.trials.len();
+        let todo = (0..total)
+            .filter(|&i| sw.status(i) != sweep::Status::Done)
+            .count();
+        eprintln!(
+            "sweep {}: {total} trials, {} finished, running {todo} ({} at a time, {threads} threads each)",
+            a.file.display(),
+            total - todo,
+            a.jobs.max(1)
+        );
+        let failed = sweep::run_local(&sw, &exe, a.jobs, threads, &mut |i, ok| {
+            let t = &sw.trials[i];
+            if ok {
+                eprintln!("done    {}", t.name);
+            } else {
+                eprintln!(
+                    "FAILED  {} (see {})",
+                    t.name,
+                    t.dir.join("log.txt").display()
+                );
+            }
+        })?;
+        let (md, csv) = sweep::write_report(&sw)?;
+        eprintln!("wrote {} and {}", md.display(), csv.display());
+        if !failed.is_empty() {
+            anyhow::bail!(
+                "{} of {total} trials failed: {}",
+                failed.len(),
+                failed
+                    .iter()
+                    .map(|&i| sw.trials[i].name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        return Ok(());
+    }
+    let (md, csv) = sweep::write_report(&sw)?;
+    eprintln!("wrote {} and {}", md.display(), csv.display());
     Ok(())
 }
 

@@ -3,7 +3,8 @@
 //!
 //! The modules follow the method: [`system`] and [`physics`] describe the three
 //! systems, [`sim`] simulates and renders them, [`data`] turns them into data
-//! sets.
+//! sets, [`model`] holds the caVAE's parts, [`train`], [`eval`] and
+//! [`predict`] use it, and [`sweep`] runs grids of configs.
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
@@ -15,6 +16,7 @@ pub mod model;
 pub mod physics;
 pub mod predict;
 pub mod sim;
+pub mod sweep;
 pub mod system;
 pub mod train;
 

@@ -1,0 +1,477 @@
+//! Sweeps: a YAML file names systems, variants (the files
+//! `<configs>/<system>/<variant>.yaml`), a grid of `--set`-style overrides and
+//! overrides for every trial. Each trial (system x variant x grid point) gets
+//! its own run folder named from its overrides; a trial is trained and then
+//! evaluated, and rerunning the sweep skips finished trials and resumes the
+//! others from their checkpoints. The local executor runs each trial as a
+//! child `lagvae sweep FILE --trial I`, `--jobs` at a time, so one failing
+//! trial never stops the others. At the end the per-pixel MSE table (mean +-
+//! std over seeds) is written as Markdown and CSV in the sweep folder.
+use crate::checkpoint;
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::eval::EvalReport;
+use crate::system::SystemKind;
+use crate::train::RunDir;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The sweep file.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    /// Systems to run.
+    systems: Vec<String>,
+    /// Variant config names: `<configs>/<system>/<variant>.yaml`.
+    variants: Vec<String>,
+    /// Folder holding the per-system config folders, relative to the sweep
+    /// file (default: the folder above the sweep file's, i.e. `configs/`).
+    #[serde(default)]
+    configs: Option<PathBuf>,
+    /// Output folder (default: `runs/sweeps/<sweep file stem>`).
+    #[serde(default)]
+    out: Option<PathBuf>,
+    /// Keys and the values each takes; every combination is a trial.
+    #[serde(default)]
+    grid: serde_yaml::Mapping,
+    /// `key=value` overrides applied to every trial (before the grid's);
+    /// `{system}` in them becomes the trial's system name.
+    #[serde(default)]
+    set: Vec<String>,
+}
+
+/// One trial of a sweep.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Trial {
+    /// Folder name, from the system, variant and grid values.
+    pub name: String,
+    /// System.
+    pub system: String,
+    /// Variant (config file stem).
+    pub variant: String,
+    /// The variant's config file.
+    pub config: PathBuf,
+    /// Overrides: the sweep's `set`, then this grid point's.
+    pub sets: Vec<String>,
+    /// This grid point, key -> value as written.
+    pub point: Vec<(String, String)>,
+    /// Run folder.
+    pub dir: PathBuf,
+}
+
+/// A parsed, checked sweep.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// The sweep file.
+    pub path: PathBuf,
+    /// Where the trials' run folders and the report go.
+    pub out: PathBuf,
+    /// Trials in a fixed order (systems, variants, then the grid).
+    pub trials: Vec<Trial>,
+}
+
+/// Where a trial stands, from its run folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Nothing written yet.
+    Pending,
+    /// Trained part of the way (a checkpoint), not evaluated.
+    Partial,
+    /// Trained and evaluated.
+    Done,
+    /// The last attempt failed (see its `error.txt`).
+    Failed,
+}
+
+fn bad(path: &Path, why: impl Into<String>) -> Error {
+    Error::Config {
+        path: path.display().to_string(),
+        why: why.into(),
+    }
+}
+
+/// A YAML scalar as it would be written after `key=`.
+fn scalar(v: &serde_yaml::Value) -> Option<String> {
+    match v {
+        serde_yaml::Value::Bool(_)
+        | serde_yaml::Value::Number(_)
+        | serde_yaml::Value::String(_) => {
+            let s = serde_yaml::to_string(v).ok()?;
+            Some(s.trim().to_string())
+        }
+        _ => None,
+    }
+}
+
+/// Folder-safe form of a grid value.
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+impl Sweep {
+    /// Reads and checks a sweep file: known systems and variants (their
+    /// config files exist and load), a non-empty grid of scalar lists, no two
+    /// trials with one name.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let file: SweepFile = serde_yaml::from_str(&text).map_err(|e| bad(path, e.to_string()))?;
+        let here = path.parent().unwrap_or(Path::new("."));
+        let configs = match &file.configs {
+            Some(c) => here.join(c),
+            None => here.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        };
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "sweep".into());
+        let out = file
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join("sweeps").join(&stem));
+        if file.systems.is_empty() || file.variants.is_empty() {
+            return Err(bad(
+                path,
+                "'systems' and 'variants' must each list at least one",
+            ));
+        }
+        // The grid: every key a list of scalars, at least one value each.
+        let mut axes: Vec<(String, Vec<String>)> = Vec::new();
+        for (k, v) in &file.grid {
+            let key = k
+                .as_str()
+                .ok_or_else(|| bad(path, "grid keys are dotted config keys"))?
+                .to_string();
+            let values = v
+                .as_sequence()
+                .ok_or_else(|| bad(path, format!("grid.{key} must be a list of values")))?;
+            if values.is_empty() {
+                return Err(bad(
+                    path,
+                    format!("grid.{key} is empty: no trial would run"),
+                ));
+            }
+            let values = values
+                .iter()
+                .map(|x| {
+                    scalar(x).ok_or_else(|| {
+                        bad(
+                            path,
+                            format!("grid.{key}: values must be numbers, strings or booleans"),
+                        )
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            axes.push((key, values));
+        }
+        let mut points: Vec<Vec<(String, String)>> = vec![Vec::new()];
+        for (key, values) in &axes {
+            points = points
+                .into_iter()
+                .flat_map(|p| {
+                    values.iter().map(move |v| {
+                        let mut q = p.clone();
+                        q.push((key.clone(), v.clone()));
+                        q
+                    })
+                })
+                .collect();
+        }
+        let mut trials = Vec::new();
+        let mut names = BTreeMap::new();
+        for system in &file.systems {
+            let kind: SystemKind = system
+                .parse()
+                .map_err(|e: Error| bad(path, e.to_string()))?;
+            for variant in &file.variants {
+                let config = configs.join(kind.name()).join(format!("{variant}.yaml"));
+                if !config.is_file() {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "unknown variant '{variant}' for {system}: no {}",
+                            config.display()
+                        ),
+                    ));
+                }
+                for point in &points {
+                    let mut name = format!("{}-{}", kind.name(), slug(variant));
+                    for (k, v) in point {
+                        let short = k.rsplit('.').next().unwrap_or(k);
+                        name.push_str(&format!("_{}{}", slug(short), slug(v)));
+                    }
+                    if let Some(prev) = names.insert(name.clone(), trials.len()) {
+                        return Err(bad(
+                            path,
+                            format!(
+                                "trials {prev} and {} would share the run folder '{name}'",
+                                trials.len()
+                            ),
+                        ));
+                    }
+                    let mut sets: Vec<String> = file
+                        .set
+                        .iter()
+                        .map(|x| x.replace("{system}", kind.name()))
+                        .collect();
+                    sets.extend(point.iter().map(|(k, v)| format!("{k}={v}")));
+                    // Loading now turns a bad key or value into an error
+                    // before anything runs.
+                    Config::load(&config, &sets)
+                        .map_err(|e| bad(path, format!("trial '{name}': {e}")))?;
+                    trials.push(Trial {
+                        dir: out.join(&name),
+                        name,
+                        system: kind.name().to_string(),
+                        variant: variant.clone(),
+                        config: config.clone(),
+                        sets,
+                        point: point.clone(),
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            out,
+            trials,
+        })
+    }
+
+    /// Where trial `i` stands.
+    pub fn status(&self, i: usize) -> Status {
+        let t = &self.trials[i];
+        let run = RunDir::new(&t.dir);
+        if t.dir.join("eval.json").is_file() && trained_out(t, &run) {
+            Status::Done
+        } else if t.dir.join("error.txt").is_file() {
+            Status::Failed
+        } else if checkpoint::exists(&run.latest()) {
+            Status::Partial
+        } else {
+            Status::Pending
+        }
+    }
+}
+
+/// Whether the trial's latest checkpoint has all its epochs.
+fn trained_out(t: &Trial, run: &RunDir) -> bool {
+    let Ok(cfg) = Config::load(&t.config, &t.sets) else {
+        return false;
+    };
+    checkpoint::load_state(&run.latest()).is_ok_and(|s| s.epoch as usize >= cfg.train.epochs)
+}
+
+/// Trains (or resumes) and evaluates trial `i` in this process. A failure is
+/// written to the trial's `error.txt` and returned.
+pub fn run_trial(sweep: &Sweep, i: usize) -> Result<EvalReport> {
+    let t = sweep.trials.get(i).ok_or_else(|| {
+        Error::invalid(
+            "--trial",
+            format!(
+                "{i} is out of range (the sweep has {} trials)",
+                sweep.trials.len()
+            ),
+        )
+    })?;
+    std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
+    let error_file = t.dir.join("error.txt");
+    let _ = std::fs::remove_file(&error_file);
+    let result = (|| {
+        let cfg = Config::load(&t.config, &t.sets)?;
+        let run = RunDir::new(&t.dir);
+        let resume = checkpoint::exists(&run.latest());
+        if !trained_out(t, &run) {
+            crate::train::train(&cfg, &run, resume, &mut |_| {})?;
+        }
+        let report = crate::eval::evaluate(&run, None)?;
+        let json = serde_json::to_string_pretty(&report).expect("report serialises");
+        crate::data::store::write_atomically(&t.dir.join("eval.json"), |f| {
+            f.write_all(json.as_bytes())
+        })?;
+        Ok(report)
+    })();
+    if let Err(e) = &result {
+        let _ = std::fs::write(&error_file, format!("{e}\n"));
+    }
+    result
+}
+
+/// Train and test MSEs (x 1e-3) of the finished seeds of one table cell.
+type Cell = (Vec<f64>, Vec<f64>);
+
+/// Mean and sample standard deviation.
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    (m, s)
+}
+
+/// The report: per (variant and non-seed grid values) row and system column,
+/// train / test per-pixel MSE x 1e-3 as mean +- std over the finished seeds.
+/// Returns (markdown, csv).
+pub fn report(sweep: &Sweep) -> (String, String) {
+    // row label -> system -> (train, test) values
+    let mut cells: BTreeMap<(usize, String), BTreeMap<String, Cell>> = BTreeMap::new();
+    let mut missing = Vec::new();
+    let variants: Vec<&String> = {
+        let mut v: Vec<&String> = Vec::new();
+        for t in &sweep.trials {
+            if !v.contains(&&t.variant) {
+                v.push(&t.variant);
+            }
+        }
+        v
+    };
+    let mut systems: Vec<String> = Vec::new();
+    for (i, t) in sweep.trials.iter().enumerate() {
+        if !systems.contains(&t.system) {
+            systems.push(t.system.clone());
+        }
+        let rest: Vec<String> = t
+            .point
+            .iter()
+            .filter(|(k, _)| k != "train.seed")
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        let label = if rest.is_empty() {
+            t.variant.clone()
+        } else {
+            format!("{} ({})", t.variant, rest.join(", "))
+        };
+        let order = variants.iter().position(|v| **v == t.variant).unwrap_or(0);
+        let entry = cells
+            .entry((order, label))
+            .or_default()
+            .entry(t.system.clone())
+            .or_default();
+        let r = std::fs::read_to_string(t.dir.join("eval.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str::<EvalReport>(&s).ok());
+        match (sweep.status(i), r) {
+            (Status::Done, Some(r)) => {
+                entry.0.push(r.train_mse * 1e3);
+                entry.1.push(r.test_mse * 1e3);
+            }
+            (s, _) => missing.push(format!("{} ({s:?})", t.name).to_lowercase()),
+        }
+    }
+    let mut md = format!(
+        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n), RK4 over 5-frame windows (paper-facts section 5).\n\n| model |",
+        sweep.path.display()
+    );
+    let mut csv = String::from("variant,system,n,train_mean,train_std,test_mean,test_std\n");
+    for s in &systems {
+        md.push_str(&format!(" {s} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(systems.len()));
+    md.push('\n');
+    for ((_, label), by_system) in &cells {
+        md.push_str(&format!("| {label} |"));
+        for s in &systems {
+            match by_system.get(s) {
+                Some((tr, te)) if !tr.is_empty() => {
+                    let ((a, b), (c, d)) = (mean_std(tr), mean_std(te));
+                    md.push_str(&format!(
+                        " {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={}) |",
+                        tr.len()
+                    ));
+                    csv.push_str(&format!("{label},{s},{},{a},{b},{c},{d}\n", tr.len()));
+                }
+                Some(_) => md.push_str(" not finished |"),
+                None => md.push_str(" - |"),
+            }
+        }
+        md.push('\n');
+    }
+    if !missing.is_empty() {
+        md.push_str(&format!(
+            "\nNot in the table (not finished or failed): {}.\n",
+            missing.join(", ")
+        ));
+    }
+    (md, csv)
+}
+
+/// Writes `report.md` and `report.csv` in the sweep folder; returns their paths.
+pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
+    std::fs::create_dir_all(&sweep.out).map_err(|e| Error::io(&sweep.out, e))?;
+    let (md, csv) = report(sweep);
+    let (pm, pc) = (sweep.out.join("report.md"), sweep.out.join("report.csv"));
+    crate::data::store::write_atomically(&pm, |f| f.write_all(md.as_bytes()))?;
+    crate::data::store::write_atomically(&pc, |f| f.write_all(csv.as_bytes()))?;
+    Ok((pm, pc))
+}
+
+/// Runs the unfinished trials as child processes of `exe` (`exe sweep FILE
+/// --trial I`), `jobs` at a time, each with `threads` compute threads;
+/// `on_done(trial, ok)` after each. Returns the failed trials' indices.
+pub fn run_local(
+    sweep: &Sweep,
+    exe: &Path,
+    jobs: usize,
+    threads: usize,
+    on_done: &mut dyn FnMut(usize, bool),
+) -> Result<Vec<usize>> {
+    let todo: Vec<usize> = (0..sweep.trials.len())
+        .filter(|&i| sweep.status(i) != Status::Done)
+        .collect();
+    let mut queue = todo.into_iter();
+    let mut running: Vec<(usize, std::process::Child)> = Vec::new();
+    let mut failed = Vec::new();
+    loop {
+        while running.len() < jobs.max(1) {
+            let Some(i) = queue.next() else { break };
+            let t = &sweep.trials[i];
+            std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
+            let log = t.dir.join("log.txt");
+            let out = std::fs::File::create(&log).map_err(|e| Error::io(&log, e))?;
+            let err = out.try_clone().map_err(|e| Error::io(&log, e))?;
+            let child = std::process::Command::new(exe)
+                .arg("sweep")
+                .arg(&sweep.path)
+                .arg("--trial")
+                .arg(i.to_string())
+                .env("RAYON_NUM_THREADS", threads.max(1).to_string())
+                .stdout(out)
+                .stderr(err)
+                .spawn()
+                .map_err(|e| Error::io(exe, e))?;
+            running.push((i, child));
+        }
+        if running.is_empty() {
+            break;
+        }
+        let mut k = 0;
+        while k < running.len() {
+            match running[k].1.try_wait().map_err(|e| Error::io(exe, e))? {
+                Some(status) => {
+                    let (i, _) = running.remove(k);
+                    let ok = status.success();
+                    if !ok {
+                        failed.push(i);
+                    }
+                    on_done(i, ok);
+                }
+                None => k += 1,
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    failed.sort_unstable();
+    Ok(failed)
+}

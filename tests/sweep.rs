@@ -1,0 +1,181 @@
+//! Sweeps through the binary: a small sweep completes and writes its table,
+//! a rerun does not redo a finished trial, bad sweep files are one line and
+//! exit code 2.
+use lagvae::data::{self, GenerateOptions};
+use lagvae::system::SystemKind;
+use std::path::Path;
+use std::process::Command;
+
+fn lagvae(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_lagvae"))
+        .args(args)
+        .output()
+        .expect("lagvae runs")
+}
+
+fn configs_dir() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .display()
+        .to_string()
+}
+
+#[test]
+fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = dir.path().join("data");
+    std::fs::create_dir_all(&data_dir).unwrap();
+    let opts = GenerateOptions {
+        trajectories: 6,
+        frames: 8,
+        seed: 9,
+        ..GenerateOptions::paper(SystemKind::Pendulum)
+    };
+    let g = data::generate(&opts, &|_| {}).unwrap();
+    data::save_datasets(&[
+        (&data_dir.join("train.safetensors"), &g.train),
+        (&data_dir.join("test.safetensors"), &g.test),
+    ])
+    .unwrap();
+    let out = dir.path().join("out");
+    let file = dir.path().join("small.yaml");
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [cavae, caae]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [0, 1]\nset:\n  - data={}\n  - train.epochs=2\n  - train.batch=16\n  - model.encoder_hidden=16\n  - model.content_hidden=16\n",
+            configs_dir(),
+            out.display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    let f = file.to_str().unwrap();
+    let listed = lagvae(&["sweep", f, "--dry-run"]);
+    assert!(listed.status.success());
+    let listing = String::from_utf8_lossy(&listed.stdout).to_string();
+    assert_eq!(listing.lines().count(), 4, "{listing}");
+    assert!(listing.contains("pendulum-caae_seed1"), "{listing}");
+
+    // As if a first run stopped after its first trial.
+    let first = lagvae(&["sweep", f, "--trial", "0"]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let metrics = out.join("pendulum-cavae_seed0").join("metrics.jsonl");
+    let before = (
+        std::fs::read(&metrics).unwrap(),
+        std::fs::metadata(&metrics).unwrap().modified().unwrap(),
+    );
+
+    let all = lagvae(&["sweep", f, "--jobs", "2"]);
+    let err = String::from_utf8_lossy(&all.stderr).to_string();
+    assert!(all.status.success(), "{err}");
+    assert!(err.contains("1 finished, running 3"), "{err}");
+    let after = (
+        std::fs::read(&metrics).unwrap(),
+        std::fs::metadata(&metrics).unwrap().modified().unwrap(),
+    );
+    assert_eq!(before, after, "the finished trial was run again");
+
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
+    assert!(
+        md.contains("| cavae |") && md.contains("| caae |") && md.contains("(n=2)"),
+        "{md}"
+    );
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    for line in csv.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        assert_eq!(cols[2], "2", "{line}");
+        let test_mean: f64 = cols[5].parse().unwrap();
+        assert!(test_mean.is_finite() && test_mean > 0.0, "{line}");
+    }
+    // Everything finished: a rerun runs nothing.
+    let again = lagvae(&["sweep", f]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("4 finished, running 0"));
+}
+
+#[test]
+fn bad_sweep_files_are_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("unknown variant", "systems: [pendulum]\nvariants: [cavae, nosuch]\nconfigs: {C}\ngrid:\n  train.seed: [0]\n", "unknown variant 'nosuch'"),
+        ("empty grid", "systems: [pendulum]\nvariants: [cavae]\nconfigs: {C}\ngrid:\n  train.seed: []\n", "grid.train.seed is empty"),
+        ("duplicate trials", "systems: [pendulum]\nvariants: [cavae, cavae]\nconfigs: {C}\ngrid:\n  train.seed: [0]\n", "would share the run folder"),
+        ("unknown key", "systems: [pendulum]\nvariants: [cavae]\nconfigs: {C}\ngrid:\n  train.sed: [0]\n", "unknown key 'train.sed'"),
+        ("unknown system", "systems: [pendulm]\nvariants: [cavae]\nconfigs: {C}\n", "pendulm"),
+    ];
+    for (what, text, want) in cases {
+        let file = dir.path().join("bad.yaml");
+        std::fs::write(&file, text.replace("{C}", &configs_dir())).unwrap();
+        let out = lagvae(&["sweep", file.to_str().unwrap(), "--dry-run"]);
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{what}: {err}");
+        assert!(err.contains(want), "{what}: {err}");
+    }
+}
+
+#[test]
+fn a_failing_trial_is_reported_and_the_others_finish() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = dir.path().join("data");
+    std::fs::create_dir_all(&data_dir).unwrap();
+    let opts = GenerateOptions {
+        trajectories: 4,
+        frames: 6,
+        seed: 10,
+        ..GenerateOptions::paper(SystemKind::Pendulum)
+    };
+    let g = data::generate(&opts, &|_| {}).unwrap();
+    data::save_datasets(&[
+        (&data_dir.join("train.safetensors"), &g.train),
+        (&data_dir.join("test.safetensors"), &g.test),
+    ])
+    .unwrap();
+    let out = dir.path().join("out");
+    let file = dir.path().join("lr.yaml");
+    // lr 1e12 diverges: that trial stops with a NaN loss.
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\ngrid:\n  train.lr: [1.0e-3, 1.0e12]\nset:\n  - data={}\n  - train.epochs=3\n  - train.batch=8\n  - model.encoder_hidden=16\n  - model.content_hidden=16\n",
+            configs_dir(),
+            out.display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    let run = lagvae(&["sweep", file.to_str().unwrap(), "--jobs", "2"]);
+    let err = String::from_utf8_lossy(&run.stderr).to_string();
+    assert_eq!(run.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("FAILED") && err.contains("1 of 2 trials failed"),
+        "{err}"
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("(n=1)") && md.contains("failed"), "{md}");
+    let failed: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("error.txt").is_file())
+        .collect();
+    assert_eq!(failed.len(), 1, "{failed:?}");
+    let why = std::fs::read_to_string(failed[0].join("error.txt")).unwrap();
+    assert!(why.contains("loss term"), "{why}");
+}
+
+#[test]
+fn the_committed_sweeps_load() {
+    use lagvae::sweep::Sweep;
+    let ablations = Sweep::load(Path::new("configs/sweeps/ablations.yaml")).unwrap();
+    assert_eq!(ablations.trials.len(), 3 * 6 * 3);
+    let smoke = Sweep::load(Path::new("configs/sweeps/smoke.yaml")).unwrap();
+    assert_eq!(smoke.trials.len(), 3 * 6);
+    assert!(smoke
+        .trials
+        .iter()
+        .all(|t| t.sets[0] == format!("data=data/smoke-{}", t.system)));
+}
