@@ -3,6 +3,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use lagvae::data::{self, generate::total_frames, GenerateOptions};
 use lagvae::figures::save_frame_png;
+use lagvae::rerun_log::{Probe, RerunMode, RunLog};
 use lagvae::sim::{FrameRenderer, Simulator};
 use lagvae::system::{frame_time, parse_vector, SystemKind, DT};
 use std::path::{Path, PathBuf};
@@ -53,6 +54,10 @@ struct SweepArgs {
     /// Run trial I alone in this process (what the executors call).
     #[arg(long, value_name = "I")]
     trial: Option<usize>,
+    /// rerun logging of every trial: off, save (TRIAL/run.rrd), spawn or
+    /// connect[=HOST:PORT].
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
 }
 
 #[derive(Debug, Args)]
@@ -126,6 +131,10 @@ struct TrainArgs {
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
+    /// rerun logging: off, save (RUN/run.rrd), spawn (a viewer, and the
+    /// file) or connect[=HOST:PORT] (a running viewer, and the file).
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
 }
 
 #[derive(Debug, Args)]
@@ -374,19 +383,30 @@ fn train(a: TrainArgs) -> Result<()> {
         .expect("valid template")
         .progress_chars("=> "),
     );
-    let state = lagvae::train::train(&cfg, &run, a.resume, &mut |s| {
-        bar.set_position(s.epoch);
-        bar.set_message(format!(
-            "step {} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
-            s.step,
-            s.batch + 1,
-            s.batches,
-            s.loss,
-            s.recon,
-            s.kl
-        ));
-    })?;
+    let mode: RerunMode = a.rerun.parse()?;
+    let (log, probe) = open_training_log(&mode, &cfg, &out)?;
+    let device = lagvae::train::training_device();
+    let state = lagvae::train::train_observed(
+        &cfg,
+        &run,
+        a.resume,
+        &mut |s| {
+            log.step(s);
+            bar.set_position(s.epoch);
+            bar.set_message(format!(
+                "step {} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
+                s.step,
+                s.batch + 1,
+                s.batches,
+                s.loss,
+                s.recon,
+                s.kl
+            ));
+        },
+        &mut |epoch, model| log_epoch_or_warn(&log, epoch, model, probe.as_ref(), &device),
+    )?;
     bar.finish_and_clear();
+    log.finish()?;
     eprintln!(
         "trained {} epochs ({} steps) in {:.0} s; best epoch-mean loss {:.4} at epoch {}; run folder {}",
         state.epoch,
@@ -397,6 +417,40 @@ fn train(a: TrainArgs) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// The run's rerun recording with the training blueprint sent, and the probe
+/// trajectory it shows (None when logging is off).
+fn open_training_log(
+    mode: &RerunMode,
+    cfg: &lagvae::config::Config,
+    out: &Path,
+) -> Result<(RunLog, Option<Probe>)> {
+    let log = RunLog::open(mode, &lagvae::rerun_log::rrd_path(out))?;
+    if let Some(n) = &log.note {
+        eprintln!("{n}");
+    }
+    if !log.enabled() {
+        return Ok((log, None));
+    }
+    log.training_blueprint()?;
+    let probe = Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?;
+    Ok((log, Some(probe)))
+}
+
+/// Logs an epoch to rerun; a failure there is a warning, never a stopped run.
+fn log_epoch_or_warn(
+    log: &RunLog,
+    epoch: u64,
+    model: &lagvae::model::CaVae,
+    probe: Option<&Probe>,
+    device: &burn::tensor::Device,
+) {
+    if let Some(p) = probe {
+        if let Err(e) = lagvae::rerun_log::log_epoch(log, epoch, model, p, device) {
+            eprintln!("warning: rerun logging of epoch {epoch} failed: {e}");
+        }
+    }
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
@@ -449,7 +503,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
                 }
             }
         }
-        let r = sweep::run_trial(&sw, i)?;
+        let r = sweep::run_trial(&sw, i, &a.rerun.parse()?)?;
         println!(
             "trial {i} {}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",
             sw.trials[i].name,
@@ -488,7 +542,8 @@ fn sweep(a: SweepArgs) -> Result<()> {
             total - todo,
             a.jobs.max(1)
         );
-        let failed = sweep::run_local(&sw, &exe, a.jobs, threads, &mut |i, ok| {
+        let _: RerunMode = a.rerun.parse()?;
+        let failed = sweep::run_local(&sw, &exe, (a.jobs, threads), &a.rerun, &mut |i, ok| {
             let t = &sw.trials[i];
             if ok {
                 eprintln!("done    {}", t.name);

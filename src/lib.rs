@@ -15,6 +15,7 @@ pub mod figures;
 pub mod model;
 pub mod physics;
 pub mod predict;
+pub mod rerun_log;
 pub mod sim;
 pub mod sweep;
 pub mod system;

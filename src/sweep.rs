@@ -11,6 +11,7 @@ use crate::checkpoint;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
+use crate::rerun_log::{Probe, RerunMode, RunLog};
 use crate::system::SystemKind;
 use crate::train::RunDir;
 use std::collections::BTreeMap;
@@ -272,7 +273,7 @@ fn trained_out(t: &Trial, run: &RunDir) -> bool {
 
 /// Trains (or resumes) and evaluates trial `i` in this process. A failure is
 /// written to the trial's `error.txt` and returned.
-pub fn run_trial(sweep: &Sweep, i: usize) -> Result<EvalReport> {
+pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalReport> {
     let t = sweep.trials.get(i).ok_or_else(|| {
         Error::invalid(
             "--trial",
@@ -290,7 +291,29 @@ pub fn run_trial(sweep: &Sweep, i: usize) -> Result<EvalReport> {
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
         if !trained_out(t, &run) {
-            crate::train::train(&cfg, &run, resume, &mut |_| {})?;
+            let log = RunLog::open(rerun, &crate::rerun_log::rrd_path(&t.dir))?;
+            let probe = if log.enabled() {
+                log.training_blueprint()?;
+                Some(Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?)
+            } else {
+                None
+            };
+            let device = crate::train::training_device();
+            crate::train::train_observed(
+                &cfg,
+                &run,
+                resume,
+                &mut |s| log.step(s),
+                &mut |epoch, model| {
+                    if let Some(p) = &probe {
+                        if let Err(e) = crate::rerun_log::log_epoch(&log, epoch, model, p, &device)
+                        {
+                            eprintln!("warning: rerun logging of epoch {epoch} failed: {e}");
+                        }
+                    }
+                },
+            )?;
+            log.finish()?;
         }
         let report = crate::eval::evaluate(&run, None)?;
         let json = serde_json::to_string_pretty(&report).expect("report serialises");
@@ -418,13 +441,14 @@ pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
 }
 
 /// Runs the unfinished trials as child processes of `exe` (`exe sweep FILE
-/// --trial I`), `jobs` at a time, each with `threads` compute threads;
+/// --trial I --rerun MODE`), `jobs` at a time, each with `threads` compute
+/// threads;
 /// `on_done(trial, ok)` after each. Returns the failed trials' indices.
 pub fn run_local(
     sweep: &Sweep,
     exe: &Path,
-    jobs: usize,
-    threads: usize,
+    (jobs, threads): (usize, usize),
+    rerun: &str,
     on_done: &mut dyn FnMut(usize, bool),
 ) -> Result<Vec<usize>> {
     let todo: Vec<usize> = (0..sweep.trials.len())
@@ -446,6 +470,8 @@ pub fn run_local(
                 .arg(&sweep.path)
                 .arg("--trial")
                 .arg(i.to_string())
+                .arg("--rerun")
+                .arg(rerun)
                 .env("RAYON_NUM_THREADS", threads.max(1).to_string())
                 .stdout(out)
                 .stderr(err)

@@ -170,6 +170,18 @@ pub fn train(
     resume: bool,
     on_step: &mut dyn FnMut(&StepLog),
 ) -> Result<TrainState> {
+    train_observed(cfg, run, resume, on_step, &mut |_, _| {})
+}
+
+/// [`train`] that also hands the model to `on_epoch(epoch, model)` after
+/// each epoch's checkpoint (for inspection: figures, viewers).
+pub fn train_observed(
+    cfg: &Config,
+    run: &RunDir,
+    resume: bool,
+    on_step: &mut dyn FnMut(&StepLog),
+    on_epoch: &mut dyn FnMut(u64, &CaVae),
+) -> Result<TrainState> {
     let data = load_split(cfg, "train")?;
     std::fs::create_dir_all(&run.root).map_err(|e| Error::io(&run.root, e))?;
     if !resume && checkpoint::exists(&run.latest()) {
@@ -308,6 +320,7 @@ pub fn train(
         }
         log.flush().map_err(|e| Error::io(run.metrics(), e))?;
         checkpoint::save(&run.latest(), &model, Some(&optim), &state)?;
+        on_epoch(state.epoch, &model);
     }
     Ok(state)
 }
