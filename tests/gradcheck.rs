@@ -98,13 +98,7 @@ fn spatial_transformer_gradients_match_finite_differences() {
         // sum(out * weights) of the sampler, from tensors on any device.
         let loss = |content: Tensor<1>, pt: Tensor<2>| -> Tensor<1> {
             let dev = content.device();
-            let col = |j: usize| pt.clone().narrow(1, j, 1);
-            let pose = Pose {
-                cos: col(0),
-                sin: col(1),
-                tx: col(2),
-                ty: col(3),
-            };
+            let pose = Pose::from_packed(pt.clone());
             let out = match (fused, each) {
                 (true, false) => sample_shared(content, &pose, h, w),
                 (false, false) => sample_shared_generic(content, &pose, h, w),
@@ -280,13 +274,7 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
         // sum_n wts[n] * ||sample_n - target_n||^2, fused or through the plain sampler.
         let loss = |c: Tensor<1>, pt: Tensor<2>, fused: bool| -> Tensor<1> {
             let dev = c.device();
-            let col = |j: usize| pt.clone().narrow(1, j, 1);
-            let pose = Pose {
-                cos: col(0),
-                sin: col(1),
-                tx: col(2),
-                ty: col(3),
-            };
+            let pose = Pose::from_packed(pt.clone());
             let t = tensor2(&target, [n, h * w], &dev);
             let per = if fused {
                 sq_error_shared(c, &pose, t, h, w)
@@ -398,13 +386,7 @@ fn attention_window_pose_gradients_need_no_content_gradient() {
             c = c.require_grad();
         }
         let p = tensor2(&poses, [n, 4], &ad).require_grad();
-        let col = |j: usize| p.clone().narrow(1, j, 1);
-        let pose = Pose {
-            cos: col(0),
-            sin: col(1),
-            tx: col(2),
-            ty: col(3),
-        };
+        let pose = Pose::from_packed(p.clone());
         let loss = sample_each(c, &pose, h, w)
             .mul(tensor2(&weights, [n, h * w], &ad))
             .sum();
@@ -444,13 +426,7 @@ fn the_windowed_first_layer_equals_window_then_dense_layer() {
         let p = tensor2(&poses, [n, 4], &ad).require_grad();
         let wv = tensor2(&wt, [h * w, hidden], &ad).require_grad();
         let bv = Tensor::<1>::from_data(TensorData::new(b.clone(), [hidden]), &ad).require_grad();
-        let col = |j: usize| p.clone().narrow(1, j, 1);
-        let pose = Pose {
-            cos: col(0),
-            sin: col(1),
-            tx: col(2),
-            ty: col(3),
-        };
+        let pose = Pose::from_packed(p.clone());
         let y = if fused {
             window_linear_of_data(im, p.clone(), wv.clone(), bv.clone(), (h, w))
         } else {

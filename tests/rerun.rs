@@ -1,6 +1,7 @@
 //! rerun logging: a short training's .rrd read back holds the expected
 //! entities with the expected row counts; an absent viewer never blocks.
-use lagvae::data::{self, GenerateOptions};
+mod common;
+
 use lagvae::rerun_log::{RerunMode, RunLog};
 use lagvae::system::SystemKind;
 use std::collections::BTreeMap;
@@ -33,20 +34,7 @@ fn rows(path: &Path) -> BTreeMap<String, usize> {
 #[test]
 fn a_training_run_rrd_holds_losses_frames_coordinates_potential_and_energy() {
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = dir.path().join("data");
-    std::fs::create_dir_all(&data_dir).unwrap();
-    let opts = GenerateOptions {
-        trajectories: 6,
-        frames: 8,
-        seed: 11,
-        ..GenerateOptions::paper(SystemKind::Pendulum)
-    };
-    let g = data::generate(&opts, &|_| {}).unwrap();
-    data::save_datasets(&[
-        (&data_dir.join("train.safetensors"), &g.train),
-        (&data_dir.join("test.safetensors"), &g.test),
-    ])
-    .unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 8, 11);
     let run = dir.path().join("run");
     let out = Command::new(env!("CARGO_BIN_EXE_lagvae"))
         .args(["train", "configs/pendulum/cavae.yaml", "--out"])

@@ -1,7 +1,8 @@
 //! Sweeps through the binary: a small sweep completes and writes its table,
 //! a rerun does not redo a finished trial, bad sweep files are one line and
 //! exit code 2.
-use lagvae::data::{self, GenerateOptions};
+mod common;
+
 use lagvae::system::SystemKind;
 use std::path::Path;
 use std::process::Command;
@@ -23,20 +24,7 @@ fn configs_dir() -> String {
 #[test]
 fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = dir.path().join("data");
-    std::fs::create_dir_all(&data_dir).unwrap();
-    let opts = GenerateOptions {
-        trajectories: 6,
-        frames: 8,
-        seed: 9,
-        ..GenerateOptions::paper(SystemKind::Pendulum)
-    };
-    let g = data::generate(&opts, &|_| {}).unwrap();
-    data::save_datasets(&[
-        (&data_dir.join("train.safetensors"), &g.train),
-        (&data_dir.join("test.safetensors"), &g.test),
-    ])
-    .unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 8, 9);
     let out = dir.path().join("out");
     let file = dir.path().join("small.yaml");
     std::fs::write(
@@ -121,20 +109,7 @@ fn bad_sweep_files_are_one_line_and_exit_code_2() {
 #[test]
 fn a_failing_trial_is_reported_and_the_others_finish() {
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = dir.path().join("data");
-    std::fs::create_dir_all(&data_dir).unwrap();
-    let opts = GenerateOptions {
-        trajectories: 4,
-        frames: 6,
-        seed: 10,
-        ..GenerateOptions::paper(SystemKind::Pendulum)
-    };
-    let g = data::generate(&opts, &|_| {}).unwrap();
-    data::save_datasets(&[
-        (&data_dir.join("train.safetensors"), &g.train),
-        (&data_dir.join("test.safetensors"), &g.test),
-    ])
-    .unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 10);
     let out = dir.path().join("out");
     let file = dir.path().join("lr.yaml");
     // lr 1e12 diverges: that trial stops with a NaN loss.

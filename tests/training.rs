@@ -2,8 +2,9 @@
 //! the learned angle moves toward the truth for several seeds, and a resumed
 //! run retraces an uninterrupted one. One test function, so that no other
 //! training in this binary draws from burn's seeded generator meanwhile.
+mod common;
+
 use lagvae::config::Config;
-use lagvae::data::{self, GenerateOptions};
 use lagvae::eval::{eval_device, fit_angles, learned_and_true};
 use lagvae::system::SystemKind;
 use lagvae::train::{load_split, new_model, train, RunDir, StepLog};
@@ -37,19 +38,7 @@ fn read_log(run: &RunDir) -> Vec<StepLog> {
 #[test]
 fn short_trainings_learn_and_resume_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = dir.path().join("data");
-    std::fs::create_dir_all(&data_dir).unwrap();
-    let opts = GenerateOptions {
-        trajectories: 16,
-        seed: 5,
-        ..GenerateOptions::paper(SystemKind::Pendulum)
-    };
-    let g = data::generate(&opts, &|_| {}).unwrap();
-    data::save_datasets(&[
-        (&data_dir.join("train.safetensors"), &g.train),
-        (&data_dir.join("test.safetensors"), &g.test),
-    ])
-    .unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 16, 20, 5);
 
     for seed in [1, 2] {
         let cfg = config(&data_dir, seed, 25);

@@ -230,23 +230,10 @@ fn every_system_has_a_buildable_layout_and_bad_layouts_are_named() {
 #[test]
 fn short_trainings_lower_the_loss_of_both_systems() {
     use lagvae::config::Config;
-    use lagvae::data::{self, GenerateOptions};
     use lagvae::train::{train, RunDir};
     let dir = tempfile::tempdir().unwrap();
     for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
-        let data_dir = dir.path().join(kind.name());
-        std::fs::create_dir_all(&data_dir).unwrap();
-        let opts = GenerateOptions {
-            trajectories: 8,
-            seed: 6,
-            ..GenerateOptions::paper(kind)
-        };
-        let g = data::generate(&opts, &|_| {}).unwrap();
-        data::save_datasets(&[
-            (&data_dir.join("train.safetensors"), &g.train),
-            (&data_dir.join("test.safetensors"), &g.test),
-        ])
-        .unwrap();
+        let data_dir = common::tiny_dataset(&dir.path().join(kind.name()), kind, 8, 20, 6);
         let epochs = 8;
         let sets = [
             format!("data={}", data_dir.display()),

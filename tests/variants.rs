@@ -1,8 +1,9 @@
 //! Every config under configs/ loads, and every variant of every system
 //! builds its model and trains on a tiny data set; `extends` chains merge
 //! and their errors name the file.
+mod common;
+
 use lagvae::config::Config;
-use lagvae::data::{self, GenerateOptions};
 use lagvae::system::SystemKind;
 use lagvae::train::{train, RunDir};
 use std::path::{Path, PathBuf};
@@ -45,20 +46,7 @@ fn every_config_loads_and_validates() {
 fn every_variant_of_every_system_trains_a_step() {
     let dir = tempfile::tempdir().unwrap();
     for kind in SystemKind::ALL {
-        let data_dir = dir.path().join(kind.name());
-        std::fs::create_dir_all(&data_dir).unwrap();
-        let opts = GenerateOptions {
-            trajectories: 4,
-            frames: 6,
-            seed: 8,
-            ..GenerateOptions::paper(kind)
-        };
-        let g = data::generate(&opts, &|_| {}).unwrap();
-        data::save_datasets(&[
-            (&data_dir.join("train.safetensors"), &g.train),
-            (&data_dir.join("test.safetensors"), &g.test),
-        ])
-        .unwrap();
+        let data_dir = common::tiny_dataset(&dir.path().join(kind.name()), kind, 4, 6, 8);
         for f in system_configs()
             .into_iter()
             .filter(|f| f.parent().unwrap().ends_with(kind.name()))

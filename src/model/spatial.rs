@@ -51,6 +51,17 @@ impl Pose {
         }
     }
 
+    /// A pose from rows (cos, sin, tx, ty) [N, 4] (the inverse of [`Self::packed`]).
+    pub fn from_packed(p: Tensor<2>) -> Self {
+        let col = |j: usize| p.clone().narrow(1, j, 1);
+        Self {
+            cos: col(0),
+            sin: col(1),
+            tx: col(2),
+            ty: col(3),
+        }
+    }
+
     /// The pose as rows (cos, sin, tx, ty): [N, 4].
     pub fn packed(&self) -> Tensor<2> {
         Tensor::cat(

@@ -66,3 +66,29 @@ pub fn pixel_at(frame: &[u8], img: ImageSpec, channel: usize, x: f64, z: f64) ->
     let r = (img.height as f64 / 2.0 - z / px).floor() as usize;
     frame[channel * img.height * img.width + r * img.width + c]
 }
+
+/// A small data set of `kind` (train and test splits) written to `dir`:
+/// `trajectories` initial conditions of `frames` frames under every control.
+pub fn tiny_dataset(
+    dir: &std::path::Path,
+    kind: lagvae::system::SystemKind,
+    trajectories: usize,
+    frames: usize,
+    seed: u64,
+) -> std::path::PathBuf {
+    use lagvae::data::{self, GenerateOptions};
+    std::fs::create_dir_all(dir).unwrap();
+    let opts = GenerateOptions {
+        trajectories,
+        frames,
+        seed,
+        ..GenerateOptions::paper(kind)
+    };
+    let g = data::generate(&opts, &|_| {}).unwrap();
+    data::save_datasets(&[
+        (&dir.join("train.safetensors"), &g.train),
+        (&dir.join("test.safetensors"), &g.test),
+    ])
+    .unwrap();
+    dir.to_path_buf()
+}
