@@ -70,7 +70,7 @@ struct BenchArgs {
 enum BenchWhat {
     /// Time the full training step (forward, backward, Adam) of the caVAE.
     TrainStep {
-        /// pendulum (cartpole and acrobot come with their models).
+        /// pendulum, cartpole or acrobot (its configs/<system>/cavae.yaml).
         #[arg(long, default_value = "pendulum")]
         system: String,
         /// Windows per batch.
@@ -116,6 +116,10 @@ struct PredictArgs {
     /// Keep every k-th frame in the PNG strip.
     #[arg(long, default_value_t = 4)]
     every: usize,
+    /// rerun logging of the frames and errors: off, save
+    /// (RUN/predict/<name>.rrd), spawn or connect[=HOST:PORT].
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
 }
 
 #[derive(Debug, Args)]
@@ -577,7 +581,15 @@ fn sweep(a: SweepArgs) -> Result<()> {
 
 fn predict(a: PredictArgs) -> Result<()> {
     let run = lagvae::train::RunDir::new(&a.run);
+    let mode: RerunMode = a.rerun.parse()?;
     let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
+    let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
+    if let Some(n) = &log.note {
+        eprintln!("{n}");
+    }
+    let system = run.load_config()?.system_kind()?;
+    lagvae::rerun_log::log_prediction(&log, system.spec(), &p)?;
+    log.finish()?;
     println!("{}", serde_json::to_string(&p)?);
     Ok(())
 }

@@ -18,6 +18,12 @@ pub struct Prediction {
     pub gif: PathBuf,
     /// Per-pixel MSE of each predicted frame (0..=steps).
     pub mse_per_step: Vec<f64>,
+    /// The true frames (C x H x W bytes each), for viewers.
+    #[serde(skip)]
+    pub truth: Vec<Vec<u8>>,
+    /// The predicted frames.
+    #[serde(skip)]
+    pub predicted: Vec<Vec<u8>>,
 }
 
 /// Predicts `steps` frames of test trajectory `traj` under control index
@@ -106,10 +112,12 @@ pub fn predict(
     let strip = dir.join(format!("{name}.png"));
     save_grid_png(&strip, &[pick(&truth), pick(&pred)], spec.image, 2)?;
     let gif = dir.join(format!("{name}.gif"));
-    save_gif(&gif, &[truth, pred], spec.image, 4, 50)?;
+    save_gif(&gif, &[truth.clone(), pred.clone()], spec.image, 4, 50)?;
     Ok(Prediction {
         strip,
         gif,
         mse_per_step,
+        truth,
+        predicted: pred,
     })
 }

@@ -419,3 +419,42 @@ pub fn log_epoch(
 pub fn rrd_path(run_root: &Path) -> PathBuf {
     run_root.join("run.rrd")
 }
+
+/// Logs a prediction frame by frame (timeline `frame`): the true and the
+/// predicted frame and the per-pixel MSE, with a blueprint of the three.
+pub fn log_prediction(
+    log: &RunLog,
+    spec: &SystemSpec,
+    p: &crate::predict::Prediction,
+) -> Result<()> {
+    let Some(rec) = log.stream() else {
+        return Ok(());
+    };
+    use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial2DView, TimeSeriesView};
+    Blueprint::new(Grid::new([
+        Spatial2DView::new("true")
+            .with_origin("/predict/true")
+            .into(),
+        Spatial2DView::new("predicted")
+            .with_origin("/predict/predicted")
+            .into(),
+        TimeSeriesView::new("per-pixel MSE")
+            .with_origin("/predict/mse")
+            .into(),
+    ]))
+    .send(rec, BlueprintActivation::default())
+    .map_err(rr_err)?;
+    for (t, ((a, b), m)) in p
+        .truth
+        .iter()
+        .zip(&p.predicted)
+        .zip(&p.mse_per_step)
+        .enumerate()
+    {
+        rec.set_time_sequence("frame", t as i64);
+        let _ = rec.log("predict/true", &strip(spec, std::slice::from_ref(a)));
+        let _ = rec.log("predict/predicted", &strip(spec, std::slice::from_ref(b)));
+        let _ = rec.log("predict/mse", &rerun::Scalars::single(*m));
+    }
+    Ok(())
+}

@@ -72,6 +72,22 @@ fn a_training_run_rrd_holds_losses_frames_coordinates_potential_and_energy() {
     ] {
         assert_eq!(r.get(e), Some(&3), "{e} once per epoch: {r:?}");
     }
+    // A prediction is logged frame by frame next to its strip.
+    let out = Command::new(env!("CARGO_BIN_EXE_lagvae"))
+        .arg("predict")
+        .arg(&run)
+        .args(["--steps", "6", "--rerun", "save"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = rows(&run.join("predict").join("traj0-u0-6steps.rrd"));
+    for e in ["/predict/true", "/predict/predicted", "/predict/mse"] {
+        assert_eq!(r.get(e), Some(&7), "{e}: {r:?}");
+    }
 }
 
 #[test]
