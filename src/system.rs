@@ -71,9 +71,10 @@ pub enum Anchor {
     Centre,
     /// On the rail at position coordinate k: (r_k, 0) (a pole on its cart).
     Track(usize),
-    /// At the end of the link of angle coordinate k, l (sin q_k, cos q_k),
-    /// with a learned link length l; the object's angle is then absolute
-    /// (the acrobot's second link).
+    /// At the end of the link of angle coordinate k: a learned point of
+    /// that link's content drawn with its pose (l (sin q_k, cos q_k) when the
+    /// content points along +y); the object's angle is then absolute (the
+    /// acrobot's second link).
     LinkEnd(usize),
 }
 

@@ -16,7 +16,6 @@ use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
 use crate::model::{DecoderKind, DynamicsKind, EncoderKind, ModelConfig, Variant};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
-use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use rand::Rng;
 
@@ -29,7 +28,12 @@ pub struct CaVae {
     /// One per object.
     contents: Vec<ContentNet>,
     parts: LearnedParts,
-    /// Logit of the link length l = sigmoid(.), for systems with a link end.
+    /// The link end (elbow) in the parent link's content frame, (a_x, a_y)
+    /// in normalised units, for systems with a link end. The paper's l1
+    /// (sin phi1, cos phi1) is the case a = (0, l1); a learned point also
+    /// absorbs the free orientation of the parent's content image (rotating
+    /// that content and offsetting its angle draw the same picture), which a
+    /// fixed direction would force the content to find.
     link: Option<Param<Tensor<1>>>,
     /// tradEncoder: one MLP over all channels, in place of `encoders`.
     image_encoder: Option<Mlp>,
@@ -136,7 +140,9 @@ impl CaVae {
             .objects
             .iter()
             .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
-        let link = has_link.then(|| Param::from_tensor(Tensor::<1>::zeros([1], device)));
+        // a = (0, 0.5): the paper's start, l1 = sigmoid(0).
+        let link =
+            has_link.then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
         let (encoders, image_encoder) = match cfg.encoder {
             EncoderKind::CoordinateAware => (encoders, None),
@@ -219,9 +225,11 @@ impl CaVae {
         &self.emb
     }
 
-    /// The learned link length in normalised image units (None without a link).
+    /// The learned link length |a| in normalised image units (None without a link).
     pub fn link_length(&self) -> Option<Tensor<1>> {
-        self.link.as_ref().map(|l| sigmoid(l.val()))
+        self.link
+            .as_ref()
+            .map(|a| a.val().powi_scalar(2).sum().sqrt())
     }
 
     /// Embedding of coordinate k, sliced out of e [N, dim].
@@ -247,14 +255,22 @@ impl CaVae {
             Anchor::Centre => (zero(), zero()),
             Anchor::Track(k) => (slot(k), zero()),
             Anchor::LinkEnd(k) => {
+                // The content point a drawn by the parent's pose: R(-q_k) a,
+                // = l1 (sin q_k, cos q_k) for a = (0, l1).
                 let cs = slot(k);
-                let l = self
-                    .link_length()
-                    .expect("a link-end anchor has a link length")
-                    .reshape([1, 1]);
+                let (c, s) = (cs.clone().narrow(1, 0, 1), cs.narrow(1, 1, 1));
+                let a = self
+                    .link
+                    .as_ref()
+                    .expect("a link-end anchor has a link point")
+                    .val();
+                let (ax, ay) = (
+                    a.clone().narrow(0, 0, 1).reshape([1, 1]),
+                    a.narrow(0, 1, 1).reshape([1, 1]),
+                );
                 (
-                    cs.clone().narrow(1, 1, 1).mul(l.clone()),
-                    cs.narrow(1, 0, 1).mul(l),
+                    c.clone().mul(ax.clone()).add(s.clone().mul(ay.clone())),
+                    c.mul(ay).sub(s.mul(ax)),
                 )
             }
         }
