@@ -2,7 +2,8 @@
 # Data: lagvae generate --system acrobot --out data/acrobot
 # Link 1: von Mises angle from the red channel; link 2: von Mises absolute
 # angle from the green channel read through an attention window centred on
-# the end of link 1 (learned length l1 = sigmoid(.)).
+# the end of link 1 (a learned point of link 1's content frame; the paper's
+# l1 (sin phi1, cos phi1) is the point (0, l1)).
 system: acrobot
 data: data/acrobot
 model:

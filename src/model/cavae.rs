@@ -140,7 +140,7 @@ impl CaVae {
             .objects
             .iter()
             .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
-        // a = (0, 0.5): the paper's start, l1 = sigmoid(0).
+        // a = (0, 0.5): the paper's starting length, sigmoid(0), along +y.
         let link =
             has_link.then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
