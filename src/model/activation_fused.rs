@@ -8,6 +8,7 @@
 //! f32 runs a branch-free rational tanh and a polynomial exp (compiled for
 //! the best SIMD level the CPU has, chosen at run time); f64 (the gradient
 //! checks) uses the standard library's functions.
+use super::flex_data::{tensor, with_data};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -16,7 +17,7 @@ use burn::backend::autodiff::{
 use burn::backend::{
     backend_extension, flex::FlexTensor, tensor::FloatTensor, Autodiff, Dispatch, Flex,
 };
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::Tensor;
 use multiversion::multiversion;
 use rayon::prelude::*;
 
@@ -158,25 +159,12 @@ fn elementwise(
     f32_op: impl Fn(&[&[f32]], &mut [f32]) + Sync,
     f64_op: impl Fn(&[&[f64]], &mut [f64]) + Sync,
 ) -> FlexTensor {
-    let ts: Vec<FlexTensor> = ts.iter().map(|t| t.to_contiguous()).collect();
     let shape = ts[0].layout().shape().to_vec();
-    match ts[0].dtype() {
-        DType::F32 => {
-            let d: Vec<&[f32]> = ts
-                .iter()
-                .map(|t| t.as_slice::<f32>().expect("f32"))
-                .collect();
-            FlexTensor::from_data(TensorData::new(chunked(&d, f32_op), shape))
-        }
-        DType::F64 => {
-            let d: Vec<&[f64]> = ts
-                .iter()
-                .map(|t| t.as_slice::<f64>().expect("f64"))
-                .collect();
-            FlexTensor::from_data(TensorData::new(chunked(&d, f64_op), shape))
-        }
-        other => panic!("activation: unsupported float type {other:?}"),
-    }
+    with_data(
+        ts,
+        |d| tensor(chunked(d, f32_op), shape.clone()),
+        |d| tensor(chunked(d, f64_op), shape.clone()),
+    )
 }
 
 fn forward_flex(kind: Kind, x: &FlexTensor) -> FlexTensor {

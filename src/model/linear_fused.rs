@@ -9,7 +9,8 @@
 //! the input is a crop of a data frame at a learned anchor, so the anchor
 //! needs a gradient, but only the pixels on the object's edges depend on it;
 //! their input gradients are dot products with W's rows, not a dense matmul.
-use super::spatial_fused::{dot, forward_each_kernel, pose_grad_each, Real};
+use super::flex_data::{on_floats, tensor, Real};
+use super::spatial_fused::{dot_lanes, forward_each_kernel, pose_grad_each};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -18,9 +19,8 @@ use burn::backend::autodiff::{
 use burn::backend::{
     backend_extension, flex::FlexTensor, tensor::FloatTensor, Autodiff, Dispatch, Flex,
 };
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::Tensor;
 use rayon::prelude::*;
-use std::sync::Arc;
 
 /// The non-zeros of x [n, d] by column (pixel): column j holds rows
 /// `rows[start[j]..start[j + 1]]` with values `vals[..]`, rows ascending.
@@ -150,50 +150,19 @@ fn dims(x: &FlexTensor, w: &FlexTensor) -> (usize, usize, usize) {
 
 fn run_forward(x: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     let (n, d, h) = dims(x, w);
-    let (x, w, b) = (x.to_contiguous(), w.to_contiguous(), b.to_contiguous());
-    match x.dtype() {
-        DType::F32 => {
-            fn s(t: &FlexTensor) -> &[f32] {
-                t.as_slice::<f32>().expect("f32")
-            }
-            let y = forward_kernel(s(&x), s(&w), s(&b), n, d, h);
-            FlexTensor::from_data(TensorData::new(y, vec![n, h]))
-        }
-        DType::F64 => {
-            fn s(t: &FlexTensor) -> &[f64] {
-                t.as_slice::<f64>().expect("f64")
-            }
-            let y = forward_kernel(s(&x), s(&w), s(&b), n, d, h);
-            FlexTensor::from_data(TensorData::new(y, vec![n, h]))
-        }
-        other => panic!("sparse-input linear: unsupported float type {other:?}"),
-    }
+    on_floats!(&[x, w, b], |s| tensor(
+        forward_kernel(s[0], s[1], s[2], n, d, h),
+        vec![n, h]
+    ))
 }
 
 /// The crop of `images` at `poses` (data: no gradient), as a tensor.
 fn crop(images: &FlexTensor, poses: &FlexTensor, (h, w): (usize, usize)) -> FlexTensor {
-    let (im, po) = (images.to_contiguous(), poses.to_contiguous());
-    let n = po.layout().shape()[0];
-    match im.dtype() {
-        DType::F32 => {
-            let c = forward_each_kernel(
-                im.as_slice::<f32>().expect("f32"),
-                po.as_slice::<f32>().expect("f32"),
-                h,
-                w,
-            );
-            FlexTensor::from_data(TensorData::new(c, vec![n, h * w]))
-        }
-        _ => {
-            let c = forward_each_kernel(
-                im.as_slice::<f64>().expect("f64"),
-                po.as_slice::<f64>().expect("f64"),
-                h,
-                w,
-            );
-            FlexTensor::from_data(TensorData::new(c, vec![n, h * w]))
-        }
-    }
+    let n = poses.layout().shape()[0];
+    on_floats!(&[images, poses], |s| tensor(
+        forward_each_kernel(s[0], s[1], h, w),
+        vec![n, h * w]
+    ))
 }
 
 impl SparseInputBackend for Flex {
@@ -211,19 +180,12 @@ impl SparseInputBackend for Flex {
     }
 }
 
-/// The saved non-zeros of x, in its float type.
-#[derive(Debug, Clone)]
-enum Saved {
-    F32(Arc<Columns<f32>>),
-    F64(Arc<Columns<f64>>),
-}
-
 #[derive(Debug)]
 struct SparseLinearBackward;
 
 impl Backward<Flex, 2> for SparseLinearBackward {
-    /// The column lists of x, and (n, h).
-    type State = (Saved, usize, usize);
+    /// x (the layer's data input).
+    type State = FlexTensor;
 
     fn backward(
         self,
@@ -232,31 +194,21 @@ impl Backward<Flex, 2> for SparseLinearBackward {
         _checkpointer: &mut Checkpointer,
     ) {
         let [node_w, node_b] = ops.parents;
-        let g = grads.consume::<Flex>(&ops.node).to_contiguous();
-        let (saved, n, h) = ops.state;
-        let (dw, db) = match saved {
-            Saved::F32(cols) => {
-                let (dw, db) = backward_kernel(&cols, g.as_slice::<f32>().expect("f32"), n, h);
-                let d = cols.start.len() - 1;
-                (
-                    FlexTensor::from_data(TensorData::new(dw, vec![d, h])),
-                    FlexTensor::from_data(TensorData::new(db, vec![h])),
-                )
+        let g = grads.consume::<Flex>(&ops.node);
+        let x = ops.state;
+        let (n, d, h) = (
+            x.layout().shape()[0],
+            x.layout().shape()[1],
+            g.layout().shape()[1],
+        );
+        let (dw, db) = on_floats!(&[&x, &g], |s| {
+            let (dw, db) = backward_kernel(&Columns::of(s[0], n, d), s[1], n, h);
+            (tensor(dw, vec![d, h]), tensor(db, vec![h]))
+        });
+        for (node, grad) in [node_w, node_b].into_iter().zip([dw, db]) {
+            if let Some(node) = node {
+                grads.register::<Flex>(node.id, grad);
             }
-            Saved::F64(cols) => {
-                let (dw, db) = backward_kernel(&cols, g.as_slice::<f64>().expect("f64"), n, h);
-                let d = cols.start.len() - 1;
-                (
-                    FlexTensor::from_data(TensorData::new(dw, vec![d, h])),
-                    FlexTensor::from_data(TensorData::new(db, vec![h])),
-                )
-            }
-        };
-        if let Some(node) = node_w {
-            grads.register::<Flex>(node.id, dw);
-        }
-        if let Some(node) = node_b {
-            grads.register::<Flex>(node.id, db);
         }
     }
 }
@@ -264,8 +216,8 @@ impl Backward<Flex, 2> for SparseLinearBackward {
 /// What the windowed layer's backward keeps.
 #[derive(Debug, Clone)]
 struct WindowState {
-    /// Non-zeros of the crop (for dW).
-    cols: Saved,
+    /// The crop (the layer's input, for dW).
+    crop: FlexTensor,
     images: FlexTensor,
     poses: FlexTensor,
     w: FlexTensor,
@@ -286,7 +238,7 @@ fn window_pose_grad<T: Real>(
 ) -> Vec<T> {
     let hidden = wt.len() / (h * w);
     let dot = |n: usize, p: usize| {
-        dot(
+        dot_lanes(
             &g[n * hidden..(n + 1) * hidden],
             &wt[p * hidden..(p + 1) * hidden],
         )
@@ -294,21 +246,21 @@ fn window_pose_grad<T: Real>(
     pose_grad_each(images, poses, h, w, &dot)
 }
 
-/// The three gradients of the windowed layer in one float type.
+/// The three gradients of the windowed layer in one float type, from the
+/// crop, images, poses, weights and output gradient.
 fn window_grads<T: Real + burn::tensor::Element>(
-    cols: &Columns<T>,
-    (im, po, wt, g): (&[T], &[T], &[T], &[T]),
+    [crop, im, po, wt, g]: [&[T]; 5],
     n: usize,
     hidden: usize,
     size: (usize, usize),
 ) -> [FlexTensor; 3] {
     let hw = size.0 * size.1;
     let dp = window_pose_grad(im, po, wt, g, size);
-    let (dw, db) = backward_kernel(cols, g, n, hidden);
+    let (dw, db) = backward_kernel(&Columns::of(crop, n, hw), g, n, hidden);
     [
-        FlexTensor::from_data(TensorData::new(dp, vec![n, 4])),
-        FlexTensor::from_data(TensorData::new(dw, vec![hw, hidden])),
-        FlexTensor::from_data(TensorData::new(db, vec![hidden])),
+        tensor(dp, vec![n, 4]),
+        tensor(dw, vec![hw, hidden]),
+        tensor(db, vec![hidden]),
     ]
 }
 
@@ -322,50 +274,17 @@ impl Backward<Flex, 3> for WindowLinearBackward {
         _checkpointer: &mut Checkpointer,
     ) {
         let [node_p, node_w, node_b] = ops.parents;
-        let g = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let g = grads.consume::<Flex>(&ops.node);
         let st = ops.state;
         let (n, hidden) = (g.layout().shape()[0], g.layout().shape()[1]);
-        let (im, po, wt) = (
-            st.images.to_contiguous(),
-            st.poses.to_contiguous(),
-            st.w.to_contiguous(),
-        );
-        let out = match &st.cols {
-            Saved::F32(cols) => {
-                fn f(t: &FlexTensor) -> &[f32] {
-                    t.as_slice::<f32>().expect("f32")
-                }
-                window_grads(cols, (f(&im), f(&po), f(&wt), f(&g)), n, hidden, st.size)
-            }
-            Saved::F64(cols) => {
-                fn f(t: &FlexTensor) -> &[f64] {
-                    t.as_slice::<f64>().expect("f64")
-                }
-                window_grads(cols, (f(&im), f(&po), f(&wt), f(&g)), n, hidden, st.size)
-            }
-        };
+        let out = on_floats!(&[&st.crop, &st.images, &st.poses, &st.w, &g], |s| {
+            window_grads([s[0], s[1], s[2], s[3], s[4]], n, hidden, st.size)
+        });
         for (node, grad) in [node_p, node_w, node_b].into_iter().zip(out) {
             if let Some(node) = node {
                 grads.register::<Flex>(node.id, grad);
             }
         }
-    }
-}
-
-/// Column lists of a contiguous float tensor [n, d].
-fn columns(x: &FlexTensor) -> Saved {
-    let (n, d) = (x.layout().shape()[0], x.layout().shape()[1]);
-    match x.dtype() {
-        DType::F32 => Saved::F32(Arc::new(Columns::of(
-            x.as_slice::<f32>().expect("f32"),
-            n,
-            d,
-        ))),
-        _ => Saved::F64(Arc::new(Columns::of(
-            x.as_slice::<f64>().expect("f64"),
-            n,
-            d,
-        ))),
     }
 }
 
@@ -383,10 +302,8 @@ impl<C: CheckpointStrategy> SparseInputBackend for Autodiff<Flex, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => {
-                let (n, _, h) = dims(&xp, w.primitive());
-                let xc = xp.to_contiguous();
-                let y = run_forward(&xc, w.primitive(), b.primitive());
-                prep.finish((columns(&xc), n, h), y)
+                let y = run_forward(&xp, w.primitive(), b.primitive());
+                prep.finish(xp, y)
             }
             OpsKind::UnTracked(prep) => prep.finish(run_forward(&xp, w.primitive(), b.primitive())),
         }
@@ -409,7 +326,7 @@ impl<C: CheckpointStrategy> SparseInputBackend for Autodiff<Flex, C> {
                 let c = crop(&im, poses.primitive(), size);
                 let y = run_forward(&c, w.primitive(), b.primitive());
                 let state = WindowState {
-                    cols: columns(&c),
+                    crop: c,
                     images: im,
                     poses: poses.primitive().clone(),
                     w: w.primitive().clone(),

@@ -9,6 +9,7 @@ pub mod cavae;
 pub mod decoder;
 pub mod distributions;
 pub mod encoder;
+pub mod flex_data;
 pub mod integrate;
 pub mod lagrangian;
 pub mod linear_fused;

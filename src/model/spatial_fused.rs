@@ -4,6 +4,7 @@
 //! backend. Built from generic tensor ops the same sampler costs ~40 ops and
 //! 4-9x the time (notes/burn.md); [`super::spatial::sample_shared`] picks
 //! this path on flex devices and keeps the generic one elsewhere.
+use super::flex_data::{on_floats, tensor, Real};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -13,16 +14,8 @@ use burn::backend::autodiff::{
 use burn::backend::{
     backend_extension, flex::FlexTensor, tensor::FloatTensor, Autodiff, Dispatch, Flex,
 };
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::Tensor;
 use rayon::prelude::*;
-
-/// Float types the kernels run in (f32 for training, f64 for gradient checks).
-pub trait Real:
-    num_traits::Float + num_traits::AsPrimitive<i32> + Default + Send + Sync + Copy + 'static
-{
-}
-impl Real for f32 {}
-impl Real for f64 {}
 
 #[inline(always)]
 fn r<T: Real>(x: f64) -> T {
@@ -69,7 +62,7 @@ fn sum_lanes<T: Real>(a: &[T]) -> T {
 
 /// Sum of a * b in 8 interleaved lanes.
 #[inline(always)]
-fn dot_lanes<T: Real>(a: &[T], b: &[T]) -> T {
+pub fn dot_lanes<T: Real>(a: &[T], b: &[T]) -> T {
     let mut lanes = [T::zero(); 8];
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -628,46 +621,6 @@ fn pose_grad_one<T: Real, F: Fn(usize, usize) -> T>(
         }
         row.accumulate(g, None, dp, i);
     }
-}
-
-/// Sum of a * b in 8 interleaved lanes (vectorisable), for callers.
-#[inline(always)]
-pub fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    dot_lanes(a, b)
-}
-
-/// Runs `f` on the tensors' data as f32 or f64, whichever they hold.
-fn with_data<R>(
-    ts: &[&FlexTensor],
-    f32_op: impl FnOnce(&[&[f32]]) -> R,
-    f64_op: impl FnOnce(&[&[f64]]) -> R,
-) -> R {
-    let ts: Vec<FlexTensor> = ts.iter().map(|t| t.to_contiguous()).collect();
-    match ts[0].dtype() {
-        DType::F32 => f32_op(
-            &ts.iter()
-                .map(|t| t.as_slice::<f32>().expect("f32 tensor"))
-                .collect::<Vec<_>>(),
-        ),
-        DType::F64 => f64_op(
-            &ts.iter()
-                .map(|t| t.as_slice::<f64>().expect("f64 tensor"))
-                .collect::<Vec<_>>(),
-        ),
-        other => panic!("spatial transformer: unsupported float type {other:?}"),
-    }
-}
-
-/// [`with_data`] with one body for both float types (the body is generic
-/// code instantiated twice).
-macro_rules! on_floats {
-    ($ts:expr, |$d:ident| $body:expr) => {
-        with_data($ts, |$d| $body, |$d| $body)
-    };
-}
-
-fn tensor<T: Real + burn::tensor::Element>(v: Vec<T>, shape: Vec<usize>) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(v, shape))
 }
 
 /// The fused sampler as a backend operation.
