@@ -3,7 +3,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use lagvae::data::{self, generate::total_frames, GenerateOptions};
 use lagvae::figures::save_frame_png;
-use lagvae::rerun_log::{Probe, RerunMode, RunLog};
+use lagvae::rerun_log::{RerunMode, RunLog, TrainingLog};
 use lagvae::sim::{FrameRenderer, Simulator};
 use lagvae::system::{frame_time, parse_vector, SystemKind, DT};
 use std::path::{Path, PathBuf};
@@ -388,8 +388,7 @@ fn train(a: TrainArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let mode: RerunMode = a.rerun.parse()?;
-    let (log, probe) = open_training_log(&mode, &cfg, &out)?;
-    let device = lagvae::train::training_device();
+    let log = TrainingLog::open(&mode, &cfg, &out)?;
     let state = lagvae::train::train_observed(
         &cfg,
         &run,
@@ -407,7 +406,7 @@ fn train(a: TrainArgs) -> Result<()> {
                 s.kl
             ));
         },
-        &mut |epoch, model| log_epoch_or_warn(&log, epoch, model, probe.as_ref(), &device),
+        &mut |epoch, model| log.epoch(epoch, model),
     )?;
     bar.finish_and_clear();
     log.finish()?;
@@ -421,40 +420,6 @@ fn train(a: TrainArgs) -> Result<()> {
         out.display()
     );
     Ok(())
-}
-
-/// The run's rerun recording with the training blueprint sent, and the probe
-/// trajectory it shows (None when logging is off).
-fn open_training_log(
-    mode: &RerunMode,
-    cfg: &lagvae::config::Config,
-    out: &Path,
-) -> Result<(RunLog, Option<Probe>)> {
-    let log = RunLog::open(mode, &lagvae::rerun_log::rrd_path(out))?;
-    if let Some(n) = &log.note {
-        eprintln!("{n}");
-    }
-    if !log.enabled() {
-        return Ok((log, None));
-    }
-    log.training_blueprint()?;
-    let probe = Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?;
-    Ok((log, Some(probe)))
-}
-
-/// Logs an epoch to rerun; a failure there is a warning, never a stopped run.
-fn log_epoch_or_warn(
-    log: &RunLog,
-    epoch: u64,
-    model: &lagvae::model::CaVae,
-    probe: Option<&Probe>,
-    device: &burn::tensor::Device,
-) {
-    if let Some(p) = probe {
-        if let Err(e) = lagvae::rerun_log::log_epoch(log, epoch, model, p, device) {
-            eprintln!("warning: rerun logging of epoch {epoch} failed: {e}");
-        }
-    }
 }
 
 fn eval(a: EvalArgs) -> Result<()> {

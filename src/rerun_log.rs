@@ -458,3 +458,53 @@ pub fn log_prediction(
     }
     Ok(())
 }
+
+/// A training run's rerun logging: the recording in `RUN/run.rrd` with the
+/// training blueprint, and the probe trajectory shown after every epoch.
+pub struct TrainingLog {
+    log: RunLog,
+    probe: Option<Probe>,
+    device: Device,
+}
+
+impl TrainingLog {
+    /// Opens the recording of the run in `run_root` for `mode` (the probe is
+    /// simulated only when something is recorded). A skipped viewer is said
+    /// on stderr.
+    pub fn open(mode: &RerunMode, cfg: &crate::config::Config, run_root: &Path) -> Result<Self> {
+        let log = RunLog::open(mode, &rrd_path(run_root))?;
+        if let Some(n) = &log.note {
+            eprintln!("{n}");
+        }
+        let probe = if log.enabled() {
+            log.training_blueprint()?;
+            Some(Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            log,
+            probe,
+            device: crate::train::training_device(),
+        })
+    }
+
+    /// Logs one step's loss terms.
+    pub fn step(&self, s: &crate::train::StepLog) {
+        self.log.step(s);
+    }
+
+    /// Logs the probe after `epoch`; a failure is a warning, never a stopped run.
+    pub fn epoch(&self, epoch: u64, model: &CaVae) {
+        if let Some(p) = &self.probe {
+            if let Err(e) = log_epoch(&self.log, epoch, model, p, &self.device) {
+                eprintln!("warning: rerun logging of epoch {epoch} failed: {e}");
+            }
+        }
+    }
+
+    /// Flushes the recording.
+    pub fn finish(self) -> Result<()> {
+        self.log.finish()
+    }
+}

@@ -11,7 +11,7 @@ use crate::checkpoint;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
-use crate::rerun_log::{Probe, RerunMode, RunLog};
+use crate::rerun_log::{RerunMode, TrainingLog};
 use crate::system::SystemKind;
 use crate::train::RunDir;
 use std::collections::BTreeMap;
@@ -291,27 +291,13 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalRepor
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
         if !trained_out(t, &run) {
-            let log = RunLog::open(rerun, &crate::rerun_log::rrd_path(&t.dir))?;
-            let probe = if log.enabled() {
-                log.training_blueprint()?;
-                Some(Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?)
-            } else {
-                None
-            };
-            let device = crate::train::training_device();
+            let log = TrainingLog::open(rerun, &cfg, &t.dir)?;
             crate::train::train_observed(
                 &cfg,
                 &run,
                 resume,
                 &mut |s| log.step(s),
-                &mut |epoch, model| {
-                    if let Some(p) = &probe {
-                        if let Err(e) = crate::rerun_log::log_epoch(&log, epoch, model, p, &device)
-                        {
-                            eprintln!("warning: rerun logging of epoch {epoch} failed: {e}");
-                        }
-                    }
-                },
+                &mut |epoch, model| log.epoch(epoch, model),
             )?;
             log.finish()?;
         }

@@ -465,33 +465,28 @@ impl CaVae {
         let z = Tensor::cat(self.rollout(z0, u, t1 - 1, method), 0);
         let device = z.device();
         let target = x.reshape([t1 * b, px]);
-        let mut per_frame: Option<Tensor<1>> = None;
-        if self.image_decoder.is_some() {
-            let err = self
-                .decode(z.clone())
-                .sub(target.clone())
+        // Squared error per decoded frame [N]: of the whole image for a
+        // plain decoder, else summed over the objects' channels (fused, the
+        // frames never materialised).
+        let per_frame = if self.image_decoder.is_some() {
+            self.decode(z)
+                .sub(target)
                 .powi_scalar(2)
-                .sum_dim(1);
-            per_frame = Some(err.reshape([t1 * b]));
-        }
-        let poses = if self.image_decoder.is_some() {
-            Vec::new()
+                .sum_dim(1)
+                .reshape([t1 * b])
         } else {
-            self.poses(&z)
+            spec.objects
+                .iter()
+                .zip(&self.contents)
+                .zip(&self.poses(&z))
+                .map(|((obj, content), pose)| {
+                    let t = target.clone().narrow(1, obj.channel * hw, hw);
+                    sq_error_shared(content.content(&device), pose, t, h, w)
+                })
+                .reduce(|a, b| a.add(b))
+                .expect("a system has objects")
         };
-        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&poses) {
-            let t = target.clone().narrow(1, obj.channel * hw, hw);
-            let err = sq_error_shared(content.content(&device), pose, t, h, w);
-            per_frame = Some(match per_frame {
-                Some(acc) => acc.add(err),
-                None => err,
-            });
-        }
-        let recon = per_frame
-            .expect("a system has objects")
-            .reshape([t1, b])
-            .sum_dim(0)
-            .mean();
+        let recon = per_frame.reshape([t1, b]).sum_dim(0).mean();
         let kl = if self.variational {
             let total = code0
                 .iter()
