@@ -141,6 +141,12 @@ impl Config {
                 return Err(Error::invalid(key, why));
             }
         }
+        if let Some((key, why)) = self.model.incompatibility() {
+            return Err(Error::invalid(key, why));
+        }
+        if self.model.cartesian() && self.model.unet.contains(&0) {
+            return Err(Error::invalid("model.unet", "every level needs at least one channel"));
+        }
         Ok(())
     }
 

@@ -32,11 +32,12 @@ pub struct EvalReport {
     pub test_mse: f64,
     /// Windows evaluated (train, test).
     pub windows: (usize, usize),
-    /// Learned-vs-true coordinates after the fit, one per coordinate.
+    /// Learned-vs-true coordinates after the fit, one per coordinate (none
+    /// for a Cartesian latent: PAIG).
     pub coordinates: Vec<CoordFit>,
     /// Pearson correlation of the learned V with the true potential at the
     /// test frames' true configurations (mapped through the fits); None for
-    /// MLP dynamics, which have no V.
+    /// MLP dynamics, which have no V, and for a Cartesian latent.
     pub potential_corr: Option<f64>,
     /// The learned link length in metres, for systems with one.
     pub link_length_m: Option<f64>,
@@ -346,10 +347,17 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
     let (train_mse, n_train) = per_pixel_mse(&model, &train, len, method, &device);
     let (test_mse, n_test) = per_pixel_mse(&model, &test, len, method, &device);
     let spec = train.spec();
-    let fit = learned_and_true(&model, &train, &device);
-    let held = learned_and_true(&model, &test, &device);
-    let coordinates = fit_coordinates(spec, &fit, &held);
-    let potential_corr = potential_correlation(&model, &coordinates, &test, &device);
+    // Cartesian object positions (PAIG) are no fit of the system's
+    // coordinates one by one, so they get no coordinate or V comparison.
+    let (coordinates, potential_corr) = if model.cartesian() {
+        (Vec::new(), None)
+    } else {
+        let fit = learned_and_true(&model, &train, &device);
+        let held = learned_and_true(&model, &test, &device);
+        let coordinates = fit_coordinates(spec, &fit, &held);
+        let potential = potential_correlation(&model, &coordinates, &test, &device);
+        (coordinates, potential)
+    };
     // Normalised image units are half the view per unit.
     let link_length_m = model.link_length().map(|l| {
         l.try_into_vec_as::<f32>().expect("float tensor")[0] as f64 * spec.image.view_m / 2.0

@@ -325,6 +325,11 @@ pub fn log_epoch(
         "frames/predicted",
         &strip(spec, &every(&pred)).with_draw_order(1.0),
     );
+    // The rest compares with the system's coordinates, which a Cartesian
+    // latent (PAIG) does not have.
+    if model.cartesian() {
+        return Ok(());
+    }
     // Coordinates of every true frame through the encoder.
     let all: Vec<f32> = probe
         .frames

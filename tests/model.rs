@@ -310,3 +310,34 @@ fn fast_f32_tanh_and_expm1_match_f64_to_float_precision() {
     assert_eq!(expm1_neg_f32(f32::NEG_INFINITY), -1.0);
     assert_eq!(expm1_neg_f32(0.0), 0.0);
 }
+
+#[test]
+fn solve_matches_nalgebra_for_every_size() {
+    let device = lagvae::eval::eval_device();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for n in 1..=4 {
+        let b = 3;
+        let (mut ms, mut rs) = (Vec::new(), Vec::new());
+        let mut expect = Vec::new();
+        for _ in 0..b {
+            let a = nalgebra::DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+            let m = &a * a.transpose() + nalgebra::DMatrix::<f64>::identity(n, n) * 0.1;
+            let r = nalgebra::DVector::<f64>::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let x = m.clone().cholesky().unwrap().solve(&r);
+            ms.extend(m.transpose().iter().map(|&v| v as f32));
+            rs.extend(r.iter().map(|&v| v as f32));
+            expect.extend(x.iter().copied());
+        }
+        let m = Tensor::<3>::from_data(TensorData::new(ms, [b, n, n]), &device);
+        let r = Tensor::<2>::from_data(TensorData::new(rs, [b, n]), &device);
+        let got = lagvae::model::lagrangian::solve(m, r)
+            .try_into_vec_as::<f32>()
+            .unwrap();
+        for (g, e) in got.iter().zip(&expect) {
+            assert!(
+                (*g as f64 - e).abs() < 1e-3 * (1.0 + e.abs()),
+                "n = {n}: {got:?} vs {expect:?}"
+            );
+        }
+    }
+}

@@ -32,8 +32,8 @@ fn system_configs() -> Vec<PathBuf> {
 fn every_config_loads_and_validates() {
     let files = system_configs();
     assert!(
-        files.len() >= 18,
-        "expected 6 configs per system, found {files:?}"
+        files.len() >= 21,
+        "expected 7 configs per system, found {files:?}"
     );
     for f in &files {
         let cfg = Config::load(f, &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
@@ -60,6 +60,7 @@ fn every_variant_of_every_system_trains_a_step() {
                 "model.dynamics_hidden.mass=8".into(),
                 "model.dynamics_hidden.potential=8".into(),
                 "model.dynamics_hidden.input=8".into(),
+                "model.unet=[2, 2, 2]".into(),
             ];
             let cfg = Config::load(&f, &sets).unwrap();
             let name = f.file_stem().unwrap().to_string_lossy().into_owned();
@@ -72,15 +73,18 @@ fn every_variant_of_every_system_trains_a_step() {
                 "{}: losses {losses:?}",
                 f.display()
             );
-            // Evaluation works for every variant (no V for the MLP dynamics).
+            // Evaluation works for every variant (no V for the MLP dynamics,
+            // no coordinate fits for PAIG's Cartesian latent).
             let report = lagvae::eval::evaluate(&run, None).unwrap();
             assert!(report.test_mse.is_finite(), "{}", f.display());
             assert_eq!(
                 report.potential_corr.is_none(),
-                cfg.model.dynamics == lagvae::model::DynamicsKind::Mlp,
+                cfg.model.dynamics == lagvae::model::DynamicsKind::Mlp || cfg.model.cartesian(),
                 "{}",
                 f.display()
             );
+            let coords = if cfg.model.cartesian() { 0 } else { kind.spec().nq() };
+            assert_eq!(report.coordinates.len(), coords, "{}", f.display());
         }
     }
 }
@@ -122,4 +126,66 @@ fn extends_merges_sections_and_names_bad_files() {
         e.contains("typo.yaml") && e.contains("learning_rate"),
         "{e}"
     );
+}
+
+#[test]
+fn paig_parts_mask_and_translate() {
+    use burn::tensor::{Tensor, TensorData};
+    use lagvae::model::paig::{MaskEncoder, TranslationDecoder};
+    let device = lagvae::eval::eval_device();
+    // The masks are a partition of every pixel over objects and background.
+    let enc = MaskEncoder::new([3, 8, 8], 2, [2, 3, 4], 5, &device);
+    let x = Tensor::<2>::random(
+        [3, 3 * 64],
+        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    let masks = enc.masks(x.clone());
+    assert_eq!(masks.dims(), [3, 3, 8, 8]);
+    let sums: Vec<f32> = masks.sum_dim(1).try_into_vec_as::<f32>().unwrap();
+    assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5), "{sums:?}");
+    assert_eq!(enc.encode(x).len(), 4, "(x, y) for each of 2 objects");
+    // The decoder only translates: moving an object by (dx, dy) normalised
+    // units moves its drawing by (dx, dy) * W / 2 pixels, and the drawing
+    // is the same at every position (no rotation, no scaling).
+    let dec = TranslationDecoder::new([1, 16, 16], 1, &device);
+    let at = |x: f32, y: f32| {
+        let p = Tensor::<2>::from_data(TensorData::new(vec![x, y], [1, 2]), &device);
+        dec.decode(p).try_into_vec_as::<f32>().unwrap()
+    };
+    let (a, b) = (at(0.0, 0.0), at(0.25, -0.5));
+    // 0.25 -> 2 px right, -0.5 -> 4 px up; compare inside the overlap.
+    let bg = a[0].min(b[0]);
+    for row in 4..12 {
+        for col in 2..12 {
+            let pa = a[row * 16 + col];
+            let pb = b[(row - 4) * 16 + col + 2];
+            assert!((pa - pb).abs() < 1e-5, "({row}, {col}): {pa} vs {pb} (bg {bg})");
+        }
+    }
+}
+
+#[test]
+fn paig_parts_compose_only_with_cartesian_decoders() {
+    let e = Config::load(
+        Path::new("configs/cartpole/paig.yaml"),
+        &["model.decoder=coordinate_aware".into()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("model.decoder") && e.contains("paig"), "{e}");
+    let e = Config::load(
+        Path::new("configs/cartpole/cavae.yaml"),
+        &["model.decoder=paig".into()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("model.decoder"), "{e}");
+    // An MLP decoder from the Cartesian positions composes.
+    let cfg = Config::load(
+        Path::new("configs/cartpole/paig.yaml"),
+        &["model.decoder=mlp".into()],
+    )
+    .unwrap();
+    assert!(cfg.model.cartesian());
 }

@@ -3,6 +3,6 @@
 # each cartpole/acrobot trial is many hours on 2 CPU cores.
 #   lagvae sweep configs/sweeps/ablations.yaml --jobs 2
 systems: [pendulum, cartpole, acrobot]
-variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae]
+variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, paig]
 grid:
   train.seed: [0, 1, 2]

@@ -12,6 +12,7 @@ use crate::model::encoder::{velocity, Code, CoordEncoder};
 use crate::model::integrate::{rollout, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LearnedParts};
 use crate::model::nets::{Act, Init, Mlp};
+use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
 use crate::model::{DecoderKind, DynamicsKind, EncoderKind, ModelConfig, Variant};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
@@ -42,6 +43,12 @@ pub struct CaVae {
     image_decoder: Option<Mlp>,
     /// MLP dynamics: qddot = MLP(e, qdot, u), in place of `parts`.
     mlp_dynamics: Option<Mlp>,
+    /// PAIG: U-Net masks and per-object position heads, in place of
+    /// `encoders` (the latent is then every object's Cartesian (x, y)).
+    mask_encoder: Option<MaskEncoder>,
+    /// PAIG: translated contents and masks over a background, in place of
+    /// `contents`.
+    translation_decoder: Option<TranslationDecoder>,
     #[module(skip)]
     emb: Embedding,
     #[module(skip)]
@@ -123,9 +130,18 @@ impl CaVae {
         if let Err(why) = check_layout(spec) {
             panic!("{}: cannot build the model: {why}", spec.name);
         }
-        let kinds: Vec<CoordKind> = spec.coordinates.iter().map(|c| c.kind).collect();
+        if let Some((key, why)) = cfg.incompatibility() {
+            panic!("{}: cannot build the model: {key}: {why}", spec.name);
+        }
+        let kinds: Vec<CoordKind> = if cfg.cartesian() {
+            vec![CoordKind::Position; 2 * spec.objects.len()]
+        } else {
+            spec.coordinates.iter().map(|c| c.kind).collect()
+        };
         let emb = Embedding::new(&kinds);
         let hw = spec.image.height * spec.image.width;
+        let shape = [spec.image.channels, spec.image.height, spec.image.width];
+        let k = spec.objects.len();
         let encoders = spec
             .objects
             .iter()
@@ -144,8 +160,13 @@ impl CaVae {
         let link =
             has_link.then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
+        let mask_encoder = (cfg.encoder == EncoderKind::Paig)
+            .then(|| MaskEncoder::new(shape, k, cfg.unet, cfg.encoder_hidden, device));
+        let translation_decoder = (cfg.decoder == DecoderKind::Paig)
+            .then(|| TranslationDecoder::new(shape, k, device));
         let (encoders, image_encoder) = match cfg.encoder {
             EncoderKind::CoordinateAware => (encoders, None),
+            EncoderKind::Paig => (Vec::new(), None),
             EncoderKind::Mlp => {
                 let out = kinds.iter().map(|&k| code_width(k)).sum();
                 let h = cfg.encoder_hidden;
@@ -163,6 +184,7 @@ impl CaVae {
         };
         let (contents, image_decoder) = match cfg.decoder {
             DecoderKind::CoordinateAware => (contents, None),
+            DecoderKind::Paig => (Vec::new(), None),
             DecoderKind::Mlp => {
                 let h = cfg.encoder_hidden;
                 let net = Mlp::new(
@@ -192,6 +214,8 @@ impl CaVae {
             image_encoder,
             image_decoder,
             mlp_dynamics,
+            mask_encoder,
+            translation_decoder,
             parts: LearnedParts::new(
                 emb.dim(),
                 emb.n(),
@@ -223,6 +247,12 @@ impl CaVae {
     /// The latent state embedding.
     pub fn embedding(&self) -> &Embedding {
         &self.emb
+    }
+
+    /// Whether the latent coordinates are Cartesian object positions (PAIG)
+    /// rather than the system's coordinates.
+    pub fn cartesian(&self) -> bool {
+        self.mask_encoder.is_some()
     }
 
     /// The learned link length |a| in normalised image units (None without a link).
@@ -280,6 +310,9 @@ impl CaVae {
     /// order. Objects hanging from another read an attention window centred
     /// on their anchor at the encoded means.
     pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
+        if let Some(enc) = &self.mask_encoder {
+            return enc.encode(x);
+        }
         if let Some(net) = &self.image_encoder {
             // tradEncoder: every coordinate's code from one MLP of the image.
             let out = net.forward_data(x);
@@ -415,6 +448,9 @@ impl CaVae {
         if let Some(net) = &self.image_decoder {
             return net.forward(z.narrow(1, 0, self.emb.dim()));
         }
+        if let Some(dec) = &self.translation_decoder {
+            return dec.decode(z.narrow(1, 0, self.emb.dim()));
+        }
         let spec = self.spec();
         let (h, w) = (spec.image.height, spec.image.width);
         let [n, _] = z.dims();
@@ -466,9 +502,9 @@ impl CaVae {
         let device = z.device();
         let target = x.reshape([t1 * b, px]);
         // Squared error per decoded frame [N]: of the whole image for a
-        // plain decoder, else summed over the objects' channels (fused, the
+        // plain or PAIG decoder, else summed over the objects' channels (fused, the
         // frames never materialised).
-        let per_frame = if self.image_decoder.is_some() {
+        let per_frame = if self.image_decoder.is_some() || self.translation_decoder.is_some() {
             self.decode(z)
                 .sub(target)
                 .powi_scalar(2)

@@ -258,7 +258,8 @@ pub fn derivative(
 }
 
 /// Solves M x = rhs for each sample: M [B, n, n] symmetric positive definite,
-/// rhs [B, n]; closed form for the one- and two-DOF systems of the paper.
+/// rhs [B, n]; closed form for the one- and two-DOF systems of the paper,
+/// Cholesky beyond.
 pub fn solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
     let [b, n, _] = m.dims();
     match n {
@@ -273,6 +274,51 @@ pub fn solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
             let x1 = a.mul(r1).sub(bb.mul(r0));
             Tensor::cat(vec![x0, x1], 1).div(det)
         }
-        _ => panic!("the Lagrangian layer supports 1 or 2 degrees of freedom, not {n}"),
+        _ => cholesky_solve(m, rhs),
     }
+}
+
+/// M x = rhs by a Cholesky factorisation written with per-entry [B, 1]
+/// tensors, so autodiff sees plain ops; for the few degrees of freedom of a
+/// Cartesian latent (PAIG: 2 per object).
+fn cholesky_solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
+    let [b, n, _] = m.dims();
+    let at = |i: usize, j: usize| m.clone().narrow(1, i, 1).narrow(2, j, 1).reshape([b, 1]);
+    // l[i][j] for j <= i.
+    let mut l: Vec<Vec<Tensor<2>>> = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut row: Vec<Tensor<2>> = Vec::with_capacity(i + 1);
+        for j in 0..=i {
+            let mut s = at(i, j);
+            let lj = if j == i { &row } else { &l[j] };
+            for k in 0..j {
+                s = s.sub(row[k].clone().mul(lj[k].clone()));
+            }
+            row.push(if i == j {
+                s.sqrt()
+            } else {
+                s.div(l[j][j].clone())
+            });
+        }
+        l.push(row);
+    }
+    let r = |i: usize| rhs.clone().narrow(1, i, 1);
+    let mut y: Vec<Tensor<2>> = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut s = r(i);
+        for (k, yk) in y.iter().enumerate() {
+            s = s.sub(l[i][k].clone().mul(yk.clone()));
+        }
+        y.push(s.div(l[i][i].clone()));
+    }
+    let mut x: Vec<Option<Tensor<2>>> = vec![None; n];
+    for i in (0..n).rev() {
+        let mut s = y[i].clone();
+        for (k, xk) in x.iter().enumerate().skip(i + 1) {
+            let xk = xk.clone().expect("solved from the bottom up");
+            s = s.sub(l[k][i].clone().mul(xk));
+        }
+        x[i] = Some(s.div(l[i][i].clone()));
+    }
+    Tensor::cat(x.into_iter().map(|v| v.expect("solved")).collect(), 1)
 }

@@ -1,7 +1,8 @@
 //! The paper's model, as parts: networks ([`nets`]), latent distributions
 //! ([`distributions`]), Lagrangian dynamics ([`lagrangian`]), integrators
 //! ([`integrate`]), the spatial transformer ([`spatial`]), and the
-//! coordinate-aware encoder ([`encoder`]) and decoder ([`decoder`]).
+//! coordinate-aware encoder ([`encoder`]) and decoder ([`decoder`]), and
+//! the PAIG baseline's mask encoder and translation decoder ([`paig`]).
 //! [`CaVae`] composes them for any system the [`crate::system`] tables
 //! describe.
 pub mod activation_fused;
@@ -14,6 +15,7 @@ pub mod integrate;
 pub mod lagrangian;
 pub mod linear_fused;
 pub mod nets;
+pub mod paig;
 pub mod spatial;
 pub mod spatial_fused;
 pub mod true_parts;
@@ -57,6 +59,36 @@ pub struct ModelConfig {
     /// embedding, velocities and controls: the MLP-dynamics baseline).
     #[serde(default)]
     pub dynamics: DynamicsKind,
+    /// Widths of the PAIG U-Net's three levels (only with `encoder: paig`).
+    #[serde(default = "default_unet")]
+    pub unet: [usize; 3],
+}
+
+fn default_unet() -> [usize; 3] {
+    paig::DEFAULT_UNET
+}
+
+impl ModelConfig {
+    /// Whether the latent coordinates are the objects' Cartesian positions
+    /// (x, y per object: PAIG) rather than the system's coordinates.
+    pub fn cartesian(&self) -> bool {
+        self.encoder == EncoderKind::Paig
+    }
+
+    /// Why these parts cannot be composed, as (key, reason).
+    pub fn incompatibility(&self) -> Option<(&'static str, &'static str)> {
+        match (self.encoder, self.decoder) {
+            (EncoderKind::Paig, DecoderKind::CoordinateAware) => Some((
+                "model.decoder",
+                "coordinate_aware draws the system's coordinates; with encoder: paig (Cartesian positions) use paig or mlp",
+            )),
+            (e, DecoderKind::Paig) if e != EncoderKind::Paig => Some((
+                "model.decoder",
+                "paig draws Cartesian object positions, which only encoder: paig gives",
+            )),
+            _ => None,
+        }
+    }
 }
 
 /// Which encoder.
@@ -69,6 +101,9 @@ pub enum EncoderKind {
     CoordinateAware,
     /// One MLP over all channels giving every coordinate.
     Mlp,
+    /// PAIG: U-Net object masks, then an MLP per masked image giving that
+    /// object's Cartesian (x, y).
+    Paig,
 }
 
 /// Which decoder.
@@ -80,6 +115,9 @@ pub enum DecoderKind {
     CoordinateAware,
     /// One MLP from the latent embedding to the whole image.
     Mlp,
+    /// PAIG: learned content, mask and background, objects translated (never
+    /// rotated) to their Cartesian positions.
+    Paig,
 }
 
 /// Which latent dynamics.

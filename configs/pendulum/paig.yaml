@@ -1,0 +1,12 @@
+# Ablation: PAIG (Physics-as-Inverse-Graphics, Jaques et al. 2020;
+# paper-facts section 4): a U-Net gives a soft mask per object, an MLP of
+# each masked image gives that object's Cartesian (x, y); the decoder only
+# translates learned contents and masks over a learned background, so it
+# cannot draw rotation. Deterministic, Lagrangian dynamics on the 2K
+# Cartesian coordinates. Everything else as cavae.yaml.
+extends: cavae.yaml
+model:
+  variant: caae
+  encoder: paig
+  decoder: paig
+  unet: [8, 16, 32]

@@ -1,0 +1,218 @@
+//! The PAIG baseline's parts (Physics-as-Inverse-Graphics, Jaques et al.,
+//! ICLR 2020; paper-facts section 4): a U-Net gives one soft mask per object
+//! (plus the background), a small MLP reads each masked image and gives that
+//! object's 2-D Cartesian position; the decoder moves each object's learned
+//! content and mask there by translation only and composites them over a
+//! learned background. Translation only is the point of the ablation: these
+//! parts cannot draw a rotating rod.
+use crate::model::encoder::{code_of, Code};
+use crate::model::nets::{Act, Init, Mlp};
+use crate::model::spatial::{sample_shared, Pose};
+use crate::system::CoordKind;
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::interpolate::{Interpolate2d, Interpolate2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::PaddingConfig2d;
+use burn::tensor::activation::{relu, sigmoid, softmax};
+use burn::tensor::{Device, Distribution, Tensor};
+
+/// Widths of the U-Net's three levels (full, half and quarter resolution).
+pub const DEFAULT_UNET: [usize; 3] = [8, 16, 32];
+
+/// Two 3x3 convolutions with ReLU, resolution kept.
+#[derive(Module, Debug)]
+struct DoubleConv {
+    a: Conv2d,
+    b: Conv2d,
+}
+
+impl DoubleConv {
+    fn new(c_in: usize, c_out: usize, device: &Device) -> Self {
+        let conv = |i, o| {
+            Conv2dConfig::new([i, o], [3, 3])
+                .with_padding(PaddingConfig2d::Same)
+                .init(device)
+        };
+        Self {
+            a: conv(c_in, c_out),
+            b: conv(c_out, c_out),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        relu(self.b.forward(relu(self.a.forward(x))))
+    }
+}
+
+/// A three-level U-Net from an image [B, C, H, W] to per-pixel logits
+/// [B, K + 1, H, W] (K objects and the background).
+#[derive(Module, Debug)]
+struct MaskUnet {
+    down0: DoubleConv,
+    down1: DoubleConv,
+    bottom: DoubleConv,
+    up1: DoubleConv,
+    up0: DoubleConv,
+    head: Conv2d,
+    pool: MaxPool2d,
+    upsample: Interpolate2d,
+}
+
+impl MaskUnet {
+    fn new(channels: usize, masks: usize, widths: [usize; 3], device: &Device) -> Self {
+        let [w0, w1, w2] = widths;
+        Self {
+            down0: DoubleConv::new(channels, w0, device),
+            down1: DoubleConv::new(w0, w1, device),
+            bottom: DoubleConv::new(w1, w2, device),
+            up1: DoubleConv::new(w2 + w1, w1, device),
+            up0: DoubleConv::new(w1 + w0, w0, device),
+            head: Conv2dConfig::new([w0, masks], [1, 1]).init(device),
+            pool: MaxPool2dConfig::new([2, 2]).init(),
+            upsample: Interpolate2dConfig::new()
+                .with_scale_factor(Some([2.0, 2.0]))
+                .init(),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let d0 = self.down0.forward(x);
+        let d1 = self.down1.forward(self.pool.forward(d0.clone()));
+        let b = self.bottom.forward(self.pool.forward(d1.clone()));
+        let u1 = self
+            .up1
+            .forward(Tensor::cat(vec![self.upsample.forward(b), d1], 1));
+        let u0 = self
+            .up0
+            .forward(Tensor::cat(vec![self.upsample.forward(u1), d0], 1));
+        self.head.forward(u0)
+    }
+}
+
+/// The PAIG encoder: masks from the U-Net, then per object an MLP of the
+/// masked image giving (x, y) as two position codes (tanh means,
+/// normalised image units).
+#[derive(Module, Debug)]
+pub struct MaskEncoder {
+    unet: MaskUnet,
+    heads: Vec<Mlp>,
+    #[module(skip)]
+    shape: [usize; 3],
+}
+
+impl MaskEncoder {
+    /// An encoder of `objects` objects from [C, H, W] frames.
+    pub fn new(
+        shape: [usize; 3],
+        objects: usize,
+        unet: [usize; 3],
+        hidden: usize,
+        device: &Device,
+    ) -> Self {
+        let [c, h, w] = shape;
+        assert!(
+            h % 4 == 0 && w % 4 == 0,
+            "the U-Net halves the frame twice: {h}x{w} is not a multiple of 4"
+        );
+        let heads = (0..objects)
+            .map(|_| {
+                Mlp::new(
+                    &[c * h * w, hidden, hidden, 4],
+                    Act::Elu,
+                    false,
+                    Init::Default,
+                    device,
+                )
+            })
+            .collect();
+        Self {
+            unet: MaskUnet::new(c, objects + 1, unet, device),
+            heads,
+            shape,
+        }
+    }
+
+    /// The soft masks of frames [B, C*H*W]: [B, K + 1, H, W], summing to one
+    /// over objects and background at every pixel.
+    pub fn masks(&self, x: Tensor<2>) -> Tensor<4> {
+        let [c, h, w] = self.shape;
+        let b = x.dims()[0];
+        softmax(self.unet.forward(x.reshape([b, c, h, w])), 1)
+    }
+
+    /// Codes (x_k, y_k) for every object k, in that order: 2K position codes.
+    pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
+        let [c, h, w] = self.shape;
+        let b = x.dims()[0];
+        let masks = self.masks(x.clone());
+        let image = x.reshape([b, c, h, w]);
+        let mut codes = Vec::with_capacity(2 * self.heads.len());
+        for (k, head) in self.heads.iter().enumerate() {
+            let mask = masks.clone().narrow(1, k, 1);
+            let masked = image.clone().mul(mask).reshape([b, c * h * w]);
+            let out = head.forward(masked);
+            codes.push(code_of(CoordKind::Position, out.clone().narrow(1, 0, 2)));
+            codes.push(code_of(CoordKind::Position, out.narrow(1, 2, 2)));
+        }
+        codes
+    }
+}
+
+/// The PAIG decoder: per object a learned content [C, H, W] and mask [H, W]
+/// (sigmoids of free parameters), translated to the object's (x, y) and
+/// alpha-composited in object order over a learned background.
+#[derive(Module, Debug)]
+pub struct TranslationDecoder {
+    contents: Vec<Param<Tensor<1>>>,
+    masks: Vec<Param<Tensor<1>>>,
+    background: Param<Tensor<1>>,
+    #[module(skip)]
+    shape: [usize; 3],
+}
+
+impl TranslationDecoder {
+    /// A decoder of `objects` objects into [C, H, W] frames.
+    pub fn new(shape: [usize; 3], objects: usize, device: &Device) -> Self {
+        let [c, h, w] = shape;
+        let noise = |n: usize| {
+            Param::from_tensor(Tensor::<1>::random(
+                [n],
+                Distribution::Normal(0.0, 0.1),
+                device,
+            ))
+        };
+        Self {
+            contents: (0..objects).map(|_| noise(c * h * w)).collect(),
+            masks: (0..objects).map(|_| noise(h * w)).collect(),
+            // A dark start: the frames are mostly black.
+            background: Param::from_tensor(Tensor::<1>::full([c * h * w], -4.0, device)),
+            shape,
+        }
+    }
+
+    /// Frames [N, C*H*W] from object positions [N, 2K] ((x_k, y_k) pairs).
+    pub fn decode(&self, positions: Tensor<2>) -> Tensor<2> {
+        let [c, h, w] = self.shape;
+        let hw = h * w;
+        let n = positions.dims()[0];
+        let background = sigmoid(self.background.val()).reshape([1, c * hw]);
+        let mut frame = background.expand([n, c * hw]);
+        for (k, (content, mask)) in self.contents.iter().zip(&self.masks).enumerate() {
+            let x = positions.clone().narrow(1, 2 * k, 1);
+            let y = positions.clone().narrow(1, 2 * k + 1, 1);
+            let pose = Pose::placing(x.ones_like(), x.zeros_like(), x, y);
+            let content = sigmoid(content.val());
+            let alpha = sample_shared(sigmoid(mask.val()), &pose, h, w);
+            let drawn: Vec<Tensor<2>> = (0..c)
+                .map(|ch| sample_shared(content.clone().narrow(0, ch * hw, hw), &pose, h, w))
+                .collect();
+            let drawn = Tensor::cat(drawn, 1);
+            let alpha = Tensor::cat(vec![alpha; c], 1);
+            frame = frame
+                .mul(alpha.clone().neg().add_scalar(1.0))
+                .add(drawn.mul(alpha));
+        }
+        frame
+    }
+}
