@@ -32,10 +32,41 @@ enum Command {
     Eval(EvalArgs),
     /// Predict a test trajectory far ahead from its first two frames.
     Predict(PredictArgs),
+    /// Energy-based swing-up from images with a trained run (one start, or
+    /// the success rate over random starts).
+    Control(ControlArgs),
     /// Run a sweep of trials (systems x variants x grid), or one trial of it.
     Sweep(SweepArgs),
     /// Benchmarks (timings, not tests).
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct ControlArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Start state, comma-separated [q, qdot] (or q alone, at rest);
+    /// default: the config's control.start.
+    #[arg(long, value_name = "STATE", allow_hyphen_values = true)]
+    start: Option<String>,
+    /// Goal configuration q (velocities of a full state are ignored); it is
+    /// rendered and encoded; default: the config's control.goal.
+    #[arg(long, value_name = "STATE", allow_hyphen_values = true)]
+    goal: Option<String>,
+    /// Control steps of 0.05 s (default: the config's control.steps, 100).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Run K random starts from the data distribution and report the success
+    /// rate (instead of one start).
+    #[arg(long, value_name = "K")]
+    starts: Option<usize>,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// rerun logging of the first episode (frames, coordinates, controls):
+    /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
 }
 
 #[derive(Debug, Args)]
@@ -215,6 +246,7 @@ impl Cli {
             Command::Train(a) => train(a),
             Command::Eval(a) => eval(a),
             Command::Predict(a) => predict(a),
+            Command::Control(a) => control(a),
             Command::Sweep(a) => sweep(a),
             Command::Bench(a) => bench(a),
         }
@@ -556,6 +588,55 @@ fn predict(a: PredictArgs) -> Result<()> {
     lagvae::rerun_log::log_prediction(&log, system.spec(), &p)?;
     log.finish()?;
     println!("{}", serde_json::to_string(&p)?);
+    Ok(())
+}
+
+fn control(a: ControlArgs) -> Result<()> {
+    let run = lagvae::train::RunDir::new(&a.run);
+    let mode: RerunMode = a.rerun.parse()?;
+    let vector = |what: &str, v: &Option<String>| -> Result<Option<Vec<f64>>> {
+        Ok(match v {
+            Some(t) => Some(parse_vector(what, t)?),
+            None => None,
+        })
+    };
+    let req = lagvae::control::ControlRequest {
+        start: vector("--start", &a.start)?,
+        goal: vector("--goal", &a.goal)?,
+        steps: a.steps,
+        starts: a.starts,
+        seed: a.seed,
+    };
+    let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
+    let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;
+    if let Some(n) = &log.note {
+        eprintln!("{n}");
+    }
+    let spec = run.load_config()?.system_kind()?.spec();
+    if let Some(ep) = episodes.first() {
+        lagvae::rerun_log::log_control(&log, spec, ep)?;
+    }
+    log.finish()?;
+    for (i, r) in summary.results.iter().enumerate().take(10) {
+        eprintln!(
+            "start {i}: final error {:?}, clipped {} of {} steps, {}",
+            r.final_error
+                .iter()
+                .map(|e| format!("{e:.3}"))
+                .collect::<Vec<_>>(),
+            r.clipped_steps,
+            summary.steps,
+            if r.success { "success" } else { "failure" }
+        );
+    }
+    eprintln!(
+        "{}: success rate {:.1} % of {} start(s) ({})",
+        summary.system,
+        100.0 * summary.success_rate,
+        summary.starts,
+        summary.criterion
+    );
+    println!("{}", serde_json::to_string(&summary)?);
     Ok(())
 }
 

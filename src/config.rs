@@ -22,6 +22,39 @@ pub struct Config {
     pub train: TrainConfig,
     /// The evaluation.
     pub eval: EvalConfig,
+    /// The energy-based controller (absent: the system's paper defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control: Option<ControlConfig>,
+}
+
+/// The swing-up task and gains of `lagvae control` (paper-facts section 6).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Start state [q, qdot].
+    pub start: Vec<f64>,
+    /// Goal configuration q.
+    pub goal: Vec<f64>,
+    /// Proportional gains, one per coordinate.
+    pub kp: Vec<f64>,
+    /// Derivative gains, one per coordinate.
+    pub kd: Vec<f64>,
+    /// Control steps of 0.05 s.
+    pub steps: usize,
+}
+
+impl ControlConfig {
+    /// The paper's task and gains for `system`, 100 steps.
+    pub fn paper(system: SystemKind) -> Self {
+        let d = system.spec().control;
+        Self {
+            start: d.start.to_vec(),
+            goal: d.goal.to_vec(),
+            kp: d.kp.to_vec(),
+            kd: d.kd.to_vec(),
+            steps: 100,
+        }
+    }
 }
 
 /// Training hyper-parameters (paper-facts section 3).
@@ -103,6 +136,14 @@ impl Config {
         self.system.parse()
     }
 
+    /// The controller settings: the `control` section, or the paper's.
+    pub fn control_settings(&self) -> Result<ControlConfig> {
+        match &self.control {
+            Some(c) => Ok(c.clone()),
+            None => Ok(ControlConfig::paper(self.system_kind()?)),
+        }
+    }
+
     /// Checks values serde cannot: ranges and the system name.
     pub fn validate(&self) -> Result<()> {
         self.system_kind()?;
@@ -139,6 +180,22 @@ impl Config {
         for (ok, key, why) in checks {
             if !ok {
                 return Err(Error::invalid(key, why));
+            }
+        }
+        if let Some(c) = &self.control {
+            let spec = self.system_kind()?.spec();
+            let n = spec.nq();
+            spec.check_state("control.start", &c.start)?;
+            for (key, v) in [("control.goal", &c.goal), ("control.kp", &c.kp), ("control.kd", &c.kd)] {
+                if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+                    return Err(Error::invalid(
+                        key,
+                        format!("{} needs {n} finite values, got {v:?}", spec.name),
+                    ));
+                }
+            }
+            if c.steps == 0 {
+                return Err(Error::invalid("control.steps", "must be at least 1"));
             }
         }
         if let Some((key, why)) = self.model.incompatibility() {

@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod control;
 pub mod data;
 pub mod error;
 pub mod eval;

@@ -24,6 +24,11 @@ impl TrueModel {
         Self { kind }
     }
 
+    /// Which system.
+    pub fn kind(&self) -> SystemKind {
+        self.kind
+    }
+
     /// Mass matrix M(q).
     pub fn mass(&self, q: &[f64]) -> DMatrix<f64> {
         match self.kind {

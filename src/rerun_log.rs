@@ -464,6 +464,59 @@ pub fn log_prediction(
     Ok(())
 }
 
+/// Logs a controlled episode on the timeline `step`: the rendered frames
+/// the controller saw, its coordinates against the true ones (and the goal),
+/// and the controls, under a blueprint showing all three.
+pub fn log_control(
+    log: &RunLog,
+    spec: &SystemSpec,
+    ep: &crate::control::Episode,
+) -> Result<()> {
+    let Some(rec) = log.stream() else {
+        return Ok(());
+    };
+    use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial2DView, TimeSeriesView};
+    Blueprint::new(Grid::new([
+        Spatial2DView::new("frames").with_origin("/control/frame").into(),
+        TimeSeriesView::new("coordinates")
+            .with_origin("/control/coordinates")
+            .into(),
+        TimeSeriesView::new("controls")
+            .with_origin("/control/u")
+            .into(),
+    ]))
+    .send(rec, BlueprintActivation::default())
+    .map_err(rr_err)?;
+    for (t, state) in ep.states.iter().enumerate() {
+        rec.set_time_sequence("step", t as i64);
+        if let Some(f) = ep.frames.get(t) {
+            let _ = rec.log("control/frame", &strip(spec, std::slice::from_ref(f)));
+        }
+        for (j, c) in spec.coordinates.iter().enumerate() {
+            let _ = rec.log(
+                format!("control/coordinates/{}/true", c.name),
+                &rerun::Scalars::single(state[j]),
+            );
+            if let Some(q) = ep.observed.get(t) {
+                let _ = rec.log(
+                    format!("control/coordinates/{}/observed", c.name),
+                    &rerun::Scalars::single(q[j]),
+                );
+                let _ = rec.log(
+                    format!("control/coordinates/{}/goal (observed)", c.name),
+                    &rerun::Scalars::single(ep.goal_observed[j]),
+                );
+            }
+        }
+        if let Some(u) = ep.controls.get(t) {
+            for (i, name) in spec.control_names.iter().enumerate() {
+                let _ = rec.log(format!("control/u/{name}"), &rerun::Scalars::single(u[i]));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A training run's rerun logging: the recording in `RUN/run.rrd` with the
 /// training blueprint, and the probe trajectory shown after every epoch.
 pub struct TrainingLog {

@@ -132,6 +132,21 @@ pub struct SystemSpec {
     /// Rejection rule: a trajectory is dropped when some frame has
     /// |state[i]| >= bound[i] (the reference's rules).
     pub state_bounds: &'static [Option<f64>],
+    /// The paper's swing-up task and gains (paper-facts section 6).
+    pub control: ControlDefaults,
+}
+
+/// A swing-up task and the energy-shaping controller's diagonal gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlDefaults {
+    /// Start state [q, qdot].
+    pub start: &'static [f64],
+    /// Goal configuration q.
+    pub goal: &'static [f64],
+    /// Proportional gains, one per coordinate.
+    pub kp: &'static [f64],
+    /// Derivative gains, one per coordinate.
+    pub kd: &'static [f64],
 }
 
 const PI: f64 = std::f64::consts::PI;
@@ -182,6 +197,12 @@ static PENDULUM: SystemSpec = SystemSpec {
     }],
     initial_ranges: &[(-PI, PI), (-0.5, 0.5)],
     state_bounds: &[None, None],
+    control: ControlDefaults {
+        start: &[REF_PI, 0.0],
+        goal: &[0.0],
+        kp: &[6.0],
+        kd: &[1.0],
+    },
 };
 
 static CARTPOLE: SystemSpec = SystemSpec {
@@ -227,6 +248,12 @@ static CARTPOLE: SystemSpec = SystemSpec {
     initial_ranges: &[(-2.2, 2.2), (-REF_PI, REF_PI), (-0.1, 0.1), (-0.2, 0.2)],
     // The reference keeps a trajectory only while the cart centre stays in view.
     state_bounds: &[Some(2.4 - 0.001), None, None, None],
+    control: ControlDefaults {
+        start: &[0.9, REF_PI, 0.0, 0.0],
+        goal: &[0.0, 0.0],
+        kp: &[5.0, 29.0],
+        kd: &[1.0, 9.0],
+    },
 };
 
 static ACROBOT: SystemSpec = SystemSpec {
@@ -276,6 +303,12 @@ static ACROBOT: SystemSpec = SystemSpec {
         (-REF_PI, REF_PI),
     ],
     state_bounds: &[None, None, Some(4.0 * PI), Some(9.0 * PI)],
+    control: ControlDefaults {
+        start: &[0.0, 0.0, 0.0, 0.0],
+        goal: &[REF_PI, 0.0],
+        kp: &[35.0, 20.0],
+        kd: &[25.0, 1.05],
+    },
 };
 
 impl SystemKind {

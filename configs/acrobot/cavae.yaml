@@ -29,3 +29,9 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
+control:                  # energy-based swing-up (paper-facts section 6)
+  start: [0.0, 0.0, 0.0, 0.0]   # [phi1, phi2, phi1dot, phi2dot]: hanging down
+  goal: [3.14, 0.0]             # upright
+  kp: [35.0, 20.0]
+  kd: [25.0, 1.05]
+  steps: 100                    # of 0.05 s

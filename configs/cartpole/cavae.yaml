@@ -27,3 +27,9 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
+control:                  # energy-based swing-up (paper-facts section 6)
+  start: [0.9, 3.14, 0.0, 0.0]  # [r, phi, rdot, phidot]: pole hanging down
+  goal: [0.0, 0.0]              # centred, upright
+  kp: [5.0, 29.0]
+  kd: [1.0, 9.0]
+  steps: 100                    # of 0.05 s

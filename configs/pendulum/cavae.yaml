@@ -25,3 +25,9 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
+control:                  # energy-based swing-up (paper-facts section 6)
+  start: [3.14, 0.0]      # [phi, phidot]: hanging down
+  goal: [0.0]             # upright
+  kp: [6.0]
+  kd: [1.0]
+  steps: 100              # of 0.05 s

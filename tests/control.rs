@@ -1,0 +1,182 @@
+//! The energy-based controller: with the true closed-form model and true
+//! states it swings every system up; with a small trained model the image
+//! loop runs end to end and writes its files; bad tasks are refused with a
+//! named error.
+mod common;
+
+use lagvae::config::ControlConfig;
+use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
+use lagvae::physics::TrueModel;
+use lagvae::sim::Simulator;
+use lagvae::system::SystemKind;
+use lagvae::train::{train, RunDir};
+
+#[test]
+fn the_true_model_on_true_states_swings_every_system_up() {
+    for kind in SystemKind::ALL {
+        let task = ControlConfig::paper(kind);
+        // The paper's gains were tuned to its learned models, whose energy
+        // scale is arbitrary (M, V and g are learned up to one common
+        // factor, which divides the gains). On the true cartpole, its pole
+        // gains with the control held for 0.05 s limit-cycle against the
+        // actuator range, so this test gives it gains for the true scale.
+        let gains = match kind {
+            SystemKind::Cartpole => Gains {
+                kp: vec![5.0, 10.0],
+                kd: vec![3.0, 2.0],
+            },
+            _ => Gains {
+                kp: task.kp.clone(),
+                kd: task.kd.clone(),
+            },
+        };
+        // From exactly hanging down the loop first has to leave an
+        // equilibrium of the shaped potential, slowly: 200 steps.
+        let steps = 200;
+        let mut sim = Simulator::new(kind.spec()).unwrap();
+        let ep = run_episode(
+            &mut sim,
+            &mut TrueStates,
+            &TrueModel::new(kind),
+            &task.start,
+            &task.goal,
+            &gains,
+            steps,
+        )
+        .unwrap();
+        assert_eq!(ep.states.len(), steps + 1);
+        assert_eq!(ep.controls.len(), steps);
+        assert!(
+            ep.success,
+            "{kind} did not swing up: final error {:?}, settle error {}, settle velocity {}",
+            ep.final_error, ep.settle_error, ep.settle_velocity
+        );
+        // Started hanging down, it really went up (not a start at the goal).
+        let first = lagvae::control::goal_error(kind.spec(), &task.start[..kind.spec().nq()], &task.goal);
+        assert!(first.iter().any(|e| *e > 3.0), "{kind}: {first:?}");
+    }
+}
+
+#[test]
+fn without_control_nothing_swings_up() {
+    // The same loop with zero gains and no potential cancellation is the
+    // uncontrolled system: it must fail the criterion (the test above can fail).
+    struct Free(TrueModel);
+    impl lagvae::control::ControlModel for Free {
+        fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
+            lagvae::control::ControlModel::kinds(&self.0)
+        }
+        fn potential_grad(&self, _e: &[f64]) -> nalgebra::DVector<f64> {
+            nalgebra::DVector::zeros(self.kinds().len())
+        }
+        fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+            lagvae::control::ControlModel::input_matrix(&self.0, e)
+        }
+    }
+    let kind = SystemKind::Pendulum;
+    let task = ControlConfig::paper(kind);
+    let mut sim = Simulator::new(kind.spec()).unwrap();
+    let ep = run_episode(
+        &mut sim,
+        &mut TrueStates,
+        &Free(TrueModel::new(kind)),
+        &task.start,
+        &task.goal,
+        &Gains {
+            kp: vec![0.0],
+            kd: vec![0.0],
+        },
+        200,
+    )
+    .unwrap();
+    assert!(!ep.success);
+    assert!(ep.controls.iter().all(|u| u[0] == 0.0));
+}
+
+#[test]
+fn the_image_loop_with_a_small_trained_model_writes_its_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
+    let cfg = lagvae::config::Config::load(
+        std::path::Path::new("configs/cartpole/cavae.yaml"),
+        &[
+            format!("data={}", data.display()),
+            "train.epochs=1".into(),
+            "train.batch=8".into(),
+            "model.encoder_hidden=8".into(),
+            "model.content_hidden=8".into(),
+            "model.dynamics_hidden.mass=8".into(),
+            "model.dynamics_hidden.potential=8".into(),
+            "model.dynamics_hidden.input=8".into(),
+        ],
+    )
+    .unwrap();
+    let run = RunDir::new(dir.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    // One start: the episode's strip, GIF and JSON, and the summary.
+    let (summary, episodes) = control_run(
+        &run,
+        &ControlRequest {
+            steps: Some(6),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(summary.starts, 1);
+    assert_eq!(summary.seed, None);
+    assert_eq!(episodes[0].states.len(), 7);
+    assert_eq!(episodes[0].frames.len(), 7, "one rendered frame per state");
+    for f in ["episode.png", "episode.gif", "episode.json", "summary.json"] {
+        assert!(run.root.join("control").join(f).is_file(), "{f}");
+    }
+    // Every control within the actuator range, whatever the model asked.
+    for u in &episodes[0].controls {
+        assert!(u.iter().all(|x| x.abs() <= summary.control_limit), "{u:?}");
+    }
+    // Random starts: a reproducible success rate over K episodes.
+    let req = ControlRequest {
+        steps: Some(4),
+        starts: Some(4),
+        seed: 9,
+        ..Default::default()
+    };
+    let (a, _) = control_run(&run, &req).unwrap();
+    let (b, _) = control_run(&run, &req).unwrap();
+    assert_eq!(a.starts, 4);
+    assert_eq!(a.seed, Some(9));
+    assert_eq!(a.results.len(), 4);
+    let starts = |s: &lagvae::control::ControlSummary| {
+        s.results.iter().map(|r| r.start.clone()).collect::<Vec<_>>()
+    };
+    assert_eq!(starts(&a), starts(&b), "same seed, same starts");
+    let ok = a.results.iter().filter(|r| r.success).count() as f64 / 4.0;
+    assert_eq!(a.success_rate, ok);
+    let text = std::fs::read_to_string(run.root.join("control/summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for key in ["success_rate", "starts", "seed", "results"] {
+        assert!(v.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert!(v["results"][0]["final_error"].is_array());
+    // Bad tasks: wrong lengths and non-finite values name the flag.
+    let bad = |req: ControlRequest| control_run(&run, &req).unwrap_err().to_string();
+    let e = bad(ControlRequest {
+        start: Some(vec![0.0, 1.0, 2.0]),
+        ..Default::default()
+    });
+    assert!(e.contains("--start") && e.contains("expects 4"), "{e}");
+    let e = bad(ControlRequest {
+        goal: Some(vec![0.0, f64::NAN]),
+        ..Default::default()
+    });
+    assert!(e.contains("goal") && e.contains("finite"), "{e}");
+    let e = bad(ControlRequest {
+        goal: Some(vec![0.0]),
+        ..Default::default()
+    });
+    assert!(e.contains("goal") && e.contains("expects 2"), "{e}");
+    let e = bad(ControlRequest {
+        starts: Some(0),
+        ..Default::default()
+    });
+    assert!(e.contains("--starts"), "{e}");
+}
