@@ -13,7 +13,7 @@ dest="$root/third_party/mujoco"
 say() { printf '[setup] %s\n' "$*"; }
 
 # --- 1. system packages ------------------------------------------------------
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri ca-certificates)
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri ca-certificates fonts-dejavu-core)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -37,8 +37,27 @@ enum Command {
     Control(ControlArgs),
     /// Run a sweep of trials (systems x variants x grid), or one trial of it.
     Sweep(SweepArgs),
+    /// The whole paper: generate, train (or reuse pretrained), eval,
+    /// ablation sweep, control, figures, and report/index.md.
+    Reproduce(ReproduceArgs),
     /// Benchmarks (timings, not tests).
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct ReproduceArgs {
+    /// Systems (repeatable; default: all three).
+    #[arg(long = "system", value_name = "SYSTEM")]
+    systems: Vec<String>,
+    /// Small budgets: minutes instead of days; the report says so.
+    #[arg(long)]
+    quick: bool,
+    /// Report folder.
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Ablation trials at once.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
 }
 
 #[derive(Debug, Args)]
@@ -247,6 +266,7 @@ impl Cli {
             Command::Eval(a) => eval(a),
             Command::Predict(a) => predict(a),
             Command::Control(a) => control(a),
+            Command::Reproduce(a) => reproduce(a),
             Command::Sweep(a) => sweep(a),
             Command::Bench(a) => bench(a),
         }
@@ -591,6 +611,30 @@ fn predict(a: PredictArgs) -> Result<()> {
     Ok(())
 }
 
+fn reproduce(a: ReproduceArgs) -> Result<()> {
+    let systems = if a.systems.is_empty() {
+        SystemKind::ALL.to_vec()
+    } else {
+        a.systems
+            .iter()
+            .map(|s| system(s))
+            .collect::<Result<Vec<_>>>()?
+    };
+    let opts = lagvae::reproduce::ReproduceOptions {
+        systems,
+        quick: a.quick,
+        out: a.out,
+        exe: std::env::current_exe().context("the lagvae executable")?,
+        jobs: a.jobs,
+        configs: PathBuf::from("configs"),
+        work: PathBuf::from("."),
+        pretrained: PathBuf::from("pretrained"),
+    };
+    let index = lagvae::reproduce::reproduce(&opts)?;
+    println!("{}", index.display());
+    Ok(())
+}
+
 fn control(a: ControlArgs) -> Result<()> {
     let run = lagvae::train::RunDir::new(&a.run);
     let mode: RerunMode = a.rerun.parse()?;
@@ -606,6 +650,7 @@ fn control(a: ControlArgs) -> Result<()> {
         steps: a.steps,
         starts: a.starts,
         seed: a.seed,
+        dir: None,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
     let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;

@@ -186,7 +186,11 @@ impl Config {
             let spec = self.system_kind()?.spec();
             let n = spec.nq();
             spec.check_state("control.start", &c.start)?;
-            for (key, v) in [("control.goal", &c.goal), ("control.kp", &c.kp), ("control.kd", &c.kd)] {
+            for (key, v) in [
+                ("control.goal", &c.goal),
+                ("control.kp", &c.kp),
+                ("control.kd", &c.kd),
+            ] {
                 if v.len() != n || v.iter().any(|x| !x.is_finite()) {
                     return Err(Error::invalid(
                         key,
@@ -202,7 +206,10 @@ impl Config {
             return Err(Error::invalid(key, why));
         }
         if self.model.cartesian() && self.model.unet.contains(&0) {
-            return Err(Error::invalid("model.unet", "every level needs at least one channel"));
+            return Err(Error::invalid(
+                "model.unet",
+                "every level needs at least one channel",
+            ));
         }
         Ok(())
     }

@@ -89,7 +89,12 @@ pub fn embed(kinds: &[CoordKind], q: &[f64]) -> Vec<f64> {
 /// The closed-form model on true coordinates.
 impl ControlModel for TrueModel {
     fn kinds(&self) -> Vec<CoordKind> {
-        self.kind().spec().coordinates.iter().map(|c| c.kind).collect()
+        self.kind()
+            .spec()
+            .coordinates
+            .iter()
+            .map(|c| c.kind)
+            .collect()
     }
 
     fn potential_grad(&self, e: &[f64]) -> DVector<f64> {
@@ -291,7 +296,10 @@ impl Observer for ImageObserver<'_> {
         state: &[f64],
     ) -> Result<(Observation, Option<Vec<u8>>)> {
         let (codes, frame) = self.encode(sim, state)?;
-        let embedding = codes.iter().flat_map(|c| to_f64(c.mean_embedding())).collect();
+        let embedding = codes
+            .iter()
+            .flat_map(|c| to_f64(c.mean_embedding()))
+            .collect();
         let velocity = match &self.previous {
             Some(prev) => prev
                 .iter()
@@ -368,7 +376,11 @@ pub fn run_episode(
     let spec = sim.spec();
     let (n, m) = (spec.nq(), spec.control_dim());
     spec.check_state("start", start)?;
-    let names: Vec<String> = spec.coordinates.iter().map(|c| c.name.to_string()).collect();
+    let names: Vec<String> = spec
+        .coordinates
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
     if goal.len() != n || goal.iter().any(|x| !x.is_finite()) {
         return Err(Error::invalid(
             "goal",
@@ -461,6 +473,8 @@ pub struct ControlRequest {
     pub starts: Option<usize>,
     /// Seed of the random starts.
     pub seed: u64,
+    /// Output folder (default: RUN/control).
+    pub dir: Option<std::path::PathBuf>,
 }
 
 /// One episode's result, as `summary.json` lists it.
@@ -574,7 +588,7 @@ pub fn control_run(
     let learned = LearnedControl::new(&model, &device)?;
     let mut sim = Simulator::new(spec)?;
     let mut observer = ImageObserver::new(&model, &sim, &device)?;
-    let dir = run.root.join("control");
+    let dir = req.dir.clone().unwrap_or_else(|| run.root.join("control"));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let (mut episodes, mut results, mut files) = (Vec::new(), Vec::new(), Vec::new());
     for (i, s) in starts.iter().enumerate() {

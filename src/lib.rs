@@ -6,6 +6,7 @@
 //! sets, [`model`] holds the caVAE's parts, [`train`], [`eval`] and
 //! [`predict`] use it, and [`sweep`] runs grids of configs.
 pub mod bench;
+pub mod charts;
 pub mod checkpoint;
 pub mod config;
 pub mod control;
@@ -15,7 +16,9 @@ pub mod eval;
 pub mod figures;
 pub mod model;
 pub mod physics;
+pub mod plots;
 pub mod predict;
+pub mod reproduce;
 pub mod rerun_log;
 pub mod sim;
 pub mod sweep;

@@ -1,12 +1,15 @@
 //! Long-horizon prediction: from the first two frames of a test trajectory,
 //! an RK4 rollout of the learned dynamics, decoded frame by frame, against
 //! the simulator's own continuation of the same true state.
+use crate::data::DataSet;
 use crate::error::{Error, Result};
 use crate::eval::{eval_device, load_model};
 use crate::figures::{save_gif, save_grid_png, to_u8};
+use crate::model::integrate::Integrator;
+use crate::model::CaVae;
 use crate::sim::{FrameRenderer, Simulator};
 use crate::train::{load_split_or_generate, RunDir};
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use std::path::PathBuf;
 
 /// Where `lagvae predict` wrote its files, and how far the prediction drifted.
@@ -60,51 +63,18 @@ pub fn predict(
         ));
     }
     let spec = test.spec();
-    // The truth: the simulator continues the stored initial state.
-    let s0: Vec<f64> = test
-        .state(control, traj, 0)
-        .iter()
-        .map(|&x| x as f64)
-        .collect();
-    let u: Vec<f64> = test.control(control).iter().map(|&x| x as f64).collect();
     let mut sim = Simulator::new(spec)?;
-    let states = sim.rollout(&s0, &u, steps + 1)?;
     let mut renderer = FrameRenderer::new(&sim)?;
-    let truth: Vec<Vec<u8>> = states
-        .iter()
-        .map(|s| renderer.render_state(&mut sim, s))
-        .collect::<Result<_>>()?;
-    // The model sees only the first two frames.
-    let px = spec.image.len();
-    let frame = |f: &[u8]| {
-        let v: Vec<f32> = f.iter().map(|&x| x as f32 / 255.0).collect();
-        Tensor::<2>::from_data(TensorData::new(v, [1, px]), &device)
-    };
-    let uu: Vec<f32> = test.control(control).to_vec();
-    let ut = Tensor::<2>::from_data(TensorData::new(uu, [1, spec.control_dim()]), &device);
-    let pred: Vec<f32> = model
-        .predict(
-            frame(&truth[0]),
-            frame(&truth[1]),
-            ut,
-            steps,
-            cfg.eval.integrator,
-        )
-        .try_into_vec_as::<f32>()
-        .expect("float tensor");
-    let pred: Vec<Vec<u8>> = pred.chunks(px).map(to_u8).collect();
-    let mse_per_step = truth
-        .iter()
-        .zip(&pred)
-        .map(|(t, p)| {
-            let sq: f64 = t
-                .iter()
-                .zip(p)
-                .map(|(&a, &b)| ((a as f64 - b as f64) / 255.0).powi(2))
-                .sum();
-            sq / (spec.image.height * spec.image.width) as f64
-        })
-        .collect();
+    let r = rollout_against_truth(
+        &model,
+        cfg.eval.integrator,
+        &test,
+        (traj, control),
+        steps,
+        (&mut sim, &mut renderer),
+        &device,
+    )?;
+    let (truth, pred, mse_per_step) = (r.truth, r.predicted, r.mse_per_step);
     let dir = run.root.join("predict");
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let name = format!("traj{traj}-u{control}-{steps}steps");
@@ -119,5 +89,81 @@ pub fn predict(
         mse_per_step,
         truth,
         predicted: pred,
+    })
+}
+
+/// A prediction next to the simulator's truth.
+pub struct Rollout {
+    /// True states, steps + 1.
+    pub states: Vec<Vec<f64>>,
+    /// True frames.
+    pub truth: Vec<Vec<u8>>,
+    /// Predicted frames.
+    pub predicted: Vec<Vec<u8>>,
+    /// Latent states of the prediction [steps + 1, dim + n].
+    pub latent: Tensor<2>,
+    /// Per-pixel MSE of each predicted frame.
+    pub mse_per_step: Vec<f64>,
+}
+
+/// Predicts `steps` frames of trajectory `which = (traj, control)` of `ds`
+/// from its first two frames, against the simulator continuing the stored
+/// initial state (the data keeps only 20 frames).
+pub fn rollout_against_truth(
+    model: &CaVae,
+    method: Integrator,
+    ds: &DataSet,
+    which: (usize, usize),
+    steps: usize,
+    (sim, renderer): (&mut Simulator, &mut FrameRenderer),
+    device: &Device,
+) -> Result<Rollout> {
+    let (traj, control) = which;
+    let spec = ds.spec();
+    let s0: Vec<f64> = ds
+        .state(control, traj, 0)
+        .iter()
+        .map(|&x| x as f64)
+        .collect();
+    let u: Vec<f64> = ds.control(control).iter().map(|&x| x as f64).collect();
+    let states = sim.rollout(&s0, &u, steps + 1)?;
+    let truth: Vec<Vec<u8>> = states
+        .iter()
+        .map(|s| renderer.render_state(sim, s))
+        .collect::<Result<_>>()?;
+    // The model sees only the first two frames.
+    let px = spec.image.len();
+    let frame = |f: &[u8]| {
+        let v: Vec<f32> = f.iter().map(|&x| x as f32 / 255.0).collect();
+        Tensor::<2>::from_data(TensorData::new(v, [1, px]), device)
+    };
+    let uu: Vec<f32> = ds.control(control).to_vec();
+    let ut = Tensor::<2>::from_data(TensorData::new(uu, [1, spec.control_dim()]), device);
+    let (z0, _) =
+        model.initial_state::<rand_chacha::ChaCha8Rng>(frame(&truth[0]), frame(&truth[1]), None);
+    let latent = Tensor::cat(model.rollout(z0, ut, steps, method), 0);
+    let pred: Vec<f32> = model
+        .decode(latent.clone())
+        .try_into_vec_as::<f32>()
+        .expect("float tensor");
+    let predicted: Vec<Vec<u8>> = pred.chunks(px).map(to_u8).collect();
+    let mse_per_step = truth
+        .iter()
+        .zip(&predicted)
+        .map(|(t, p)| {
+            let sq: f64 = t
+                .iter()
+                .zip(p)
+                .map(|(&a, &b)| ((a as f64 - b as f64) / 255.0).powi(2))
+                .sum();
+            sq / (spec.image.height * spec.image.width) as f64
+        })
+        .collect();
+    Ok(Rollout {
+        states,
+        truth,
+        predicted,
+        latent,
+        mse_per_step,
     })
 }

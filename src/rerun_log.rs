@@ -10,7 +10,6 @@
 //! at the end.
 use crate::error::{Error, Result};
 use crate::model::integrate::Integrator;
-use crate::model::lagrangian::LagrangianParts;
 use crate::model::CaVae;
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{SystemKind, SystemSpec};
@@ -391,23 +390,9 @@ pub fn log_epoch(
         };
         let _ = rec.log("potential/V", &curves(&pts(&v), &pts(&tv)));
         // Learned energy 1/2 qdot^T M qdot + V along the predicted rollout.
-        let z = Tensor::cat(zs, 0);
-        let de = model.embedding().dim();
-        let e = z.clone().narrow(1, 0, de);
-        let qd = z.narrow(1, de, n);
-        let rows = e.dims()[0];
-        let t0 = Tensor::<3>::zeros([1, rows, de], device);
-        let (m, _) = parts.mass_jvp(e.clone(), t0.clone());
-        let (vv, _) = parts.potential_jvp(e, t0);
-        let ke = qd
-            .clone()
-            .reshape([rows, 1, n])
-            .matmul(m)
-            .matmul(qd.reshape([rows, n, 1]))
-            .reshape([rows, 1])
-            .mul_scalar(0.5);
-        let energy: Vec<f32> = ke
-            .add(vv)
+        let energy: Vec<f32> = model
+            .energy(Tensor::cat(zs, 0))
+            .expect("a model with parts has an energy")
             .try_into_vec_as::<f32>()
             .map_err(|err| Error::invalid("rerun", format!("{err:?}")))?;
         let pts: Vec<(f32, f32)> = energy
@@ -467,17 +452,15 @@ pub fn log_prediction(
 /// Logs a controlled episode on the timeline `step`: the rendered frames
 /// the controller saw, its coordinates against the true ones (and the goal),
 /// and the controls, under a blueprint showing all three.
-pub fn log_control(
-    log: &RunLog,
-    spec: &SystemSpec,
-    ep: &crate::control::Episode,
-) -> Result<()> {
+pub fn log_control(log: &RunLog, spec: &SystemSpec, ep: &crate::control::Episode) -> Result<()> {
     let Some(rec) = log.stream() else {
         return Ok(());
     };
     use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial2DView, TimeSeriesView};
     Blueprint::new(Grid::new([
-        Spatial2DView::new("frames").with_origin("/control/frame").into(),
+        Spatial2DView::new("frames")
+            .with_origin("/control/frame")
+            .into(),
         TimeSeriesView::new("coordinates")
             .with_origin("/control/coordinates")
             .into(),

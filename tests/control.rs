@@ -52,7 +52,8 @@ fn the_true_model_on_true_states_swings_every_system_up() {
             ep.final_error, ep.settle_error, ep.settle_velocity
         );
         // Started hanging down, it really went up (not a start at the goal).
-        let first = lagvae::control::goal_error(kind.spec(), &task.start[..kind.spec().nq()], &task.goal);
+        let first =
+            lagvae::control::goal_error(kind.spec(), &task.start[..kind.spec().nq()], &task.goal);
         assert!(first.iter().any(|e| *e > 3.0), "{kind}: {first:?}");
     }
 }
@@ -146,7 +147,10 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     assert_eq!(a.seed, Some(9));
     assert_eq!(a.results.len(), 4);
     let starts = |s: &lagvae::control::ControlSummary| {
-        s.results.iter().map(|r| r.start.clone()).collect::<Vec<_>>()
+        s.results
+            .iter()
+            .map(|r| r.start.clone())
+            .collect::<Vec<_>>()
     };
     assert_eq!(starts(&a), starts(&b), "same seed, same starts");
     let ok = a.results.iter().filter(|r| r.success).count() as f64 / 4.0;

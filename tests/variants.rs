@@ -83,7 +83,11 @@ fn every_variant_of_every_system_trains_a_step() {
                 "{}",
                 f.display()
             );
-            let coords = if cfg.model.cartesian() { 0 } else { kind.spec().nq() };
+            let coords = if cfg.model.cartesian() {
+                0
+            } else {
+                kind.spec().nq()
+            };
             assert_eq!(report.coordinates.len(), coords, "{}", f.display());
         }
     }
@@ -160,7 +164,10 @@ fn paig_parts_mask_and_translate() {
         for col in 2..12 {
             let pa = a[row * 16 + col];
             let pb = b[(row - 4) * 16 + col + 2];
-            assert!((pa - pb).abs() < 1e-5, "({row}, {col}): {pa} vs {pb} (bg {bg})");
+            assert!(
+                (pa - pb).abs() < 1e-5,
+                "({row}, {col}): {pa} vs {pb} (bg {bg})"
+            );
         }
     }
 }

@@ -10,7 +10,7 @@ use crate::model::decoder::ContentNet;
 use crate::model::encoder::{code_of, code_width};
 use crate::model::encoder::{velocity, Code, CoordEncoder};
 use crate::model::integrate::{rollout, Integrator};
-use crate::model::lagrangian::{derivative, Embedding, LearnedParts};
+use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedParts};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
@@ -162,8 +162,8 @@ impl CaVae {
         let px = spec.image.len();
         let mask_encoder = (cfg.encoder == EncoderKind::Paig)
             .then(|| MaskEncoder::new(shape, k, cfg.unet, cfg.encoder_hidden, device));
-        let translation_decoder = (cfg.decoder == DecoderKind::Paig)
-            .then(|| TranslationDecoder::new(shape, k, device));
+        let translation_decoder =
+            (cfg.decoder == DecoderKind::Paig).then(|| TranslationDecoder::new(shape, k, device));
         let (encoders, image_encoder) = match cfg.encoder {
             EncoderKind::CoordinateAware => (encoders, None),
             EncoderKind::Paig => (Vec::new(), None),
@@ -247,6 +247,28 @@ impl CaVae {
     /// The latent state embedding.
     pub fn embedding(&self) -> &Embedding {
         &self.emb
+    }
+
+    /// The learned energy 1/2 qdot^T M(q) qdot + V(q) of latent states
+    /// [N, dim + n], [N, 1] (None with MLP dynamics, which have no M or V).
+    pub fn energy(&self, z: Tensor<2>) -> Option<Tensor<2>> {
+        let parts = self.parts()?;
+        let (de, n) = (self.emb.dim(), self.emb.n());
+        let rows = z.dims()[0];
+        let e = z.clone().narrow(1, 0, de);
+        let qd = z.narrow(1, de, n);
+        // Values only: one (zero) tangent direction.
+        let t0 = Tensor::<3>::zeros([1, rows, de], &e.device());
+        let (m, _) = parts.mass_jvp(e.clone(), t0.clone());
+        let (v, _) = parts.potential_jvp(e, t0);
+        let kinetic = qd
+            .clone()
+            .reshape([rows, 1, n])
+            .matmul(m)
+            .matmul(qd.reshape([rows, n, 1]))
+            .reshape([rows, 1])
+            .mul_scalar(0.5);
+        Some(kinetic.add(v))
     }
 
     /// Whether the latent coordinates are Cartesian object positions (PAIG)

@@ -1,0 +1,431 @@
+//! The paper's figures for trained runs, as data and as PNG charts: per-pixel
+//! MSE against the prediction horizon, prediction and reconstruction strips,
+//! the learned V against the true potential, learned against true
+//! coordinates, energy along a rollout, and a controlled episode.
+use crate::control::Episode;
+use crate::data::DataSet;
+use crate::error::Result;
+use crate::eval::{fit_coordinates, learned_and_true, CoordFit};
+use crate::figures::{save_grid_png, to_u8};
+use crate::model::integrate::Integrator;
+use crate::model::CaVae;
+use crate::physics::TrueModel;
+use crate::plots::{save_chart, Chart, Series};
+use crate::predict::rollout_against_truth;
+use crate::sim::{FrameRenderer, Simulator};
+use crate::system::{CoordKind, SystemSpec};
+use burn::tensor::{Device, Tensor, TensorData};
+use std::path::Path;
+
+/// Mean per-pixel MSE at each horizon 0..=steps over the first
+/// `trajectories` test trajectories (zero control), RK4 from two frames.
+pub fn horizon_mse(
+    model: &CaVae,
+    test: &DataSet,
+    steps: usize,
+    trajectories: usize,
+    device: &Device,
+) -> Result<Vec<f64>> {
+    let spec = test.spec();
+    let mut sim = Simulator::new(spec)?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    let k = trajectories.min(test.n_traj).max(1);
+    let mut sum = vec![0.0; steps + 1];
+    for traj in 0..k {
+        let r = rollout_against_truth(
+            model,
+            Integrator::Rk4,
+            test,
+            (traj, 0),
+            steps,
+            (&mut sim, &mut renderer),
+            device,
+        )?;
+        for (s, m) in sum.iter_mut().zip(&r.mse_per_step) {
+            *s += m / k as f64;
+        }
+    }
+    Ok(sum)
+}
+
+/// One chart of per-pixel MSE (log scale) against the horizon, one line per
+/// named curve.
+pub fn horizon_chart(path: &Path, system: &str, curves: &[(String, Vec<f64>)]) -> Result<()> {
+    let series = curves
+        .iter()
+        .map(|(name, v)| {
+            Series::line(
+                name.clone(),
+                v.iter()
+                    .enumerate()
+                    .skip(1)
+                    .map(|(t, &m)| (t as f64, m))
+                    .collect(),
+            )
+        })
+        .collect();
+    save_chart(
+        path,
+        &Chart {
+            title: format!("{system}: prediction error against horizon (RK4, zero control)"),
+            x_label: "predicted steps (0.05 s each)".into(),
+            y_label: "per-pixel MSE".into(),
+            series,
+            log_y: true,
+        },
+    )
+}
+
+/// True row over predicted row, every 4th of `steps` frames, for test
+/// trajectory `traj` (the paper's Figures 3, 5 and 7).
+pub fn prediction_strip(
+    path: &Path,
+    model: &CaVae,
+    test: &DataSet,
+    traj: usize,
+    steps: usize,
+    device: &Device,
+) -> Result<()> {
+    let spec = test.spec();
+    let mut sim = Simulator::new(spec)?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    let r = rollout_against_truth(
+        model,
+        Integrator::Rk4,
+        test,
+        (traj, 0),
+        steps,
+        (&mut sim, &mut renderer),
+        device,
+    )?;
+    let pick = |v: &[Vec<u8>]| v.iter().step_by(4).cloned().collect::<Vec<_>>();
+    save_grid_png(path, &[pick(&r.truth), pick(&r.predicted)], spec.image, 2)
+}
+
+/// True row over reconstructed row (each frame encoded and decoded alone)
+/// for the first frames of test trajectory `traj` (the paper's Figure 6).
+pub fn reconstruction_strip(
+    path: &Path,
+    model: &CaVae,
+    test: &DataSet,
+    traj: usize,
+    device: &Device,
+) -> Result<()> {
+    let spec = test.spec();
+    let px = spec.image.len();
+    let frames: Vec<Vec<u8>> = (0..test.n_frames)
+        .map(|f| test.image(0, traj, f).to_vec())
+        .collect();
+    let x: Vec<f32> = frames
+        .iter()
+        .flat_map(|f| f.iter().map(|&v| v as f32 / 255.0))
+        .collect();
+    let x = Tensor::<2>::from_data(TensorData::new(x, [frames.len(), px]), device);
+    let codes = model.encode(x);
+    let e = Tensor::cat(codes.iter().map(|c| c.mean_embedding()).collect(), 1);
+    let n = model.embedding().n();
+    let z = Tensor::cat(vec![e.clone(), Tensor::zeros([frames.len(), n], device)], 1);
+    let rec: Vec<f32> = model
+        .decode(z)
+        .try_into_vec_as::<f32>()
+        .expect("float tensor");
+    let rec: Vec<Vec<u8>> = rec.chunks(px).map(to_u8).collect();
+    let pick = |v: &[Vec<u8>]| v.iter().step_by(2).cloned().collect::<Vec<_>>();
+    save_grid_png(path, &[pick(&frames), pick(&rec)], spec.image, 2)
+}
+
+/// Learned against true coordinates on the test frames (after the train
+/// fit), one series per coordinate; returns the fits.
+pub fn coordinates_chart(
+    path: &Path,
+    model: &CaVae,
+    train: &DataSet,
+    test: &DataSet,
+    device: &Device,
+) -> Result<Vec<CoordFit>> {
+    let spec = test.spec();
+    let fit = learned_and_true(model, train, device);
+    let held = learned_and_true(model, test, device);
+    let fits = fit_coordinates(spec, &fit, &held);
+    let every = (held.0[0].len() / 1500).max(1);
+    let mut series = Vec::new();
+    for (j, f) in fits.iter().enumerate() {
+        let pts = held.0[j]
+            .iter()
+            .zip(&held.1[j])
+            .step_by(every)
+            .map(|(&l, &t)| {
+                let p = f.apply(l);
+                match f.kind {
+                    // The fitted angle on the branch nearest the truth.
+                    CoordKind::Angle => {
+                        let tau = std::f64::consts::TAU;
+                        let w = (t + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI;
+                        let d =
+                            (p - w + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI;
+                        (w, w + d)
+                    }
+                    CoordKind::Position => (t, p),
+                }
+            })
+            .collect();
+        series.push(Series::points(
+            format!("{} (median error {:.3})", f.name, f.median_error),
+            pts,
+        ));
+    }
+    let lo_hi = |kind: CoordKind| match kind {
+        CoordKind::Angle => (-std::f64::consts::PI, std::f64::consts::PI),
+        CoordKind::Position => (-2.4, 2.4),
+    };
+    let (lo, hi) = fits
+        .iter()
+        .map(|f| lo_hi(f.kind))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, b| {
+            (a.0.min(b.0), a.1.max(b.1))
+        });
+    series.push(Series::reference("identity", vec![(lo, lo), (hi, hi)]));
+    save_chart(
+        path,
+        &Chart {
+            title: format!(
+                "{}: learned coordinates (fitted) against the truth, test frames",
+                spec.name
+            ),
+            x_label: "true coordinate (rad, or m)".into(),
+            y_label: "learned coordinate after the fit".into(),
+            series,
+            log_y: false,
+        },
+    )?;
+    Ok(fits)
+}
+
+/// Least-squares a, b with truth ~ a * learned + b.
+fn affine_fit(learned: &[f64], truth: &[f64]) -> (f64, f64) {
+    let n = learned.len() as f64;
+    let (ml, mt) = (
+        learned.iter().sum::<f64>() / n,
+        truth.iter().sum::<f64>() / n,
+    );
+    let cov: f64 = learned
+        .iter()
+        .zip(truth)
+        .map(|(l, t)| (l - ml) * (t - mt))
+        .sum();
+    let var: f64 = learned.iter().map(|l| (l - ml).powi(2)).sum();
+    let a = if var > 0.0 { cov / var } else { 0.0 };
+    (a, mt - a * ml)
+}
+
+/// The learned V against the true potential: over the first coordinate's
+/// range (others at 0, true coordinates mapped through the fits), the
+/// learned V scaled and offset onto the true one by least squares (V is
+/// learned up to both).
+pub fn potential_chart(
+    path: &Path,
+    model: &CaVae,
+    fits: &[CoordFit],
+    spec: &SystemSpec,
+) -> Result<bool> {
+    let Some(parts) = model.parts() else {
+        return Ok(false);
+    };
+    let truth = TrueModel::new(spec.kind);
+    let n = spec.nq();
+    let g = 181;
+    let (lo, hi) = match spec.coordinates[0].kind {
+        CoordKind::Angle => (-std::f64::consts::PI, std::f64::consts::PI),
+        CoordKind::Position => (-2.2, 2.2),
+    };
+    // For a 2-DOF system, sweep the angle that carries the potential.
+    let sweep = spec
+        .coordinates
+        .iter()
+        .position(|c| c.kind == CoordKind::Angle)
+        .unwrap_or(0);
+    let (lo, hi) = if sweep == 0 {
+        (lo, hi)
+    } else {
+        (-std::f64::consts::PI, std::f64::consts::PI)
+    };
+    let qs: Vec<Vec<f64>> = (0..g)
+        .map(|i| {
+            let mut q = vec![0.0; n];
+            q[sweep] = lo + (hi - lo) * i as f64 / (g - 1) as f64;
+            q
+        })
+        .collect();
+    let learned_q: Vec<f32> = qs
+        .iter()
+        .flat_map(|q| {
+            // An object hanging from a link end shows the absolute angle.
+            let abs: Vec<f64> = (0..n)
+                .map(|j| {
+                    match spec
+                        .objects
+                        .iter()
+                        .find(|o| o.coordinate == j)
+                        .map(|o| o.anchor)
+                    {
+                        Some(crate::system::Anchor::LinkEnd(k)) => q[k] + q[j],
+                        _ => q[j],
+                    }
+                })
+                .collect();
+            fits.iter()
+                .zip(abs)
+                .map(|(f, t)| f.invert(t) as f32)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let device = crate::eval::eval_device();
+    let qt = Tensor::<2>::from_data(TensorData::new(learned_q, [g, n]), &device);
+    let v: Vec<f64> = parts
+        .potential(model.embedding().embed(qt))
+        .try_into_vec_as::<f32>()
+        .expect("float tensor")
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    let tv: Vec<f64> = qs.iter().map(|q| truth.potential(q)).collect();
+    let (a, b) = affine_fit(&v, &tv);
+    let x = |i: usize| qs[i][sweep];
+    let name = spec.coordinates[sweep].name;
+    save_chart(
+        path,
+        &Chart {
+            title: format!(
+                "{}: learned V against the true potential (other coordinates 0)",
+                spec.name
+            ),
+            x_label: format!("{name} (rad)"),
+            y_label: "potential energy (J)".into(),
+            series: vec![
+                Series::line(
+                    format!("learned V, scaled by {a:.3} and offset"),
+                    (0..g).map(|i| (x(i), a * v[i] + b)).collect(),
+                ),
+                Series::reference("true V", (0..g).map(|i| (x(i), tv[i])).collect()),
+            ],
+            log_y: false,
+        },
+    )?;
+    Ok(true)
+}
+
+/// Energy along a 60-step prediction of test trajectory `traj`: the true
+/// energy of the simulated states and the learned energy of the latent
+/// rollout, both as a change from step 0 divided by the potential's range
+/// (the learned energy has its own scale).
+pub fn energy_chart(
+    path: &Path,
+    model: &CaVae,
+    test: &DataSet,
+    traj: usize,
+    device: &Device,
+) -> Result<bool> {
+    let spec = test.spec();
+    let mut sim = Simulator::new(spec)?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    let r = rollout_against_truth(
+        model,
+        Integrator::Rk4,
+        test,
+        (traj, 0),
+        60,
+        (&mut sim, &mut renderer),
+        device,
+    )?;
+    let (Some(parts), Some(e)) = (model.parts(), model.energy(r.latent.clone())) else {
+        return Ok(false);
+    };
+    let to_vec = |t: Tensor<2>| -> Vec<f64> {
+        t.try_into_vec_as::<f32>()
+            .expect("float tensor")
+            .into_iter()
+            .map(f64::from)
+            .collect()
+    };
+    let learned = to_vec(e);
+    let de = model.embedding().dim();
+    let learned_v = to_vec(parts.potential(r.latent.narrow(1, 0, de)));
+    let truth = TrueModel::new(spec.kind);
+    let te: Vec<f64> = r.states.iter().map(|s| truth.energy(s)).collect();
+    let tv: Vec<f64> = r
+        .states
+        .iter()
+        .map(|s| truth.potential(&s[..spec.nq()]))
+        .collect();
+    // Each energy against the range of its own potential over the rollout,
+    // which puts the learned energy (of arbitrary scale) on the true one's.
+    let span = |v: &[f64]| {
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        (hi - lo).max(1e-9)
+    };
+    let rel = |v: &[f64], scale: f64| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .map(|(t, x)| (t as f64, (x - v[0]) / scale))
+            .collect()
+    };
+    let (learned_scale, true_scale) = (span(&learned_v), span(&tv));
+    save_chart(
+        path,
+        &Chart {
+            title: format!(
+                "{}: energy along a 60-step prediction (test trajectory {traj})",
+                spec.name
+            ),
+            x_label: "step (0.05 s)".into(),
+            y_label: "(E - E0) / range of V over the rollout".into(),
+            series: vec![
+                Series::line(
+                    "learned energy of the latent rollout",
+                    rel(&learned, learned_scale),
+                ),
+                Series::reference("true energy (MuJoCo)", rel(&te, true_scale)),
+            ],
+            log_y: false,
+        },
+    )?;
+    Ok(true)
+}
+
+/// A controlled episode: each true coordinate against time with its goal.
+pub fn control_chart(path: &Path, spec: &SystemSpec, ep: &Episode, goal: &[f64]) -> Result<()> {
+    let mut series = Vec::new();
+    for (j, c) in spec.coordinates.iter().enumerate() {
+        series.push(Series::line(
+            format!("{} (true)", c.name),
+            ep.states
+                .iter()
+                .enumerate()
+                .map(|(t, s)| (t as f64 * crate::system::DT, s[j]))
+                .collect(),
+        ));
+        let end = ep.states.len() as f64 * crate::system::DT;
+        series.push(Series::reference(
+            format!("{} goal", c.name),
+            vec![(0.0, goal[j]), (end, goal[j])],
+        ));
+    }
+    save_chart(
+        path,
+        &Chart {
+            title: format!(
+                "{}: energy-based control from images ({})",
+                spec.name,
+                if ep.success { "success" } else { "failure" }
+            ),
+            x_label: "time (s)".into(),
+            y_label: "coordinate (rad, or m)".into(),
+            series,
+            log_y: false,
+        },
+    )
+}

@@ -1,0 +1,681 @@
+//! `lagvae reproduce`: the whole paper in one command. Per system: generate
+//! the data, train the caVAE (or reuse `pretrained/<system>`), evaluate it,
+//! run the ablation sweep, control from images, draw the figures; then one
+//! Markdown report, `report/index.md`, next to its images. Every stage skips
+//! what is already done (data, finished trainings and trials), so an
+//! interrupted reproduction continues where it stopped.
+use crate::config::Config;
+use crate::control::{control_run, ControlRequest, ControlSummary};
+use crate::data::GenerateOptions;
+use crate::error::{Error, Result};
+use crate::eval::{evaluate, EvalReport};
+use crate::sweep::Sweep;
+use crate::system::SystemKind;
+use crate::train::{load_split, RunDir};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to reproduce and how much compute to spend.
+#[derive(Debug, Clone)]
+pub struct ReproduceOptions {
+    /// Systems, in order.
+    pub systems: Vec<SystemKind>,
+    /// Small budgets (minutes in all) instead of the paper's.
+    pub quick: bool,
+    /// Report folder.
+    pub out: PathBuf,
+    /// The lagvae executable (sweep trials run as its child processes).
+    pub exe: PathBuf,
+    /// Sweep trials at once.
+    pub jobs: usize,
+    /// Where the configs are (`configs/`).
+    pub configs: PathBuf,
+    /// Where data sets (`data/`) and trainings (`runs/`) go.
+    pub work: PathBuf,
+    /// Pretrained models, `<this>/<system>` (reused when present).
+    pub pretrained: PathBuf,
+}
+
+impl ReproduceOptions {
+    /// The main data folder of `system`.
+    fn data(&self, system: SystemKind) -> PathBuf {
+        let name = if self.quick {
+            format!("quick-{system}")
+        } else {
+            system.name().to_string()
+        };
+        self.work.join("data").join(name)
+    }
+}
+
+/// The budgets of one mode.
+struct Budget {
+    /// Initial conditions of the main data set.
+    data_trajectories: usize,
+    /// Initial conditions of the ablation sweep's data set.
+    sweep_trajectories: usize,
+    /// Overrides of the main training (empty: the config's schedule).
+    train_sets: Vec<String>,
+    /// Overrides of every ablation trial.
+    sweep_sets: Vec<String>,
+    /// Seeds of the ablation sweep.
+    seeds: Vec<u64>,
+    /// Random control starts.
+    control_starts: usize,
+    /// Test trajectories averaged in the horizon curves.
+    horizon_trajectories: usize,
+}
+
+impl Budget {
+    fn new(quick: bool) -> Self {
+        if quick {
+            Self {
+                data_trajectories: 64,
+                sweep_trajectories: 8,
+                train_sets: vec!["train.epochs=10".into(), "train.batch=256".into()],
+                sweep_sets: vec![
+                    "train.epochs=1".into(),
+                    "train.batch=64".into(),
+                    "model.unet=[4, 8, 8]".into(),
+                ],
+                seeds: vec![0],
+                control_starts: 10,
+                horizon_trajectories: 4,
+            }
+        } else {
+            Self {
+                data_trajectories: 512,
+                sweep_trajectories: 512,
+                train_sets: Vec::new(),
+                sweep_sets: Vec::new(),
+                seeds: vec![0, 1, 2],
+                control_starts: 50,
+                horizon_trajectories: 16,
+            }
+        }
+    }
+}
+
+/// The ablation variants, in the table's order, with the paper's names.
+pub const VARIANTS: [(&str, &str); 7] = [
+    ("cavae", "Lagrangian + caVAE"),
+    ("mlp_dynamics", "MLP dynamics + caVAE"),
+    ("caae", "Lagrangian + caAE"),
+    ("trad_encoder", "tradEncoder + caDecoder"),
+    ("trad_decoder", "caEncoder + tradDecoder"),
+    ("plain_vae", "Lagrangian + plain VAE"),
+    ("paig", "PAIG"),
+];
+
+/// The paper's train / test per-pixel MSE x 1e-3 (paper-facts section 5).
+fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
+    use SystemKind::*;
+    Some(match (variant, system) {
+        ("cavae", Pendulum) => "1.834 / 1.867",
+        ("cavae", Cartpole) => "3.478 / 3.593",
+        ("cavae", Acrobot) => "2.589 / 2.741",
+        ("mlp_dynamics", Pendulum) => "1.826 / 1.863",
+        ("mlp_dynamics", Cartpole) => "13.92 / 15.02",
+        ("mlp_dynamics", Acrobot) => "2.580 / 2.955",
+        ("caae", Pendulum) => "1.860 / 1.896",
+        ("caae", Cartpole) => "4.153 / 4.238",
+        ("caae", Acrobot) => "9.502 / 9.587",
+        ("trad_encoder", Cartpole) => "18.48 / 19.14",
+        ("trad_encoder", Acrobot) => "4.223 / 5.026",
+        ("plain_vae", Pendulum) => "2.404 / 2.520",
+        ("plain_vae", Cartpole) | ("plain_vae", Acrobot) => "diverged",
+        _ => return None,
+    })
+}
+
+/// What one system's reproduction produced.
+struct SystemResult {
+    system: SystemKind,
+    main: RunDir,
+    reused_pretrained: bool,
+    eval: EvalReport,
+    controls: Vec<(usize, ControlSummary)>,
+    figures: Vec<(String, PathBuf)>,
+    stages: Vec<(String, f64)>,
+}
+
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    crate::data::store::write_atomically(path, |f| f.write_all(text.as_bytes()))
+}
+
+/// Generates `trajectories` initial conditions of `system` into `dir`
+/// unless a data set is already there.
+fn ensure_data(system: SystemKind, dir: &Path, trajectories: usize) -> Result<()> {
+    if dir.join("train.safetensors").is_file() && dir.join("test.safetensors").is_file() {
+        return Ok(());
+    }
+    eprintln!(
+        "[reproduce] generating {system} data ({trajectories} initial conditions) in {}",
+        dir.display()
+    );
+    let mut opts = GenerateOptions::paper(system);
+    opts.trajectories = trajectories;
+    let g = crate::data::generate(&opts, &|_| {})?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    crate::data::save_datasets(&[
+        (&dir.join("train.safetensors"), &g.train),
+        (&dir.join("test.safetensors"), &g.test),
+    ])
+}
+
+/// The main caVAE run: `pretrained/<system>` when it exists, else a
+/// training of the system's cavae.yaml (resumed if interrupted).
+fn main_run(
+    opts: &ReproduceOptions,
+    budget: &Budget,
+    system: SystemKind,
+    data: &Path,
+) -> Result<(RunDir, bool)> {
+    let pretrained = RunDir::new(opts.pretrained.join(system.name()));
+    if pretrained.config().is_file() {
+        return Ok((pretrained, true));
+    }
+    let mode = if opts.quick {
+        "reproduce-quick"
+    } else {
+        "reproduce"
+    };
+    let run = RunDir::new(
+        opts.work
+            .join("runs")
+            .join(mode)
+            .join(format!("{system}-cavae")),
+    );
+    let mut sets = vec![format!("data={}", data.display())];
+    sets.extend(budget.train_sets.iter().cloned());
+    let cfg = Config::load(&opts.configs.join(system.name()).join("cavae.yaml"), &sets)?;
+    let resume = crate::checkpoint::exists(&run.latest());
+    let done = resume
+        && crate::checkpoint::load_state(&run.latest())
+            .is_ok_and(|s| s.epoch as usize >= cfg.train.epochs);
+    if !done {
+        eprintln!(
+            "[reproduce] training {system} caVAE ({} epochs) in {}",
+            cfg.train.epochs,
+            run.root.display()
+        );
+        crate::train::train(&cfg, &run, resume, &mut |_| {})?;
+    }
+    Ok((run, false))
+}
+
+/// The ablation sweep over the chosen systems, as a sweep file in the report
+/// folder (so `lagvae sweep` can continue or inspect it).
+fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
+    let systems: Vec<&str> = opts.systems.iter().map(|s| s.name()).collect();
+    let variants: Vec<&str> = VARIANTS.iter().map(|v| v.0).collect();
+    let data = opts.work.join("data").join(if opts.quick {
+        "quick-sweep-{system}"
+    } else {
+        "{system}"
+    });
+    let data = std::path::absolute(&data).map_err(|e| Error::io(&data, e))?;
+    let mut sets = vec![format!("data={}", data.display())];
+    sets.extend(budget.sweep_sets.iter().cloned());
+    let configs = std::fs::canonicalize(&opts.configs).map_err(|e| Error::io(&opts.configs, e))?;
+    let out =
+        std::path::absolute(opts.out.join("ablations")).map_err(|e| Error::io(&opts.out, e))?;
+    let yaml = format!(
+        "# Written by `lagvae reproduce{}`: the ablation table (paper-facts section 5).\nsystems: [{}]\nvariants: [{}]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [{}]\nset:\n{}",
+        if opts.quick { " --quick" } else { "" },
+        systems.join(", "),
+        variants.join(", "),
+        configs.display(),
+        out.display(),
+        budget.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        sets.iter().map(|s| format!("  - \"{s}\"\n")).collect::<String>()
+    );
+    let path = opts.out.join("ablations.yaml");
+    write_text(&path, &yaml)?;
+    Sweep::load(&path)
+}
+
+/// Runs the whole reproduction; returns the report's path.
+pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
+    if opts.systems.is_empty() {
+        return Err(Error::invalid("--system", "name at least one system"));
+    }
+    let start = Instant::now();
+    let budget = Budget::new(opts.quick);
+    std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+    let device = crate::eval::eval_device();
+    let mut results = Vec::new();
+    // Data first for everything, so the sweep's children find theirs.
+    for &system in &opts.systems {
+        ensure_data(system, &opts.data(system), budget.data_trajectories)?;
+        if opts.quick {
+            let sweep_data = opts.work.join("data").join(format!("quick-sweep-{system}"));
+            ensure_data(system, &sweep_data, budget.sweep_trajectories)?;
+        }
+    }
+    let t = Instant::now();
+    let sweep = ablation_sweep(opts, &budget)?;
+    eprintln!(
+        "[reproduce] ablation sweep: {} trials in {}",
+        sweep.trials.len(),
+        sweep.out.display()
+    );
+    let threads = (crate::data::generate::default_workers() / opts.jobs.max(1)).max(1);
+    let failed = crate::sweep::run_local(
+        &sweep,
+        &opts.exe,
+        (opts.jobs, threads),
+        "off",
+        &mut |i, ok| {
+            eprintln!(
+                "[reproduce]   trial {} {}",
+                sweep.trials[i].name,
+                if ok {
+                    "done"
+                } else {
+                    "FAILED (see its error.txt)"
+                }
+            )
+        },
+    )?;
+    let (sweep_md, _) = crate::sweep::write_report(&sweep)?;
+    let sweep_s = t.elapsed().as_secs_f64();
+    for &system in &opts.systems {
+        let data = opts.data(system);
+        let mut stages = Vec::new();
+        let t = Instant::now();
+        let (main, reused) = main_run(opts, &budget, system, &data)?;
+        stages.push(("train".to_string(), t.elapsed().as_secs_f64()));
+        let t = Instant::now();
+        let eval = evaluate(&main, Some(&data))?;
+        let dir = opts.out.join(system.name());
+        write_text(
+            &dir.join("eval.json"),
+            &serde_json::to_string_pretty(&eval).expect("serialises"),
+        )?;
+        stages.push(("eval".to_string(), t.elapsed().as_secs_f64()));
+        let t = Instant::now();
+        let mut controls = Vec::new();
+        for steps in [100, 200] {
+            let (summary, _) = control_run(
+                &main,
+                &ControlRequest {
+                    steps: Some(steps),
+                    starts: Some(budget.control_starts),
+                    seed: 0,
+                    dir: Some(dir.join(format!("control-{steps}"))),
+                    ..Default::default()
+                },
+            )?;
+            controls.push((steps, summary));
+        }
+        // The paper's single start, for the control chart.
+        let (_, single) = control_run(
+            &main,
+            &ControlRequest {
+                steps: Some(200),
+                dir: Some(dir.join("control-paper-start")),
+                ..Default::default()
+            },
+        )?;
+        stages.push(("control".to_string(), t.elapsed().as_secs_f64()));
+        let t = Instant::now();
+        let figures = system_figures(
+            &dir,
+            system,
+            (&main, &data),
+            &sweep,
+            &budget,
+            &single[0],
+            &device,
+        )?;
+        stages.push(("figures".to_string(), t.elapsed().as_secs_f64()));
+        results.push(SystemResult {
+            system,
+            main,
+            reused_pretrained: reused,
+            eval,
+            controls,
+            figures,
+            stages,
+        });
+    }
+    let index = opts.out.join("index.md");
+    let md = report_markdown(
+        opts,
+        &results,
+        &sweep,
+        &sweep_md,
+        &failed,
+        sweep_s,
+        start.elapsed().as_secs_f64(),
+    );
+    write_text(&index, &md)?;
+    log_figures(&opts.out, &results);
+    Ok(index)
+}
+
+/// The figures of one system, into `dir`; returns (caption, path) pairs
+/// for the report, each a file that exists.
+fn system_figures(
+    dir: &Path,
+    system: SystemKind,
+    (main, data): (&RunDir, &Path),
+    sweep: &Sweep,
+    budget: &Budget,
+    episode: &crate::control::Episode,
+    device: &burn::tensor::Device,
+) -> Result<Vec<(String, PathBuf)>> {
+    use crate::charts::*;
+    let mut figs = Vec::new();
+    let (cfg, model, _) = crate::eval::load_model(main, device)?;
+    let mut cfg = cfg;
+    cfg.data = data.to_path_buf();
+    let train = load_split(&cfg, "train")?;
+    let test = load_split(&cfg, "test")?;
+    let spec = system.spec();
+    // Every variant's model: the main one, then seed 0 of each finished trial.
+    let mut models = vec![("main".to_string(), model)];
+    for (i, t) in sweep.trials.iter().enumerate() {
+        let seed0 = t.point.iter().any(|(k, v)| k == "train.seed" && v == "0");
+        if t.system != system.name() || !seed0 || sweep.status(i) != crate::sweep::Status::Done {
+            continue;
+        }
+        let (_, m, _) = crate::eval::load_model(&RunDir::new(&t.dir), device)?;
+        models.push((t.variant.clone(), m));
+    }
+    let mut curves = Vec::new();
+    for (file, m) in &models {
+        let name = if file == "main" {
+            format!("caVAE, main model ({})", main.root.display())
+        } else {
+            file.clone()
+        };
+        let p = dir.join(format!("predict_{file}.png"));
+        prediction_strip(&p, m, &test, 0, 60, device)?;
+        figs.push((
+            format!("60-step prediction, {name} (top: truth, bottom: prediction, every 4th frame)"),
+            p,
+        ));
+        if system == SystemKind::Acrobot {
+            let p = dir.join(format!("reconstruct_{file}.png"));
+            reconstruction_strip(&p, m, &test, 0, device)?;
+            figs.push((
+                format!(
+                    "reconstruction, {name} (top: truth, bottom: each frame encoded and decoded)"
+                ),
+                p,
+            ));
+        }
+        curves.push((
+            name,
+            horizon_mse(m, &test, 60, budget.horizon_trajectories, device)?,
+        ));
+    }
+    let p = dir.join("mse_horizon.png");
+    horizon_chart(&p, system.name(), &curves)?;
+    figs.insert(
+        0,
+        (
+            "per-pixel MSE against prediction horizon, every variant".into(),
+            p,
+        ),
+    );
+    let main_model = &models[0].1;
+    let p = dir.join("coordinates.png");
+    let fits = coordinates_chart(&p, main_model, &train, &test, device)?;
+    figs.push((
+        "learned against true coordinates (test frames, after the fit)".into(),
+        p,
+    ));
+    let p = dir.join("potential.png");
+    if potential_chart(&p, main_model, &fits, spec)? {
+        figs.push(("learned V against the true potential".into(), p));
+    }
+    let p = dir.join("energy.png");
+    if energy_chart(&p, main_model, &test, 0, device)? {
+        figs.push(("energy along a 60-step prediction".into(), p));
+    }
+    let p = dir.join("control.png");
+    let goal = crate::config::ControlConfig::paper(system).goal;
+    control_chart(&p, spec, episode, &goal)?;
+    figs.push(("control from the paper's start (200 steps)".into(), p));
+    let strip = dir.join("control-paper-start").join("episode.png");
+    if strip.is_file() {
+        figs.push((
+            "control from the paper's start: frames the controller saw (every 5th)".into(),
+            strip,
+        ));
+    }
+    let _ = write_curves(dir, &curves);
+    Ok(figs)
+}
+
+/// The horizon curves as CSV next to the chart.
+fn write_curves(dir: &Path, curves: &[(String, Vec<f64>)]) -> Result<()> {
+    let mut csv = String::from("variant,step,per_pixel_mse\n");
+    for (name, v) in curves {
+        for (t, m) in v.iter().enumerate() {
+            let _ = writeln!(csv, "{name},{t},{m}");
+        }
+    }
+    write_text(&dir.join("mse_horizon.csv"), &csv)
+}
+
+/// A path relative to the report folder, for links.
+fn rel(out: &Path, p: &Path) -> String {
+    let (a, b) = (std::path::absolute(out), std::path::absolute(p));
+    match (a, b) {
+        (Ok(a), Ok(b)) => match b.strip_prefix(&a) {
+            Ok(r) => r.display().to_string(),
+            Err(_) => b.display().to_string(),
+        },
+        _ => p.display().to_string(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report_markdown(
+    opts: &ReproduceOptions,
+    results: &[SystemResult],
+    sweep: &Sweep,
+    sweep_md: &Path,
+    failed: &[usize],
+    sweep_s: f64,
+    total_s: f64,
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# lagvae: reproduction of Zhong & Leonard (NeurIPS 2020)\n"
+    );
+    let cmd = format!(
+        "lagvae reproduce{} --system {}",
+        if opts.quick { " --quick" } else { "" },
+        opts.systems
+            .iter()
+            .map(|s| s.name())
+            .collect::<Vec<_>>()
+            .join(" --system ")
+    );
+    let _ = writeln!(
+        md,
+        "Made by `{cmd}` in {:.1} min on {} cores.\n",
+        total_s / 60.0,
+        crate::data::generate::default_workers()
+    );
+    if opts.quick {
+        let _ = writeln!(
+            md,
+            "> **Quick mode: small budgets, not the paper's.** Data of 64 initial conditions (8 for the ablations), trainings of 10 epochs (1 for each ablation trial, one seed), 10 control starts, 4 trajectories per horizon curve. Models under `pretrained/` are reused as they are. The numbers below check that every stage runs; only those of pretrained models say anything about the method. The full run is `lagvae reproduce`.\n"
+        );
+    }
+    let _ = writeln!(
+        md,
+        "## Per-pixel MSE x 1e-3 of the main model (train / test, RK4, 5-frame windows)\n"
+    );
+    let _ = writeln!(md, "| system | model | ours | paper |\n|---|---|---|---|");
+    for r in results {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.3} / {:.3} | {} |",
+            r.system,
+            if r.reused_pretrained {
+                format!("`{}` (pretrained)", r.main.root.display())
+            } else {
+                format!("`{}`", r.main.root.display())
+            },
+            r.eval.train_mse * 1e3,
+            r.eval.test_mse * 1e3,
+            paper_mse(r.system, "cavae").unwrap_or("-")
+        );
+    }
+    let _ = writeln!(md, "\n## Learned coordinates against the truth (test frames, after a sign/offset fit, scale for positions)\n");
+    let _ = writeln!(md, "| system | coordinate | median error | p90 error | corr(V learned, V true) |\n|---|---|---|---|---|");
+    for r in results {
+        for c in &r.eval.coordinates {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.4} | {:.4} | {} |",
+                r.system,
+                c.name,
+                c.median_error,
+                c.p90_error,
+                r.eval
+                    .potential_corr
+                    .map_or("-".into(), |v| format!("{v:.4}"))
+            );
+        }
+    }
+    let _ = writeln!(md, "\n## Ablations (paper-facts section 5)\n");
+    let _ = writeln!(
+        md,
+        "From the sweep `{}` ({} trials, {:.1} min; table in [{}]({})). The paper's numbers, train / test x 1e-3:\n",
+        rel(&opts.out, &sweep.path),
+        sweep.trials.len(),
+        sweep_s / 60.0,
+        rel(&opts.out, sweep_md),
+        rel(&opts.out, sweep_md)
+    );
+    let _ = writeln!(
+        md,
+        "| model | {} |",
+        opts.systems
+            .iter()
+            .map(|s| s.name())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    let _ = writeln!(md, "|---|{}", "---|".repeat(opts.systems.len()));
+    for (v, name) in VARIANTS {
+        let cells: Vec<String> = opts
+            .systems
+            .iter()
+            .map(|&s| paper_mse(s, v).unwrap_or("-").to_string())
+            .collect();
+        let _ = writeln!(md, "| {name} (`{v}`) | {} |", cells.join(" | "));
+    }
+    let _ = writeln!(md, "\nOurs:\n");
+    if let Ok(text) = std::fs::read_to_string(sweep_md) {
+        // The table without its own title.
+        for line in text.lines().skip_while(|l| !l.starts_with('|')) {
+            let _ = writeln!(md, "{line}");
+        }
+    }
+    if !failed.is_empty() {
+        let names: Vec<&str> = failed
+            .iter()
+            .map(|&i| sweep.trials[i].name.as_str())
+            .collect();
+        let _ = writeln!(
+            md,
+            "\nFailed trials (their `error.txt` says why): {}.",
+            names.join(", ")
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n## Energy-based control from images (paper-facts section 6)\n"
+    );
+    let _ = writeln!(
+        md,
+        "Random starts from the data distribution (seed 0), the paper's gains; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+    );
+    let _ = writeln!(md, "| system | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|");
+    for r in results {
+        for (steps, s) in &r.controls {
+            let clipped = s
+                .results
+                .iter()
+                .map(|x| x.clipped_steps as f64)
+                .sum::<f64>()
+                / s.results.len() as f64;
+            let path = opts
+                .out
+                .join(r.system.name())
+                .join(format!("control-{steps}"))
+                .join("summary.json");
+            let _ = writeln!(
+                md,
+                "| {} | {steps} | {} | {:.0} % | {clipped:.1} | [summary.json]({}) |",
+                r.system,
+                s.starts,
+                100.0 * s.success_rate,
+                rel(&opts.out, &path)
+            );
+        }
+    }
+    for r in results {
+        let _ = writeln!(md, "\n## {}\n", r.system);
+        let stages: Vec<String> = r
+            .stages
+            .iter()
+            .map(|(n, s)| format!("{n} {s:.0} s"))
+            .collect();
+        let _ = writeln!(md, "Wall time: {}.\n", stages.join(", "));
+        for (caption, path) in &r.figures {
+            if path.is_file() {
+                let _ = writeln!(
+                    md,
+                    "**{caption}**\n\n![{caption}]({})\n",
+                    rel(&opts.out, path)
+                );
+            }
+        }
+    }
+    md
+}
+
+/// Every figure of the report into `report/figures.rrd`, for the viewer.
+fn log_figures(out: &Path, results: &[SystemResult]) {
+    let log = match crate::rerun_log::RunLog::open(
+        &crate::rerun_log::RerunMode::Save,
+        &out.join("figures.rrd"),
+    ) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("warning: report/figures.rrd not written: {e}");
+            return;
+        }
+    };
+    if let Some(rec) = log.stream() {
+        for r in results {
+            for (k, (_, path)) in r.figures.iter().enumerate() {
+                let name = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                if let Ok(img) = rerun::EncodedImage::from_file(path) {
+                    let _ = rec.log(format!("figures/{}/{k:02}_{name}", r.system), &img);
+                }
+            }
+        }
+    }
+    if let Err(e) = log.finish() {
+        eprintln!("warning: report/figures.rrd: {e}");
+    }
+}

@@ -1,0 +1,79 @@
+//! `reproduce --quick` on one system writes a report whose every link
+//! points at a file that exists, and charts are real PNGs.
+use lagvae::plots::{render, Chart, Series};
+use lagvae::reproduce::{reproduce, ReproduceOptions};
+use lagvae::system::SystemKind;
+use std::path::PathBuf;
+
+#[test]
+fn quick_reproduction_of_one_system_links_only_existing_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("report");
+    let opts = ReproduceOptions {
+        systems: vec![SystemKind::Pendulum],
+        quick: true,
+        out: out.clone(),
+        exe: PathBuf::from(env!("CARGO_BIN_EXE_lagvae")),
+        jobs: 2,
+        configs: PathBuf::from("configs"),
+        work: dir.path().to_path_buf(),
+        // No pretrained models here: the quick budget trains one.
+        pretrained: dir.path().join("no-pretrained"),
+    };
+    let index = reproduce(&opts).unwrap();
+    let md = std::fs::read_to_string(&index).unwrap();
+    assert!(md.contains("Quick mode"), "the report says it is quick");
+    let mut links = 0;
+    for part in md.split("](").skip(1) {
+        let target = &part[..part.find(')').unwrap()];
+        assert!(out.join(target).is_file(), "broken link {target}");
+        links += 1;
+    }
+    assert!(links >= 10, "only {links} links in\n{md}");
+    // The horizon chart, the ablation table and the control summaries.
+    for f in [
+        "pendulum/mse_horizon.png",
+        "pendulum/potential.png",
+        "ablations/report.md",
+        "pendulum/control-100/summary.json",
+        "figures.rrd",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // Every variant's prediction strip.
+    for v in lagvae::reproduce::VARIANTS {
+        assert!(
+            out.join(format!("pendulum/predict_{}.png", v.0)).is_file(),
+            "{}",
+            v.0
+        );
+    }
+    // Rerunning reuses what is done: nothing is trained twice.
+    let t = std::time::Instant::now();
+    reproduce(&opts).unwrap();
+    eprintln!("second run {:.1} s", t.elapsed().as_secs_f64());
+}
+
+#[test]
+fn charts_draw_their_series_and_refuse_empty_data() {
+    let chart = Chart {
+        title: "t".into(),
+        x_label: "x".into(),
+        y_label: "y".into(),
+        series: vec![Series::line(
+            "a",
+            (0..20).map(|i| (i as f64, (i * i) as f64 + 1.0)).collect(),
+        )],
+        log_y: true,
+    };
+    let rgb = render(&chart, (300, 200)).unwrap();
+    // The first series' colour (31, 119, 180) is drawn somewhere.
+    let drawn = rgb.chunks(3).filter(|p| p[0] < 60 && p[2] > 150).count();
+    assert!(drawn > 50, "{drawn} pixels of the line");
+    let empty = Chart {
+        series: vec![Series::line("a", vec![(f64::NAN, 1.0)])],
+        ..chart
+    };
+    let e = render(&empty, (300, 200)).unwrap_err().to_string();
+    assert!(e.contains("no finite points"), "{e}");
+}
