@@ -108,6 +108,33 @@ struct SweepArgs {
     /// connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
     rerun: String,
+    /// Where trials run: `local` (child processes here) or `slurm` (one job
+    /// array, then a report job; returns after submitting).
+    #[arg(long, default_value = "local", value_name = "local|slurm")]
+    executor: String,
+    /// Show every trial's state (pending, queued, running, partial, done,
+    /// failed) from its folder and Slurm; run nothing.
+    #[arg(long)]
+    status: bool,
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm time limit per trial, HH:MM:SS.
+    #[arg(long, value_name = "HH:MM:SS")]
+    time: Option<String>,
+    /// CPUs per trial (Slurm's --cpus-per-task; also its compute threads).
+    #[arg(long, default_value_t = 1)]
+    cpus_per_trial: usize,
+    /// GPUs per trial (--gres=gpu:N).
+    #[arg(long, default_value_t = 0)]
+    gpus_per_trial: usize,
+    /// At most K trials at once (--array=...%K).
+    #[arg(long, value_name = "K")]
+    max_parallel: Option<usize>,
+    /// An extra sbatch argument for both jobs (repeatable), e.g.
+    /// --sbatch-arg=--account=me.
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -533,6 +560,57 @@ fn sweep(a: SweepArgs) -> Result<()> {
         );
         return Ok(());
     }
+    if a.status {
+        for st in sweep::slurm::status(&sw) {
+            println!(
+                "{}\t{}\t{}\t{}",
+                st.trial,
+                st.state,
+                st.name,
+                match (&st.job, &st.slurm_state) {
+                    (Some(j), Some(s)) => format!("slurm {j} {s}"),
+                    (Some(j), None) => format!("slurm {j}"),
+                    _ => String::new(),
+                }
+            );
+        }
+        return Ok(());
+    }
+    match a.executor.as_str() {
+        "local" => {}
+        "slurm" if !a.dry_run && !a.report => {
+            let exe = std::env::current_exe().context("locating the lagvae binary")?;
+            let opts = sweep::slurm::SlurmOptions {
+                partition: a.partition.clone(),
+                time: a.time.clone(),
+                cpus_per_trial: a.cpus_per_trial,
+                gpus_per_trial: a.gpus_per_trial,
+                max_parallel: a.max_parallel,
+                sbatch_args: a.sbatch_args.clone(),
+            };
+            let sub = sweep::slurm::submit(&sw, &exe, &opts)?;
+            match &sub.array_job {
+                Some(j) => eprintln!(
+                    "submitted {} trial(s) as job array {j} ({}); the others are done, queued or running",
+                    sub.trials.len(),
+                    sub.script.display()
+                ),
+                None => eprintln!("no trial to submit: every trial is done, queued or running"),
+            }
+            eprintln!(
+                "report job {} (after the trials); `lagvae sweep {} --status` shows progress",
+                sub.report_job,
+                a.file.display()
+            );
+            println!("{}", serde_json::to_string(&sub)?);
+            return Ok(());
+        }
+        "slurm" => {}
+        other => anyhow::bail!(lagvae::Error::invalid(
+            "--executor",
+            format!("'{other}' is not local or slurm")
+        )),
+    }
     if a.dry_run {
         for (i, t) in sw.trials.iter().enumerate() {
             println!(
@@ -555,7 +633,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         let threads = (cores / a.jobs.max(1)).max(1);
         let total = sw.trials.len();
         let todo = (0..total)
-            .filter(|&i| sw.status(i) != sweep::Status::Done)
+            .filter(|&i| !matches!(sw.status(i), sweep::Status::Done | sweep::Status::Running))
             .count();
         eprintln!(
             "sweep {}: {total} trials, {} finished, running {todo} ({} at a time, {threads} threads each)",

@@ -5,8 +5,12 @@
 //! evaluated, and rerunning the sweep skips finished trials and resumes the
 //! others from their checkpoints. The local executor runs each trial as a
 //! child `lagvae sweep FILE --trial I`, `--jobs` at a time, so one failing
-//! trial never stops the others. At the end the per-pixel MSE table (mean +-
-//! std over seeds) is written as Markdown and CSV in the sweep folder.
+//! trial never stops the others; [`slurm`] submits the same trials as a Slurm
+//! job array instead. A trial holds a lock on its folder while it runs, so no
+//! two executors ever write one folder. At the end the per-pixel MSE table
+//! (mean +- std over seeds) is written as Markdown and CSV in the sweep folder.
+pub mod slurm;
+
 use crate::checkpoint;
 use crate::config::Config;
 use crate::error::{Error, Result};
@@ -79,6 +83,8 @@ pub enum Status {
     Pending,
     /// Trained part of the way (a checkpoint), not evaluated.
     Partial,
+    /// A live process holds the trial's lock (it is being written now).
+    Running,
     /// Trained and evaluated.
     Done,
     /// The last attempt failed (see its `error.txt`).
@@ -251,7 +257,9 @@ impl Sweep {
     pub fn status(&self, i: usize) -> Status {
         let t = &self.trials[i];
         let run = RunDir::new(&t.dir);
-        if t.dir.join("eval.json").is_file() && trained_out(t, &run) {
+        if is_locked(&t.dir) {
+            Status::Running
+        } else if t.dir.join("eval.json").is_file() && trained_out(t, &run) {
             Status::Done
         } else if t.dir.join("error.txt").is_file() {
             Status::Failed
@@ -260,6 +268,59 @@ impl Sweep {
         } else {
             Status::Pending
         }
+    }
+}
+
+/// The lock file a running trial holds (released by the OS when its
+/// process ends, however it ends: a killed job never leaves a stale lock).
+fn lock_path(dir: &Path) -> PathBuf {
+    dir.join(".lock")
+}
+
+/// Whether a live process holds the lock of the trial folder `dir`.
+pub fn is_locked(dir: &Path) -> bool {
+    let Ok(f) = std::fs::File::open(lock_path(dir)) else {
+        return false;
+    };
+    matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock))
+}
+
+/// Takes the lock of trial folder `dir`, or says who holds it.
+fn lock(dir: &Path) -> Result<std::fs::File> {
+    let path = lock_path(dir);
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, e))?;
+    match f.try_lock() {
+        Ok(()) => {
+            // Who holds it, for a user looking at the folder.
+            let who = format!(
+                "pid {} on {}{}\n",
+                std::process::id(),
+                std::env::var("HOSTNAME").unwrap_or_default(),
+                std::env::var("SLURM_JOB_ID")
+                    .map(|j| format!(", Slurm job {j}"))
+                    .unwrap_or_default()
+            );
+            let _ = f.set_len(0);
+            let _ = std::io::Write::write_all(&mut f, who.as_bytes());
+            Ok(f)
+        }
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let who = std::fs::read_to_string(&path).unwrap_or_default();
+            Err(Error::invalid(
+                dir.display().to_string(),
+                format!(
+                    "this trial is being written by a live process ({}); not starting it twice",
+                    who.trim()
+                ),
+            ))
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
     }
 }
 
@@ -284,6 +345,8 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalRepor
         )
     })?;
     std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
+    // Held until this function returns (or the process dies).
+    let _lock = lock(&t.dir)?;
     let error_file = t.dir.join("error.txt");
     let _ = std::fs::remove_file(&error_file);
     let result = (|| {
@@ -375,7 +438,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                 entry.0.push(r.train_mse * 1e3);
                 entry.1.push(r.test_mse * 1e3);
             }
-            (s, _) => missing.push(format!("{} ({s:?})", t.name).to_lowercase()),
+            (s, _) => missing.push(format!("{} ({})", t.name, format!("{s:?}").to_lowercase())),
         }
     }
     let mut md = format!(
@@ -437,8 +500,9 @@ pub fn run_local(
     rerun: &str,
     on_done: &mut dyn FnMut(usize, bool),
 ) -> Result<Vec<usize>> {
+    // A trial another process is writing is left to it.
     let todo: Vec<usize> = (0..sweep.trials.len())
-        .filter(|&i| sweep.status(i) != Status::Done)
+        .filter(|&i| !matches!(sweep.status(i), Status::Done | Status::Running))
         .collect();
     let mut queue = todo.into_iter();
     let mut running: Vec<(usize, std::process::Child)> = Vec::new();
