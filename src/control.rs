@@ -645,7 +645,7 @@ fn write_episode(
     let every: Vec<Vec<u8>> = ep.frames.iter().step_by(5).cloned().collect();
     crate::figures::save_grid_png(&strip, &[every], spec.image, 2)?;
     let gif = dir.join(format!("{name}.gif"));
-    crate::figures::save_gif(&gif, &[ep.frames.clone()], spec.image, 4, 50)?;
+    crate::figures::save_gif(&gif, std::slice::from_ref(&ep.frames), spec.image, 4, 50)?;
     let json = dir.join(format!("{name}.json"));
     let text = serde_json::to_string(ep).expect("an episode serialises");
     crate::data::store::write_atomically(&json, |f| f.write_all(text.as_bytes()))?;

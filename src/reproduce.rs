@@ -222,8 +222,15 @@ fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
     let mut sets = vec![format!("data={}", data.display())];
     sets.extend(budget.sweep_sets.iter().cloned());
     let configs = std::fs::canonicalize(&opts.configs).map_err(|e| Error::io(&opts.configs, e))?;
-    let out =
-        std::path::absolute(opts.out.join("ablations")).map_err(|e| Error::io(&opts.out, e))?;
+    // Trial folders (checkpoints: gigabytes) live with the other runs; the
+    // report keeps a copy of the table.
+    let mode = if opts.quick {
+        "reproduce-quick"
+    } else {
+        "reproduce"
+    };
+    let out = opts.work.join("runs").join(mode).join("ablations");
+    let out = std::path::absolute(&out).map_err(|e| Error::io(&out, e))?;
     let yaml = format!(
         "# Written by `lagvae reproduce{}`: the ablation table (paper-facts section 5).\nsystems: [{}]\nvariants: [{}]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [{}]\nset:\n{}",
         if opts.quick { " --quick" } else { "" },
@@ -282,7 +289,11 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             )
         },
     )?;
-    let (sweep_md, _) = crate::sweep::write_report(&sweep)?;
+    let (md, csv) = crate::sweep::write_report(&sweep)?;
+    let sweep_md = opts.out.join("ablations.md");
+    for (from, to) in [(&md, &sweep_md), (&csv, &opts.out.join("ablations.csv"))] {
+        std::fs::copy(from, to).map_err(|e| Error::io(to, e))?;
+    }
     let sweep_s = t.elapsed().as_secs_f64();
     for &system in &opts.systems {
         let data = opts.data(system);
@@ -554,10 +565,11 @@ fn report_markdown(
     let _ = writeln!(md, "\n## Ablations (paper-facts section 5)\n");
     let _ = writeln!(
         md,
-        "From the sweep `{}` ({} trials, {:.1} min; table in [{}]({})). The paper's numbers, train / test x 1e-3:\n",
+        "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). The paper's numbers, train / test x 1e-3:\n",
         rel(&opts.out, &sweep.path),
         sweep.trials.len(),
         sweep_s / 60.0,
+        sweep.out.display(),
         rel(&opts.out, sweep_md),
         rel(&opts.out, sweep_md)
     );

@@ -227,7 +227,7 @@ fn header_and_parts(ds: &DataSet) -> Result<(Vec<u8>, Vec<Vec<u8>>)> {
     );
     let mut text = serde_json::to_vec(&serde_json::Value::Object(header)).unwrap();
     // The data must start 8-byte aligned; safetensors pads the header with spaces.
-    while text.len() % 8 != 0 {
+    while !text.len().is_multiple_of(8) {
         text.push(b' ');
     }
     Ok((text, data))

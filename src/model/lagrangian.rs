@@ -281,6 +281,8 @@ pub fn solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
 /// M x = rhs by a Cholesky factorisation written with per-entry [B, 1]
 /// tensors, so autodiff sees plain ops; for the few degrees of freedom of a
 /// Cartesian latent (PAIG: 2 per object).
+// Indices as in the textbook recurrences, which read l[i][j] and l[j][k].
+#[allow(clippy::needless_range_loop)]
 fn cholesky_solve(m: Tensor<3>, rhs: Tensor<2>) -> Tensor<2> {
     let [b, n, _] = m.dims();
     let at = |i: usize, j: usize| m.clone().narrow(1, i, 1).narrow(2, j, 1).reshape([b, 1]);
