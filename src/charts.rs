@@ -17,6 +17,41 @@ use crate::system::{CoordKind, SystemSpec};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::Path;
 
+/// A simulator and renderer for rollouts against the truth.
+struct Roller {
+    sim: Simulator,
+    renderer: FrameRenderer,
+}
+
+impl Roller {
+    fn new(spec: &'static SystemSpec) -> Result<Self> {
+        let sim = Simulator::new(spec)?;
+        let renderer = FrameRenderer::new(&sim)?;
+        Ok(Self { sim, renderer })
+    }
+
+    /// RK4 from the first two frames of test trajectory `traj` (zero
+    /// control), `steps` frames, next to MuJoCo's truth.
+    fn run(
+        &mut self,
+        model: &CaVae,
+        test: &DataSet,
+        traj: usize,
+        steps: usize,
+        device: &Device,
+    ) -> Result<crate::predict::Rollout> {
+        rollout_against_truth(
+            model,
+            Integrator::Rk4,
+            test,
+            (traj, 0),
+            steps,
+            (&mut self.sim, &mut self.renderer),
+            device,
+        )
+    }
+}
+
 /// Mean per-pixel MSE at each horizon 0..=steps over the first
 /// `trajectories` test trajectories (zero control), RK4 from two frames.
 pub fn horizon_mse(
@@ -26,21 +61,11 @@ pub fn horizon_mse(
     trajectories: usize,
     device: &Device,
 ) -> Result<Vec<f64>> {
-    let spec = test.spec();
-    let mut sim = Simulator::new(spec)?;
-    let mut renderer = FrameRenderer::new(&sim)?;
+    let mut roller = Roller::new(test.spec())?;
     let k = trajectories.min(test.n_traj).max(1);
     let mut sum = vec![0.0; steps + 1];
     for traj in 0..k {
-        let r = rollout_against_truth(
-            model,
-            Integrator::Rk4,
-            test,
-            (traj, 0),
-            steps,
-            (&mut sim, &mut renderer),
-            device,
-        )?;
+        let r = roller.run(model, test, traj, steps, device)?;
         for (s, m) in sum.iter_mut().zip(&r.mse_per_step) {
             *s += m / k as f64;
         }
@@ -87,17 +112,7 @@ pub fn prediction_strip(
     device: &Device,
 ) -> Result<()> {
     let spec = test.spec();
-    let mut sim = Simulator::new(spec)?;
-    let mut renderer = FrameRenderer::new(&sim)?;
-    let r = rollout_against_truth(
-        model,
-        Integrator::Rk4,
-        test,
-        (traj, 0),
-        steps,
-        (&mut sim, &mut renderer),
-        device,
-    )?;
+    let r = Roller::new(spec)?.run(model, test, traj, steps, device)?;
     let pick = |v: &[Vec<u8>]| v.iter().step_by(4).cloned().collect::<Vec<_>>();
     save_grid_png(path, &[pick(&r.truth), pick(&r.predicted)], spec.image, 2)
 }
@@ -326,17 +341,7 @@ pub fn energy_chart(
     device: &Device,
 ) -> Result<bool> {
     let spec = test.spec();
-    let mut sim = Simulator::new(spec)?;
-    let mut renderer = FrameRenderer::new(&sim)?;
-    let r = rollout_against_truth(
-        model,
-        Integrator::Rk4,
-        test,
-        (traj, 0),
-        60,
-        (&mut sim, &mut renderer),
-        device,
-    )?;
+    let r = Roller::new(spec)?.run(model, test, traj, 60, device)?;
     let (Some(parts), Some(e)) = (model.parts(), model.energy(r.latent.clone())) else {
         return Ok(false);
     };

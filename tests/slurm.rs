@@ -70,6 +70,22 @@ fn data(dir: &Path) -> PathBuf {
     out
 }
 
+/// The cluster to oneself, a scratch folder and a tiny pendulum data set;
+/// None when the test is skipped.
+fn setup() -> Option<(
+    std::sync::MutexGuard<'static, ()>,
+    tempfile::TempDir,
+    PathBuf,
+)> {
+    let one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
+    if !cluster() {
+        return None;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = data(dir.path());
+    Some((one, dir, data))
+}
+
 fn sweep_file(dir: &Path, name: &str, body: &str) -> Sweep {
     let configs = std::fs::canonicalize("configs").unwrap();
     let text = format!(
@@ -142,12 +158,9 @@ fn table(sweep: &Sweep) -> Vec<String> {
 
 #[test]
 fn a_slurm_sweep_writes_the_local_executors_report() {
-    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
-    if !cluster() {
+    let Some((_one, dir, data)) = setup() else {
         return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let data = data(dir.path());
+    };
     let body = format!(
         "systems: [pendulum]\nvariants: [cavae, caae]\ngrid:\n  train.seed: [0, 1]\nset:\n  - data={}\n  - train.epochs=2\n  - train.batch=16\n",
         data.display()
@@ -174,12 +187,9 @@ fn a_slurm_sweep_writes_the_local_executors_report() {
 
 #[test]
 fn a_cancelled_trial_resumes_on_resubmission_and_finished_ones_are_not_redone() {
-    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
-    if !cluster() {
+    let Some((_one, dir, data)) = setup() else {
         return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let data = data(dir.path());
+    };
     // 20 batches per epoch; enough epochs that a trial runs for seconds.
     let body = format!(
         "systems: [pendulum]\nvariants: [caae]\ngrid:\n  train.seed: [0, 1, 2]\nset:\n  - data={}\n  - train.epochs=60\n  - train.batch=16\n",
@@ -241,12 +251,9 @@ fn a_cancelled_trial_resumes_on_resubmission_and_finished_ones_are_not_redone() 
 
 #[test]
 fn a_failing_trial_is_reported_and_the_others_make_the_table() {
-    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
-    if !cluster() {
+    let Some((_one, dir, data)) = setup() else {
         return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let data = data(dir.path());
+    };
     let missing = dir.path().join("no-such-data");
     let body = format!(
         "systems: [pendulum]\nvariants: [cavae]\ngrid:\n  data: [{}, {}]\nset:\n  - train.epochs=1\n  - train.batch=16\n",
