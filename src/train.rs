@@ -200,8 +200,9 @@ pub fn train_observed(
     };
     if let Some(done) = resumed_from {
         // What was trained must not change: only the epoch budget, the
-        // learning rates of epochs not yet run, and the thread count (an
-        // execution detail: sums may then differ in the last bits) may differ.
+        // learning rates of epochs not yet run, the thread count (an
+        // execution detail: sums may then differ in the last bits) and the
+        // controller settings (not used in training) may differ.
         let saved = run.load_config()?;
         let past = |c: &Config| (0..done).map(|e| c.lr_at(e).to_bits()).collect::<Vec<_>>();
         let (mut a, mut b) = (saved.clone(), cfg.clone());
@@ -210,12 +211,13 @@ pub fn train_observed(
             c.train.lr_steps.clear();
             c.train.lr = 0.0;
             c.train.threads = 0;
+            c.control = None;
         }
         if a != b || past(&saved) != past(cfg) {
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs, train.threads and the learning rates of epochs from {done} on may change)",
+                    "the config differs from the one saved in {} (only train.epochs, train.threads, control and the learning rates of epochs from {done} on may change)",
                     run.config().display()
                 ),
             ));

@@ -34,7 +34,7 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
     for f in [
         "pendulum/mse_horizon.png",
         "pendulum/potential.png",
-        "ablations/report.md",
+        "ablations.md",
         "pendulum/control-100/summary.json",
         "figures.rrd",
     ] {

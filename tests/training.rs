@@ -100,6 +100,13 @@ fn short_trainings_learn_and_resume_exactly() {
     let mut past = config(&data_dir, 3, 4);
     past.train.lr_steps = vec![(1, 5e-4)];
     assert!(train(&past, &split, true, &mut |_| {}).is_err());
+    // The controller's settings play no part in training: they may change.
+    let mut controlled = config(&data_dir, 3, 4);
+    controlled.train.lr_steps = vec![(2, 5e-4)];
+    let mut task = lagvae::config::ControlConfig::paper(lagvae::system::SystemKind::Pendulum);
+    task.kp = vec![9.0];
+    controlled.control = Some(task);
+    train(&controlled, &split, true, &mut |_| {}).unwrap();
     // A diverging run stops with the step and the loss term, and its last
     // good checkpoint still loads.
     let wild = RunDir::new(dir.path().join("wild"));
