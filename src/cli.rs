@@ -82,6 +82,12 @@ struct ControlArgs {
     /// Seed of the random starts.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Proportional gains, one per coordinate (default: the config's control.kp).
+    #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
+    kp: Option<String>,
+    /// Derivative gains, one per coordinate (default: the config's control.kd).
+    #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
+    kd: Option<String>,
     /// rerun logging of the first episode (frames, coordinates, controls):
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -729,6 +735,8 @@ fn control(a: ControlArgs) -> Result<()> {
         starts: a.starts,
         seed: a.seed,
         dir: None,
+        kp: vector("--kp", &a.kp)?,
+        kd: vector("--kd", &a.kd)?,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
     let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;

@@ -475,6 +475,10 @@ pub struct ControlRequest {
     pub seed: u64,
     /// Output folder (default: RUN/control).
     pub dir: Option<std::path::PathBuf>,
+    /// Proportional gains (default: the config's control.kp).
+    pub kp: Option<Vec<f64>>,
+    /// Derivative gains (default: the config's control.kd).
+    pub kd: Option<Vec<f64>>,
 }
 
 /// One episode's result, as `summary.json` lists it.
@@ -578,9 +582,17 @@ pub fn control_run(
         return Err(Error::invalid("--starts", "must be at least 1"));
     }
     let gains = Gains {
-        kp: settings.kp.clone(),
-        kd: settings.kd.clone(),
+        kp: req.kp.clone().unwrap_or(settings.kp),
+        kd: req.kd.clone().unwrap_or(settings.kd),
     };
+    for (flag, g) in [("--kp", &gains.kp), ("--kd", &gains.kd)] {
+        if g.len() != n || g.iter().any(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                flag,
+                format!("{} needs {n} finite gains, got {g:?}", spec.name),
+            ));
+        }
+    }
     let starts = match req.starts {
         Some(k) => random_starts(spec, k, req.seed),
         None => vec![start],

@@ -183,4 +183,21 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
         ..Default::default()
     });
     assert!(e.contains("--starts"), "{e}");
+    let e = bad(ControlRequest {
+        kp: Some(vec![1.0]),
+        ..Default::default()
+    });
+    assert!(e.contains("--kp") && e.contains("2 finite gains"), "{e}");
+    // Given gains are the ones used.
+    let (s, _) = control_run(
+        &run,
+        &ControlRequest {
+            steps: Some(2),
+            kp: Some(vec![1.0, 2.0]),
+            kd: Some(vec![0.5, 0.25]),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!((s.gains.kp, s.gains.kd), (vec![1.0, 2.0], vec![0.5, 0.25]));
 }
