@@ -154,3 +154,52 @@ fn the_committed_sweeps_load() {
         .iter()
         .all(|t| t.sets[0] == format!("data=data/smoke-{}", t.system)));
 }
+
+#[test]
+fn a_trial_held_by_a_live_process_is_not_started_twice() {
+    use lagvae::rerun_log::RerunMode;
+    use lagvae::sweep::{self, Status, Sweep};
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
+    let file = dir.path().join("one.yaml");
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
+            configs_dir(),
+            dir.path().join("out").display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    let sw = Sweep::load(&file).unwrap();
+    let trial = &sw.trials[0].dir;
+    std::fs::create_dir_all(trial).unwrap();
+    // Another process's lock (taken here, as the OS sees one holder per
+    // open file description).
+    let holder = std::fs::File::create(trial.join(".lock")).unwrap();
+    holder.lock().unwrap();
+    assert_eq!(sw.status(0), Status::Running);
+    let e = sweep::run_trial(&sw, 0, &RerunMode::Off)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("live process"), "{e}");
+    assert!(
+        !trial.join("error.txt").exists(),
+        "a refused start writes nothing"
+    );
+    // The local executor leaves it to its owner.
+    let failed = sweep::run_local(
+        &sw,
+        Path::new(env!("CARGO_BIN_EXE_lagvae")),
+        (1, 1),
+        "off",
+        &mut |i, _| panic!("trial {i} was started"),
+    )
+    .unwrap();
+    assert!(failed.is_empty());
+    // Released (as when its process dies), the trial runs.
+    drop(holder);
+    sweep::run_trial(&sw, 0, &RerunMode::Off).unwrap();
+    assert_eq!(sw.status(0), Status::Done);
+}

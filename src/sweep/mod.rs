@@ -295,7 +295,17 @@ fn lock(dir: &Path) -> Result<std::fs::File> {
         .write(true)
         .open(&path)
         .map_err(|e| Error::io(&path, e))?;
-    match f.try_lock() {
+    // A status check holds the lock for an instant: retry for a second
+    // before taking a held lock for a live trial.
+    let mut held = f.try_lock();
+    for _ in 0..20 {
+        if !matches!(held, Err(std::fs::TryLockError::WouldBlock)) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        held = f.try_lock();
+    }
+    match held {
         Ok(()) => {
             // Who holds it, for a user looking at the folder.
             let who = format!(
