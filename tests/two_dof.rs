@@ -272,3 +272,52 @@ fn short_trainings_lower_the_loss_of_both_systems() {
         assert_eq!(report.link_length_m.is_some(), kind == SystemKind::Acrobot);
     }
 }
+
+#[test]
+fn the_content_end_elbow_is_twice_the_centroid_of_what_link_1_draws() {
+    use burn::tensor::{Tensor, TensorData};
+    let dev = lagvae::eval::eval_device();
+    let cfg = lagvae::config::Config::load(std::path::Path::new("configs/acrobot/cavae.yaml"), &[])
+        .unwrap();
+    assert_eq!(cfg.model.elbow, lagvae::model::Elbow::ContentEnd);
+    let model = lagvae::train::new_model(&cfg, &dev).unwrap();
+    // Link 1 at the identity pose draws its content image in channel 0.
+    let z = Tensor::<2>::from_data(
+        TensorData::new(vec![1.0f32, 0.0, 1.0, 0.0, 0.0, 0.0], [1, 6]),
+        &dev,
+    );
+    let img: Vec<f32> = model.decode(z).try_into_vec_as::<f32>().unwrap();
+    let (mut m, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..64 {
+        for j in 0..64 {
+            let v = img[i * 64 + j].max(0.0) as f64;
+            let (x, y) = (
+                (2 * j + 1) as f64 / 64.0 - 1.0,
+                (2 * i + 1) as f64 / 64.0 - 1.0,
+            );
+            m += v;
+            sx += v * x;
+            sy += v * y;
+        }
+    }
+    let a: Vec<f32> = model
+        .link_point()
+        .unwrap()
+        .try_into_vec_as::<f32>()
+        .unwrap();
+    let expect = [2.0 * sx / m, 2.0 * sy / m];
+    for k in 0..2 {
+        assert!(
+            (a[k] as f64 - expect[k]).abs() < 1e-3,
+            "{a:?} vs {expect:?}"
+        );
+    }
+    // Without content images (tradDecoder) the elbow must be a learned point.
+    let e = lagvae::config::Config::load(
+        std::path::Path::new("configs/acrobot/cavae.yaml"),
+        &["model.decoder=mlp".into()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("model.elbow"), "{e}");
+}

@@ -2,8 +2,11 @@
 # Data: lagvae generate --system acrobot --out data/acrobot
 # Link 1: von Mises angle from the red channel; link 2: von Mises absolute
 # angle from the green channel read through an attention window centred on
-# the end of link 1 (a learned point of link 1's content frame; the paper's
-# l1 (sin phi1, cos phi1) is the point (0, l1)).
+# the end of link 1: twice the centroid of link 1's content image, the far
+# end of a rod hinged at the pivot (elbow: content_end). The paper's
+# l1 (sin phi1, cos phi1), a learned length along a fixed direction, and a
+# freely learned point (elbow: learned_point) both leave the elbow free to
+# drift from the link it belongs to; see results/two_dof_progress.md.
 system: acrobot
 data: data/acrobot
 model:
@@ -14,6 +17,7 @@ model:
     mass: 300
     potential: 100
     input: 100
+  elbow: content_end      # content_end | learned_point
 train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper

@@ -4,3 +4,4 @@
 extends: cavae.yaml
 model:
   decoder: mlp
+  elbow: learned_point    # no content images to take the elbow from

@@ -13,8 +13,8 @@ use crate::model::integrate::{rollout, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedParts};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
-use crate::model::spatial::{sample_each, sample_shared, sq_error_shared, Pose};
-use crate::model::{DecoderKind, DynamicsKind, EncoderKind, ModelConfig, Variant};
+use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
+use crate::model::{DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Variant};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
@@ -36,6 +36,10 @@ pub struct CaVae {
     /// that content and offsetting its angle draw the same picture), which a
     /// fixed direction would force the content to find.
     link: Option<Param<Tensor<1>>>,
+    /// `model.elbow: content_end`: the link end is twice the centroid of the
+    /// parent's content image instead of `link`.
+    #[module(skip)]
+    elbow_from_content: bool,
     /// tradEncoder: one MLP over all channels, in place of `encoders`.
     image_encoder: Option<Mlp>,
     /// tradDecoder: one MLP from the embedding to all channels, in place of
@@ -152,13 +156,19 @@ impl CaVae {
             .iter()
             .map(|_| ContentNet::new(hw, cfg.content_hidden, device))
             .collect();
-        let has_link = spec
-            .objects
-            .iter()
-            .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
+        // Only the coordinate-aware parts hang objects from link ends (a
+        // Cartesian latent, PAIG, places every object itself).
+        let uses_anchors = cfg.encoder == EncoderKind::CoordinateAware
+            || cfg.decoder == DecoderKind::CoordinateAware;
+        let has_link = uses_anchors
+            && spec
+                .objects
+                .iter()
+                .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
         // a = (0, 0.5): the paper's starting length, sigmoid(0), along +y.
-        let link =
-            has_link.then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
+        let elbow_from_content = has_link && cfg.elbow == Elbow::ContentEnd;
+        let link = (has_link && !elbow_from_content)
+            .then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
         let mask_encoder = (cfg.encoder == EncoderKind::Paig)
             .then(|| MaskEncoder::new(shape, k, cfg.unet, cfg.encoder_hidden, device));
@@ -224,6 +234,7 @@ impl CaVae {
                 device,
             ),
             link,
+            elbow_from_content,
             emb,
             system,
             variational: cfg.variant == Variant::Cavae,
@@ -277,11 +288,45 @@ impl CaVae {
         self.mask_encoder.is_some()
     }
 
-    /// The learned link length |a| in normalised image units (None without a link).
+    /// The link end a in its parent's content frame, normalised image units
+    /// (None without a link): the learned point, or twice the centroid of
+    /// the parent's content image.
+    pub fn link_point(&self) -> Option<Tensor<1>> {
+        if self.cartesian() {
+            return None;
+        }
+        let spec = self.spec();
+        let parent = spec.objects.iter().find_map(|o| match o.anchor {
+            Anchor::LinkEnd(k) => Some(k),
+            _ => None,
+        })?;
+        if !self.elbow_from_content {
+            return self.link.as_ref().map(|a| a.val());
+        }
+        let idx = spec
+            .objects
+            .iter()
+            .position(|o| o.coordinate == parent)
+            .expect("the parent coordinate has an object (checked at construction)");
+        let device = self.emb_device();
+        let content = self.contents[idx].content(&device).clamp_min(0.0);
+        let (h, w) = (spec.image.height, spec.image.width);
+        let (gx, gy) = base_grid(h, w, &device);
+        let (gx, gy) = (gx.reshape([h * w]), gy.reshape([h * w]));
+        let mass = content.clone().sum().add_scalar(1e-6);
+        let cx = content.clone().mul(gx).sum().div(mass.clone());
+        let cy = content.mul(gy).sum().div(mass);
+        Some(Tensor::cat(vec![cx, cy], 0).mul_scalar(2.0))
+    }
+
+    /// The device the model's parameters live on.
+    fn emb_device(&self) -> Device {
+        self.parts.devices()[0].clone()
+    }
+
+    /// The link length |a| in normalised image units (None without a link).
     pub fn link_length(&self) -> Option<Tensor<1>> {
-        self.link
-            .as_ref()
-            .map(|a| a.val().powi_scalar(2).sum().sqrt())
+        self.link_point().map(|a| a.powi_scalar(2).sum().sqrt())
     }
 
     /// Embedding of coordinate k, sliced out of e [N, dim].
@@ -312,10 +357,8 @@ impl CaVae {
                 let cs = slot(k);
                 let (c, s) = (cs.clone().narrow(1, 0, 1), cs.narrow(1, 1, 1));
                 let a = self
-                    .link
-                    .as_ref()
-                    .expect("a link-end anchor has a link point")
-                    .val();
+                    .link_point()
+                    .expect("a link-end anchor has a link point");
                 let (ax, ay) = (
                     a.clone().narrow(0, 0, 1).reshape([1, 1]),
                     a.narrow(0, 1, 1).reshape([1, 1]),

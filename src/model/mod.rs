@@ -59,6 +59,12 @@ pub struct ModelConfig {
     /// embedding, velocities and controls: the MLP-dynamics baseline).
     #[serde(default)]
     pub dynamics: DynamicsKind,
+    /// Where a link hanging from another is attached (the acrobot's elbow):
+    /// `learned_point` (a free point of the parent's content frame) or
+    /// `content_end` (twice the centroid of the parent's content image: the
+    /// far end of a rod hinged at the pivot).
+    #[serde(default)]
+    pub elbow: Elbow,
     /// Widths of the PAIG U-Net's three levels (only with `encoder: paig`).
     #[serde(default = "default_unet")]
     pub unet: [usize; 3],
@@ -86,6 +92,16 @@ impl ModelConfig {
                 "model.decoder",
                 "paig draws Cartesian object positions, which only encoder: paig gives",
             )),
+            // Only the coordinate-aware encoder needs the elbow without the
+            // coordinate-aware decoder that has the content images.
+            (EncoderKind::CoordinateAware, d)
+                if d != DecoderKind::CoordinateAware && self.elbow == Elbow::ContentEnd =>
+            {
+                Some((
+                    "model.elbow",
+                    "content_end reads the parent link's content image, which only decoder: coordinate_aware has (use learned_point)",
+                ))
+            }
             _ => None,
         }
     }
@@ -118,6 +134,19 @@ pub enum DecoderKind {
     /// PAIG: learned content, mask and background, objects translated (never
     /// rotated) to their Cartesian positions.
     Paig,
+}
+
+/// How the end of a parent link (the point a child link hangs from) is found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Elbow {
+    /// A learned point a of the parent's content frame (the paper's
+    /// l1 (sin q, cos q) is a = (0, l1)).
+    #[default]
+    LearnedPoint,
+    /// Twice the centroid of the parent's content image: a uniform rod
+    /// hinged at the pivot ends there. Needs the coordinate-aware decoder.
+    ContentEnd,
 }
 
 /// Which latent dynamics.
