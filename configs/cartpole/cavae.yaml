@@ -12,6 +12,7 @@ model:
     mass: 300
     potential: 100
     input: 100
+  pivot: content_centre   # the pole hangs from the centre of the cart as drawn (frame_origin: (r, 0))
 train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper

@@ -4,3 +4,4 @@
 extends: cavae.yaml
 model:
   decoder: mlp
+  pivot: frame_origin     # no content images to take the pivot from

@@ -14,7 +14,7 @@ use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedPa
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
-use crate::model::{DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Variant};
+use crate::model::{DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Pivot, Variant};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
@@ -40,6 +40,11 @@ pub struct CaVae {
     /// parent's content image instead of `link`.
     #[module(skip)]
     elbow_from_content: bool,
+    /// `model.pivot: content_centre`: an object on a track hangs from the
+    /// centroid of its carrier's content image instead of the carrier's
+    /// frame origin.
+    #[module(skip)]
+    pivot_from_content: bool,
     /// tradEncoder: one MLP over all channels, in place of `encoders`.
     image_encoder: Option<Mlp>,
     /// tradDecoder: one MLP from the embedding to all channels, in place of
@@ -167,6 +172,12 @@ impl CaVae {
                 .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
         // a = (0, 0.5): the paper's starting length, sigmoid(0), along +y.
         let elbow_from_content = has_link && cfg.elbow == Elbow::ContentEnd;
+        let pivot_from_content = uses_anchors
+            && cfg.pivot == Pivot::ContentCentre
+            && spec
+                .objects
+                .iter()
+                .any(|o| matches!(o.anchor, Anchor::Track(_)));
         let link = (has_link && !elbow_from_content)
             .then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
@@ -235,6 +246,7 @@ impl CaVae {
             ),
             link,
             elbow_from_content,
+            pivot_from_content,
             emb,
             system,
             variational: cfg.variant == Variant::Cavae,
@@ -303,11 +315,19 @@ impl CaVae {
         if !self.elbow_from_content {
             return self.link.as_ref().map(|a| a.val());
         }
+        Some(self.content_centroid(parent).mul_scalar(2.0))
+    }
+
+    /// The centroid (x, y) [2] of the content image of the object with
+    /// coordinate k, in its own frame (normalised units, negative pixels
+    /// ignored).
+    fn content_centroid(&self, k: usize) -> Tensor<1> {
+        let spec = self.spec();
         let idx = spec
             .objects
             .iter()
-            .position(|o| o.coordinate == parent)
-            .expect("the parent coordinate has an object (checked at construction)");
+            .position(|o| o.coordinate == k)
+            .expect("every coordinate has an object (checked at construction)");
         let device = self.emb_device();
         let content = self.contents[idx].content(&device).clamp_min(0.0);
         let (h, w) = (spec.image.height, spec.image.width);
@@ -316,7 +336,7 @@ impl CaVae {
         let mass = content.clone().sum().add_scalar(1e-6);
         let cx = content.clone().mul(gx).sum().div(mass.clone());
         let cy = content.mul(gy).sum().div(mass);
-        Some(Tensor::cat(vec![cx, cy], 0).mul_scalar(2.0))
+        Tensor::cat(vec![cx, cy], 0)
     }
 
     /// The device the model's parameters live on.
@@ -350,6 +370,16 @@ impl CaVae {
         let zero = || Tensor::<2>::zeros([n, 1], device);
         match obj.anchor {
             Anchor::Centre => (zero(), zero()),
+            Anchor::Track(k) if self.pivot_from_content => {
+                // On the carrier at the centre of what it draws: its frame
+                // origin moved by its content's centroid.
+                let c = self.content_centroid(k);
+                let (cx, cy) = (
+                    c.clone().narrow(0, 0, 1).reshape([1, 1]),
+                    c.narrow(0, 1, 1).reshape([1, 1]),
+                );
+                (slot(k).add(cx), zero().add(cy))
+            }
             Anchor::Track(k) => (slot(k), zero()),
             Anchor::LinkEnd(k) => {
                 // The content point a drawn by the parent's pose: R(-q_k) a,

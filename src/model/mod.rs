@@ -65,6 +65,12 @@ pub struct ModelConfig {
     /// far end of a rod hinged at the pivot).
     #[serde(default)]
     pub elbow: Elbow,
+    /// Where an object on a track hangs from its carrier (the cartpole's
+    /// pole on the cart): `frame_origin` (the carrier's position, the
+    /// paper's) or `content_centre` (the centroid of the carrier's content
+    /// image, which is free to sit anywhere in its own frame).
+    #[serde(default)]
+    pub pivot: Pivot,
     /// Widths of the PAIG U-Net's three levels (only with `encoder: paig`).
     #[serde(default = "default_unet")]
     pub unet: [usize; 3],
@@ -100,6 +106,14 @@ impl ModelConfig {
                 Some((
                     "model.elbow",
                     "content_end reads the parent link's content image, which only decoder: coordinate_aware has (use learned_point)",
+                ))
+            }
+            (EncoderKind::CoordinateAware, d)
+                if d != DecoderKind::CoordinateAware && self.pivot == Pivot::ContentCentre =>
+            {
+                Some((
+                    "model.pivot",
+                    "content_centre reads the carrier's content image, which only decoder: coordinate_aware has (use frame_origin)",
                 ))
             }
             _ => None,
@@ -147,6 +161,18 @@ pub enum Elbow {
     /// Twice the centroid of the parent's content image: a uniform rod
     /// hinged at the pivot ends there. Needs the coordinate-aware decoder.
     ContentEnd,
+}
+
+/// Where an object on a track is attached to its carrier.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pivot {
+    /// The carrier's frame origin (r, 0).
+    #[default]
+    FrameOrigin,
+    /// The centroid of the carrier's content image, drawn at (r, 0).
+    /// Needs the coordinate-aware decoder.
+    ContentCentre,
 }
 
 /// Which latent dynamics.
