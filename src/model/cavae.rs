@@ -320,7 +320,10 @@ impl CaVae {
 
     /// The centroid (x, y) [2] of the content image of the object with
     /// coordinate k, in its own frame (normalised units, negative pixels
-    /// ignored).
+    /// ignored). No gradient flows back through it: the carrier's content
+    /// is shaped by its own channel only, and the objects hanging from it
+    /// follow (letting their losses move the centroid made the first epochs
+    /// diverge: the loss rose from 453 to 727 within two acrobot epochs).
     fn content_centroid(&self, k: usize) -> Tensor<1> {
         let spec = self.spec();
         let idx = spec
@@ -336,7 +339,7 @@ impl CaVae {
         let mass = content.clone().sum().add_scalar(1e-6);
         let cx = content.clone().mul(gx).sum().div(mass.clone());
         let cy = content.mul(gy).sum().div(mass);
-        Tensor::cat(vec![cx, cy], 0)
+        Tensor::cat(vec![cx, cy], 0).detach()
     }
 
     /// The device the model's parameters live on.
