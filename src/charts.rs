@@ -5,72 +5,57 @@
 use crate::control::Episode;
 use crate::data::DataSet;
 use crate::error::Result;
-use crate::eval::{fit_coordinates, learned_and_true, CoordFit};
+use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
 use crate::figures::{save_grid_png, to_u8};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::physics::TrueModel;
 use crate::plots::{save_chart, Chart, Series};
-use crate::predict::rollout_against_truth;
+use crate::predict::{rollout_against_truth, Rollout};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, SystemSpec};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::Path;
 
-/// A simulator and renderer for rollouts against the truth.
-struct Roller {
-    sim: Simulator,
-    renderer: FrameRenderer,
-}
-
-impl Roller {
-    fn new(spec: &'static SystemSpec) -> Result<Self> {
-        let sim = Simulator::new(spec)?;
-        let renderer = FrameRenderer::new(&sim)?;
-        Ok(Self { sim, renderer })
-    }
-
-    /// RK4 from the first two frames of test trajectory `traj` (zero
-    /// control), `steps` frames, next to MuJoCo's truth.
-    fn run(
-        &mut self,
-        model: &CaVae,
-        test: &DataSet,
-        traj: usize,
-        steps: usize,
-        device: &Device,
-    ) -> Result<crate::predict::Rollout> {
-        rollout_against_truth(
-            model,
-            Integrator::Rk4,
-            test,
-            (traj, 0),
-            steps,
-            (&mut self.sim, &mut self.renderer),
-            device,
-        )
-    }
-}
-
-/// Mean per-pixel MSE at each horizon 0..=steps over the first
-/// `trajectories` test trajectories (zero control), RK4 from two frames.
-pub fn horizon_mse(
+/// RK4 predictions of `steps` frames from the first two frames of each of
+/// the first `trajectories` test trajectories (zero control), next to
+/// MuJoCo's truth; the strips, the horizon curve and the energy chart all
+/// read from these.
+pub fn rollouts(
     model: &CaVae,
     test: &DataSet,
     steps: usize,
     trajectories: usize,
     device: &Device,
-) -> Result<Vec<f64>> {
-    let mut roller = Roller::new(test.spec())?;
-    let k = trajectories.min(test.n_traj).max(1);
-    let mut sum = vec![0.0; steps + 1];
-    for traj in 0..k {
-        let r = roller.run(model, test, traj, steps, device)?;
-        for (s, m) in sum.iter_mut().zip(&r.mse_per_step) {
-            *s += m / k as f64;
-        }
-    }
-    Ok(sum)
+) -> Result<Vec<Rollout>> {
+    let mut sim = Simulator::new(test.spec())?;
+    let mut renderer = FrameRenderer::new(&sim)?;
+    (0..trajectories.min(test.n_traj).max(1))
+        .map(|traj| {
+            rollout_against_truth(
+                model,
+                Integrator::Rk4,
+                test,
+                (traj, 0),
+                steps,
+                (&mut sim, &mut renderer),
+                device,
+            )
+        })
+        .collect()
+}
+
+/// Mean per-pixel MSE at each horizon over `rollouts`.
+pub fn horizon_mse(rollouts: &[Rollout]) -> Vec<f64> {
+    let k = rollouts.len() as f64;
+    let steps = rollouts
+        .iter()
+        .map(|r| r.mse_per_step.len())
+        .min()
+        .unwrap_or(0);
+    (0..steps)
+        .map(|t| rollouts.iter().map(|r| r.mse_per_step[t]).sum::<f64>() / k)
+        .collect()
 }
 
 /// One chart of per-pixel MSE (log scale) against the horizon, one line per
@@ -101,18 +86,9 @@ pub fn horizon_chart(path: &Path, system: &str, curves: &[(String, Vec<f64>)]) -
     )
 }
 
-/// True row over predicted row, every 4th of `steps` frames, for test
-/// trajectory `traj` (the paper's Figures 3, 5 and 7).
-pub fn prediction_strip(
-    path: &Path,
-    model: &CaVae,
-    test: &DataSet,
-    traj: usize,
-    steps: usize,
-    device: &Device,
-) -> Result<()> {
-    let spec = test.spec();
-    let r = Roller::new(spec)?.run(model, test, traj, steps, device)?;
+/// True row over predicted row of a rollout, every 4th frame (the paper's
+/// Figures 3, 5 and 7).
+pub fn prediction_strip(path: &Path, spec: &SystemSpec, r: &Rollout) -> Result<()> {
     let pick = |v: &[Vec<u8>]| v.iter().step_by(4).cloned().collect::<Vec<_>>();
     save_grid_png(path, &[pick(&r.truth), pick(&r.predicted)], spec.image, 2)
 }
@@ -149,19 +125,17 @@ pub fn reconstruction_strip(
     save_grid_png(path, &[pick(&frames), pick(&rec)], spec.image, 2)
 }
 
-/// Learned against true coordinates on the test frames (after the train
-/// fit), one series per coordinate; returns the fits.
+/// Learned against true coordinates on the test frames, through `fits`
+/// (the evaluation's, made on the train split), one series per coordinate.
 pub fn coordinates_chart(
     path: &Path,
     model: &CaVae,
-    train: &DataSet,
+    fits: &[CoordFit],
     test: &DataSet,
     device: &Device,
-) -> Result<Vec<CoordFit>> {
+) -> Result<()> {
     let spec = test.spec();
-    let fit = learned_and_true(model, train, device);
     let held = learned_and_true(model, test, device);
-    let fits = fit_coordinates(spec, &fit, &held);
     let every = (held.0[0].len() / 1500).max(1);
     let mut series = Vec::new();
     for (j, f) in fits.iter().enumerate() {
@@ -212,25 +186,7 @@ pub fn coordinates_chart(
             series,
             log_y: false,
         },
-    )?;
-    Ok(fits)
-}
-
-/// Least-squares a, b with truth ~ a * learned + b.
-fn affine_fit(learned: &[f64], truth: &[f64]) -> (f64, f64) {
-    let n = learned.len() as f64;
-    let (ml, mt) = (
-        learned.iter().sum::<f64>() / n,
-        truth.iter().sum::<f64>() / n,
-    );
-    let cov: f64 = learned
-        .iter()
-        .zip(truth)
-        .map(|(l, t)| (l - ml) * (t - mt))
-        .sum();
-    let var: f64 = learned.iter().map(|l| (l - ml).powi(2)).sum();
-    let a = if var > 0.0 { cov / var } else { 0.0 };
-    (a, mt - a * ml)
+    )
 }
 
 /// The learned V against the true potential: over the first coordinate's
@@ -242,6 +198,7 @@ pub fn potential_chart(
     model: &CaVae,
     fits: &[CoordFit],
     spec: &SystemSpec,
+    device: &Device,
 ) -> Result<bool> {
     let Some(parts) = model.parts() else {
         return Ok(false);
@@ -249,20 +206,15 @@ pub fn potential_chart(
     let truth = TrueModel::new(spec.kind);
     let n = spec.nq();
     let g = 181;
-    let (lo, hi) = match spec.coordinates[0].kind {
-        CoordKind::Angle => (-std::f64::consts::PI, std::f64::consts::PI),
-        CoordKind::Position => (-2.2, 2.2),
-    };
-    // For a 2-DOF system, sweep the angle that carries the potential.
+    // Sweep the first angle (the one that carries the potential).
     let sweep = spec
         .coordinates
         .iter()
         .position(|c| c.kind == CoordKind::Angle)
         .unwrap_or(0);
-    let (lo, hi) = if sweep == 0 {
-        (lo, hi)
-    } else {
-        (-std::f64::consts::PI, std::f64::consts::PI)
+    let (lo, hi) = match spec.coordinates[sweep].kind {
+        CoordKind::Angle => (-std::f64::consts::PI, std::f64::consts::PI),
+        CoordKind::Position => (-2.2, 2.2),
     };
     let qs: Vec<Vec<f64>> = (0..g)
         .map(|i| {
@@ -271,31 +223,17 @@ pub fn potential_chart(
             q
         })
         .collect();
+    // Each true configuration as the objects show it, through the fits.
     let learned_q: Vec<f32> = qs
         .iter()
         .flat_map(|q| {
-            // An object hanging from a link end shows the absolute angle.
-            let abs: Vec<f64> = (0..n)
-                .map(|j| {
-                    match spec
-                        .objects
-                        .iter()
-                        .find(|o| o.coordinate == j)
-                        .map(|o| o.anchor)
-                    {
-                        Some(crate::system::Anchor::LinkEnd(k)) => q[k] + q[j],
-                        _ => q[j],
-                    }
-                })
-                .collect();
             fits.iter()
-                .zip(abs)
-                .map(|(f, t)| f.invert(t) as f32)
+                .enumerate()
+                .map(|(j, f)| f.invert(object_truth(spec, j, q)) as f32)
                 .collect::<Vec<_>>()
         })
         .collect();
-    let device = crate::eval::eval_device();
-    let qt = Tensor::<2>::from_data(TensorData::new(learned_q, [g, n]), &device);
+    let qt = Tensor::<2>::from_data(TensorData::new(learned_q, [g, n]), device);
     let v: Vec<f64> = parts
         .potential(model.embedding().embed(qt))
         .try_into_vec_as::<f32>()
@@ -329,19 +267,17 @@ pub fn potential_chart(
     Ok(true)
 }
 
-/// Energy along a 60-step prediction of test trajectory `traj`: the true
-/// energy of the simulated states and the learned energy of the latent
-/// rollout, both as a change from step 0 divided by the potential's range
-/// (the learned energy has its own scale).
+/// Energy along a prediction `r` of test trajectory `traj`: the true energy
+/// of the simulated states and the learned energy of the latent rollout,
+/// both as a change from step 0 divided by the potential's range (the
+/// learned energy has its own scale).
 pub fn energy_chart(
     path: &Path,
     model: &CaVae,
-    test: &DataSet,
+    spec: &SystemSpec,
+    r: &Rollout,
     traj: usize,
-    device: &Device,
 ) -> Result<bool> {
-    let spec = test.spec();
-    let r = Roller::new(spec)?.run(model, test, traj, 60, device)?;
     let (Some(parts), Some(e)) = (model.parts(), model.energy(r.latent.clone())) else {
         return Ok(false);
     };
@@ -354,7 +290,7 @@ pub fn energy_chart(
     };
     let learned = to_vec(e);
     let de = model.embedding().dim();
-    let learned_v = to_vec(parts.potential(r.latent.narrow(1, 0, de)));
+    let learned_v = to_vec(parts.potential(r.latent.clone().narrow(1, 0, de)));
     let truth = TrueModel::new(spec.kind);
     let te: Vec<f64> = r.states.iter().map(|s| truth.energy(s)).collect();
     let tv: Vec<f64> = r
@@ -383,8 +319,9 @@ pub fn energy_chart(
         path,
         &Chart {
             title: format!(
-                "{}: energy along a 60-step prediction (test trajectory {traj})",
-                spec.name
+                "{}: energy along a {}-step prediction (test trajectory {traj})",
+                spec.name,
+                r.states.len() - 1
             ),
             x_label: "step (0.05 s)".into(),
             y_label: "(E - E0) / range of V over the rollout".into(),

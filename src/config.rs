@@ -184,19 +184,13 @@ impl Config {
         }
         if let Some(c) = &self.control {
             let spec = self.system_kind()?.spec();
-            let n = spec.nq();
             spec.check_state("control.start", &c.start)?;
             for (key, v) in [
                 ("control.goal", &c.goal),
                 ("control.kp", &c.kp),
                 ("control.kd", &c.kd),
             ] {
-                if v.len() != n || v.iter().any(|x| !x.is_finite()) {
-                    return Err(Error::invalid(
-                        key,
-                        format!("{} needs {n} finite values, got {v:?}", spec.name),
-                    ));
-                }
+                spec.check_per_coordinate(key, v, "values")?;
             }
             if c.steps == 0 {
                 return Err(Error::invalid("control.steps", "must be at least 1"));

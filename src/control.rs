@@ -376,29 +376,9 @@ pub fn run_episode(
     let spec = sim.spec();
     let (n, m) = (spec.nq(), spec.control_dim());
     spec.check_state("start", start)?;
-    let names: Vec<String> = spec
-        .coordinates
-        .iter()
-        .map(|c| c.name.to_string())
-        .collect();
-    if goal.len() != n || goal.iter().any(|x| !x.is_finite()) {
-        return Err(Error::invalid(
-            "goal",
-            format!(
-                "{} expects {n} finite values [{}], got {goal:?}",
-                spec.name,
-                names.join(", ")
-            ),
-        ));
-    }
-    for (what, g) in [("kp", &gains.kp), ("kd", &gains.kd)] {
-        if g.len() != n || g.iter().any(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                format!("control.{what}"),
-                format!("{} needs {n} finite gains, got {g:?}", spec.name),
-            ));
-        }
-    }
+    spec.check_configuration("goal", goal)?;
+    spec.check_per_coordinate("control.kp", &gains.kp, "gains")?;
+    spec.check_per_coordinate("control.kd", &gains.kd, "gains")?;
     let goal_observed = observer.goal(sim, goal)?;
     let goal_true = goal;
     let limit = spec.control_limit;
@@ -585,14 +565,9 @@ pub fn control_run(
         kp: req.kp.clone().unwrap_or(settings.kp),
         kd: req.kd.clone().unwrap_or(settings.kd),
     };
-    for (flag, g) in [("--kp", &gains.kp), ("--kd", &gains.kd)] {
-        if g.len() != n || g.iter().any(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                flag,
-                format!("{} needs {n} finite gains, got {g:?}", spec.name),
-            ));
-        }
-    }
+    // Checked here too, so the error names the flag rather than the config.
+    spec.check_per_coordinate("--kp", &gains.kp, "gains")?;
+    spec.check_per_coordinate("--kd", &gains.kd, "gains")?;
     let starts = match req.starts {
         Some(k) => random_starts(spec, k, req.seed),
         None => vec![start],

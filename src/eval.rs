@@ -135,6 +135,24 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v[i]
 }
 
+/// Least-squares (scale, offset) with truth ~ scale * learned + offset
+/// (scale 0 for a constant `learned`).
+pub fn affine_fit(learned: &[f64], truth: &[f64]) -> (f64, f64) {
+    let n = learned.len() as f64;
+    let (ml, mt) = (
+        learned.iter().sum::<f64>() / n,
+        truth.iter().sum::<f64>() / n,
+    );
+    let cov: f64 = learned
+        .iter()
+        .zip(truth)
+        .map(|(l, t)| (l - ml) * (t - mt))
+        .sum();
+    let var: f64 = learned.iter().map(|l| (l - ml).powi(2)).sum();
+    let scale = if var > 0.0 { cov / var } else { 0.0 };
+    (scale, mt - scale * ml)
+}
+
 /// Learned coordinates (encoder means) and the true ones of every frame of
 /// `ds`: ([coordinate][frame], [coordinate][frame]). The truth of an object
 /// hanging from a link end is its absolute angle (the sum up the chain).
@@ -177,15 +195,19 @@ pub fn learned_and_true(
 
 /// The true value of coordinate j as its object shows it: the joint angle,
 /// or for an object hanging from a link end the absolute angle.
-fn object_truth(spec: &crate::system::SystemSpec, j: usize, q: &[f32]) -> f64 {
+pub fn object_truth<T: Copy + Into<f64>>(
+    spec: &crate::system::SystemSpec,
+    j: usize,
+    q: &[T],
+) -> f64 {
     let obj = spec
         .objects
         .iter()
         .find(|o| o.coordinate == j)
         .expect("every coordinate has an object");
     match obj.anchor {
-        Anchor::LinkEnd(k) => object_truth(spec, k, q) + q[j] as f64,
-        _ => q[j] as f64,
+        Anchor::LinkEnd(k) => object_truth(spec, k, q) + q[j].into(),
+        _ => q[j].into(),
     }
 }
 
@@ -226,17 +248,7 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
 /// Least-squares true = scale * learned + offset on `fit`, measured on
 /// `test` (absolute errors): the position fit.
 pub fn fit_positions(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
-    let n = fit.0.len() as f64;
-    let (ml, mt) = (fit.0.iter().sum::<f64>() / n, fit.1.iter().sum::<f64>() / n);
-    let cov: f64 = fit
-        .0
-        .iter()
-        .zip(fit.1)
-        .map(|(l, t)| (l - ml) * (t - mt))
-        .sum();
-    let var: f64 = fit.0.iter().map(|l| (l - ml).powi(2)).sum();
-    let scale = if var > 0.0 { cov / var } else { 0.0 };
-    let offset = mt - scale * ml;
+    let (scale, offset) = affine_fit(fit.0, fit.1);
     let e: Vec<f64> = test
         .0
         .iter()

@@ -14,7 +14,7 @@ pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
 pub enum Mark {
     /// A polyline through the points in order.
     Line,
-    /// A dashed-looking thin line (a reference: truth, goal, tolerance).
+    /// A thin, lighter line (a reference: truth, goal, identity).
     Reference,
     /// Dots.
     Points,

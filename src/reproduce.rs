@@ -325,7 +325,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             controls.push((steps, summary));
         }
         // The paper's single start, for the control chart.
-        let (_, single) = control_run(
+        let (single_summary, single) = control_run(
             &main,
             &ControlRequest {
                 steps: Some(200),
@@ -341,8 +341,8 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             (&main, &data),
             &sweep,
             &budget,
-            &single[0],
-            &device,
+            (&single[0], &single_summary.goal),
+            (&eval.coordinates, &device),
         )?;
         stages.push(("figures".to_string(), t.elapsed().as_secs_f64()));
         results.push(SystemResult {
@@ -378,15 +378,14 @@ fn system_figures(
     (main, data): (&RunDir, &Path),
     sweep: &Sweep,
     budget: &Budget,
-    episode: &crate::control::Episode,
-    device: &burn::tensor::Device,
+    (episode, goal): (&crate::control::Episode, &[f64]),
+    (fits, device): (&[crate::eval::CoordFit], &burn::tensor::Device),
 ) -> Result<Vec<(String, PathBuf)>> {
     use crate::charts::*;
     let mut figs = Vec::new();
     let (cfg, model, _) = crate::eval::load_model(main, device)?;
     let mut cfg = cfg;
     cfg.data = data.to_path_buf();
-    let train = load_split(&cfg, "train")?;
     let test = load_split(&cfg, "test")?;
     let spec = system.spec();
     // Every variant's model: the main one, then seed 0 of each finished trial.
@@ -400,14 +399,17 @@ fn system_figures(
         models.push((t.variant.clone(), m));
     }
     let mut curves = Vec::new();
+    let mut main_rollout = None;
     for (file, m) in &models {
         let name = if file == "main" {
             format!("caVAE, main model ({})", main.root.display())
         } else {
             file.clone()
         };
+        let mut rs = rollouts(m, &test, 60, budget.horizon_trajectories, device)?;
+        curves.push((name.clone(), horizon_mse(&rs)));
         let p = dir.join(format!("predict_{file}.png"));
-        prediction_strip(&p, m, &test, 0, 60, device)?;
+        prediction_strip(&p, spec, &rs[0])?;
         figs.push((
             format!("60-step prediction, {name} (top: truth, bottom: prediction, every 4th frame)"),
             p,
@@ -422,10 +424,9 @@ fn system_figures(
                 p,
             ));
         }
-        curves.push((
-            name,
-            horizon_mse(m, &test, 60, budget.horizon_trajectories, device)?,
-        ));
+        if main_rollout.is_none() {
+            main_rollout = Some(rs.swap_remove(0));
+        }
     }
     let p = dir.join("mse_horizon.png");
     horizon_chart(&p, system.name(), &curves)?;
@@ -438,22 +439,22 @@ fn system_figures(
     );
     let main_model = &models[0].1;
     let p = dir.join("coordinates.png");
-    let fits = coordinates_chart(&p, main_model, &train, &test, device)?;
+    coordinates_chart(&p, main_model, fits, &test, device)?;
     figs.push((
         "learned against true coordinates (test frames, after the fit)".into(),
         p,
     ));
     let p = dir.join("potential.png");
-    if potential_chart(&p, main_model, &fits, spec)? {
+    if potential_chart(&p, main_model, fits, spec, device)? {
         figs.push(("learned V against the true potential".into(), p));
     }
     let p = dir.join("energy.png");
-    if energy_chart(&p, main_model, &test, 0, device)? {
+    let r = main_rollout.expect("the main model comes first");
+    if energy_chart(&p, main_model, spec, &r, 0)? {
         figs.push(("energy along a 60-step prediction".into(), p));
     }
     let p = dir.join("control.png");
-    let goal = crate::config::ControlConfig::paper(system).goal;
-    control_chart(&p, spec, episode, &goal)?;
+    control_chart(&p, spec, episode, goal)?;
     figs.push(("control from the paper's start (200 steps)".into(), p));
     let strip = dir.join("control-paper-start").join("episode.png");
     if strip.is_file() {
@@ -462,7 +463,7 @@ fn system_figures(
             strip,
         ));
     }
-    let _ = write_curves(dir, &curves);
+    write_curves(dir, &curves)?;
     Ok(figs)
 }
 

@@ -401,6 +401,29 @@ impl SystemSpec {
         Ok(())
     }
 
+    /// Checks a configuration q: one finite value per coordinate.
+    pub fn check_configuration(&self, what: &str, q: &[f64]) -> Result<()> {
+        let names: Vec<String> = self
+            .coordinates
+            .iter()
+            .map(|c| c.name.to_string())
+            .collect();
+        self.check_vector(what, q, &names)
+    }
+
+    /// Checks one finite value per coordinate (gains, goals), saying what
+    /// they are (`noun`) when they are not.
+    pub fn check_per_coordinate(&self, what: &str, v: &[f64], noun: &str) -> Result<()> {
+        let n = self.nq();
+        if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                what,
+                format!("{} needs {n} finite {noun}, got {v:?}", self.name),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks that `xs` has one finite value per name.
     fn check_vector(&self, what: &str, xs: &[f64], names: &[String]) -> Result<()> {
         if xs.len() != names.len() {

@@ -100,16 +100,7 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
     let cfg = lagvae::config::Config::load(
         std::path::Path::new("configs/cartpole/cavae.yaml"),
-        &[
-            format!("data={}", data.display()),
-            "train.epochs=1".into(),
-            "train.batch=8".into(),
-            "model.encoder_hidden=8".into(),
-            "model.content_hidden=8".into(),
-            "model.dynamics_hidden.mass=8".into(),
-            "model.dynamics_hidden.potential=8".into(),
-            "model.dynamics_hidden.input=8".into(),
-        ],
+        &common::tiny_model_sets(&data),
     )
     .unwrap();
     let run = RunDir::new(dir.path().join("run"));

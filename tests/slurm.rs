@@ -4,6 +4,8 @@
 //! redoing the finished ones; a failing trial is reported and the others
 //! still make the table. Skipped, saying why, only when no cluster can be
 //! started; with LAGVAE_REQUIRE_SLURM=1 (CI) that is a failure.
+mod common;
+
 use lagvae::sweep::{self, slurm, Sweep};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -48,26 +50,15 @@ fn cluster() -> bool {
     true
 }
 
+/// The paper's pendulum data set in small: 8 initial conditions, 20 frames.
 fn data(dir: &Path) -> PathBuf {
-    let out = dir.join("data");
-    let st = Command::new(env!("CARGO_BIN_EXE_lagvae"))
-        .args([
-            "generate",
-            "--system",
-            "pendulum",
-            "--trajectories",
-            "8",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    out
+    common::tiny_dataset(
+        &dir.join("data"),
+        lagvae::system::SystemKind::Pendulum,
+        8,
+        20,
+        0,
+    )
 }
 
 /// The cluster to oneself, a scratch folder and a tiny pendulum data set;

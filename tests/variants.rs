@@ -51,17 +51,8 @@ fn every_variant_of_every_system_trains_a_step() {
             .into_iter()
             .filter(|f| f.parent().unwrap().ends_with(kind.name()))
         {
-            let sets = [
-                format!("data={}", data_dir.display()),
-                "train.epochs=1".into(),
-                "train.batch=8".into(),
-                "model.encoder_hidden=8".into(),
-                "model.content_hidden=8".into(),
-                "model.dynamics_hidden.mass=8".into(),
-                "model.dynamics_hidden.potential=8".into(),
-                "model.dynamics_hidden.input=8".into(),
-                "model.unet=[2, 2, 2]".into(),
-            ];
+            let mut sets = common::tiny_model_sets(&data_dir);
+            sets.push("model.unet=[2, 2, 2]".into());
             let cfg = Config::load(&f, &sets).unwrap();
             let name = f.file_stem().unwrap().to_string_lossy().into_owned();
             let run = RunDir::new(dir.path().join(format!("{kind}-{name}")));

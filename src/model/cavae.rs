@@ -91,6 +91,14 @@ pub fn attention_window(
     sample_each(channel, &Pose::window(x, y), h, w)
 }
 
+/// A point (x, y) [2] as two [1, 1] tensors, to broadcast over a batch.
+fn columns(p: Tensor<1>) -> (Tensor<2>, Tensor<2>) {
+    (
+        p.clone().narrow(0, 0, 1).reshape([1, 1]),
+        p.narrow(0, 1, 1).reshape([1, 1]),
+    )
+}
+
 /// Errors in a system description that the model cannot be built from.
 pub fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
     let n = spec.coordinates.len();
@@ -307,15 +315,21 @@ impl CaVae {
         if self.cartesian() {
             return None;
         }
-        let spec = self.spec();
-        let parent = spec.objects.iter().find_map(|o| match o.anchor {
+        let parent = self.spec().objects.iter().find_map(|o| match o.anchor {
             Anchor::LinkEnd(k) => Some(k),
             _ => None,
         })?;
-        if !self.elbow_from_content {
-            return self.link.as_ref().map(|a| a.val());
+        let device = self.parts.devices()[0].clone();
+        self.link_end(parent, &device)
+    }
+
+    /// The end of the link of coordinate k in that link's content frame.
+    fn link_end(&self, k: usize, device: &Device) -> Option<Tensor<1>> {
+        if self.elbow_from_content {
+            Some(self.content_centroid(k, device).mul_scalar(2.0))
+        } else {
+            self.link.as_ref().map(|a| a.val())
         }
-        Some(self.content_centroid(parent).mul_scalar(2.0))
     }
 
     /// The centroid (x, y) [2] of the content image of the object with
@@ -324,27 +338,21 @@ impl CaVae {
     /// is shaped by its own channel only, and the objects hanging from it
     /// follow (letting their losses move the centroid made the first epochs
     /// diverge: the loss rose from 453 to 727 within two acrobot epochs).
-    fn content_centroid(&self, k: usize) -> Tensor<1> {
+    fn content_centroid(&self, k: usize, device: &Device) -> Tensor<1> {
         let spec = self.spec();
         let idx = spec
             .objects
             .iter()
             .position(|o| o.coordinate == k)
             .expect("every coordinate has an object (checked at construction)");
-        let device = self.emb_device();
-        let content = self.contents[idx].content(&device).clamp_min(0.0);
+        let content = self.contents[idx].content(device).detach().clamp_min(0.0);
         let (h, w) = (spec.image.height, spec.image.width);
-        let (gx, gy) = base_grid(h, w, &device);
+        let (gx, gy) = base_grid(h, w, device);
         let (gx, gy) = (gx.reshape([h * w]), gy.reshape([h * w]));
         let mass = content.clone().sum().add_scalar(1e-6);
         let cx = content.clone().mul(gx).sum().div(mass.clone());
         let cy = content.mul(gy).sum().div(mass);
-        Tensor::cat(vec![cx, cy], 0).detach()
-    }
-
-    /// The device the model's parameters live on.
-    fn emb_device(&self) -> Device {
-        self.parts.devices()[0].clone()
+        Tensor::cat(vec![cx, cy], 0)
     }
 
     /// The link length |a| in normalised image units (None without a link).
@@ -376,11 +384,7 @@ impl CaVae {
             Anchor::Track(k) if self.pivot_from_content => {
                 // On the carrier at the centre of what it draws: its frame
                 // origin moved by its content's centroid.
-                let c = self.content_centroid(k);
-                let (cx, cy) = (
-                    c.clone().narrow(0, 0, 1).reshape([1, 1]),
-                    c.narrow(0, 1, 1).reshape([1, 1]),
-                );
+                let (cx, cy) = columns(self.content_centroid(k, device));
                 (slot(k).add(cx), zero().add(cy))
             }
             Anchor::Track(k) => (slot(k), zero()),
@@ -390,12 +394,9 @@ impl CaVae {
                 let cs = slot(k);
                 let (c, s) = (cs.clone().narrow(1, 0, 1), cs.narrow(1, 1, 1));
                 let a = self
-                    .link_point()
+                    .link_end(k, device)
                     .expect("a link-end anchor has a link point");
-                let (ax, ay) = (
-                    a.clone().narrow(0, 0, 1).reshape([1, 1]),
-                    a.narrow(0, 1, 1).reshape([1, 1]),
-                );
+                let (ax, ay) = columns(a);
                 (
                     c.clone().mul(ax.clone()).add(s.clone().mul(ay.clone())),
                     c.mul(ay).sub(s.mul(ax)),

@@ -302,10 +302,7 @@ fn write_and_submit(
             exe = quote(&exe.display().to_string()),
         );
         crate::data::store::write_atomically(&script, |f| f.write_all(text.as_bytes()))?;
-        let mut args = vec!["--parsable".to_string()];
-        args.extend(opts.sbatch_args.iter().cloned());
-        args.push(script.display().to_string());
-        Some(parse_id(&client("sbatch", &args)?))
+        Some(sbatch(opts, None, &script)?)
     };
     let report = dir.join("report.sbatch");
     let text = format!(
@@ -325,13 +322,10 @@ fn write_and_submit(
         exe = quote(&exe.display().to_string()),
     );
     crate::data::store::write_atomically(&report, |f| f.write_all(text.as_bytes()))?;
-    let mut args = vec!["--parsable".to_string()];
-    if let Some(j) = &array_job {
-        args.push(format!("--dependency=afterany:{j}"));
-    }
-    args.extend(opts.sbatch_args.iter().cloned());
-    args.push(report.display().to_string());
-    let report_job = parse_id(&client("sbatch", &args)?);
+    let after = array_job
+        .as_ref()
+        .map(|j| format!("--dependency=afterany:{j}"));
+    let report_job = sbatch(opts, after, &report)?;
     Ok(Submission {
         array_job,
         report_job,
@@ -339,6 +333,16 @@ fn write_and_submit(
         script,
         submitted: when,
     })
+}
+
+/// Submits `script` with the user's extra arguments (and `dependency`);
+/// returns the job id.
+fn sbatch(opts: &SlurmOptions, dependency: Option<String>, script: &Path) -> Result<String> {
+    let mut args = vec!["--parsable".to_string()];
+    args.extend(dependency);
+    args.extend(opts.sbatch_args.iter().cloned());
+    args.push(script.display().to_string());
+    Ok(parse_id(&client("sbatch", &args)?))
 }
 
 /// `sbatch --parsable` prints `ID` or `ID;CLUSTER`.

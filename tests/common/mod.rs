@@ -92,3 +92,18 @@ pub fn tiny_dataset(
     .unwrap();
     dir.to_path_buf()
 }
+
+/// `--set` overrides for a one-epoch training of a tiny model (hidden
+/// widths 8, batch 8) on the data folder `data`.
+pub fn tiny_model_sets(data: &std::path::Path) -> Vec<String> {
+    vec![
+        format!("data={}", data.display()),
+        "train.epochs=1".into(),
+        "train.batch=8".into(),
+        "model.encoder_hidden=8".into(),
+        "model.content_hidden=8".into(),
+        "model.dynamics_hidden.mass=8".into(),
+        "model.dynamics_hidden.potential=8".into(),
+        "model.dynamics_hidden.input=8".into(),
+    ]
+}
