@@ -341,3 +341,24 @@ fn solve_matches_nalgebra_for_every_size() {
         }
     }
 }
+
+#[test]
+fn a_position_mean_is_tanh_bounded_or_linear_and_both_keep_the_variance() {
+    use lagvae::model::encoder::{code_of, Code};
+    use lagvae::model::PositionMean;
+    let out = || t2(vec![-3.0, 0.5, 0.2, -1.0, 4.0, 0.0], [3, 2]);
+    let parts = |pm| match code_of(CoordKind::Position, pm, out()) {
+        Code::Position { mean, var } => (host(mean), host(var)),
+        Code::Angle { .. } => panic!("a position code"),
+    };
+    let (tanh_mean, tanh_var) = parts(PositionMean::Tanh);
+    let (linear_mean, linear_var) = parts(PositionMean::Linear);
+    assert_eq!(linear_mean, vec![-3.0, 0.2, 4.0]);
+    for (t, l) in tanh_mean.iter().zip(&linear_mean) {
+        assert!((t - l.tanh()).abs() < 1e-6 && t.abs() < 1.0, "{t} vs tanh({l})");
+    }
+    assert_eq!(tanh_var, linear_var);
+    for (v, raw) in linear_var.iter().zip([0.5f32, -1.0, 0.0]) {
+        assert!((v - (raw.exp() + 1e-4)).abs() < 1e-6);
+    }
+}

@@ -22,7 +22,7 @@ train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper
   lr: 1.0e-3
-  lr_steps: []            # [epoch, lr]: lr from that epoch on
+  lr_steps: [[27, 3.0e-4]]  # [epoch, lr]: lr from that epoch on (training recon fell only 63 -> 56 over epochs 13-25 at 1e-3)
   adam_epsilon: 1.0e-8    # PyTorch's default
   batch: 256
   epochs: 1000            # the paper: about 1000

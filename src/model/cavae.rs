@@ -14,7 +14,9 @@ use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedPa
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
-use crate::model::{DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Pivot, Variant};
+use crate::model::{
+    DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Pivot, PositionMean, Variant,
+};
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
@@ -45,6 +47,8 @@ pub struct CaVae {
     /// frame origin.
     #[module(skip)]
     pivot_from_content: bool,
+    #[module(skip)]
+    position_mean: PositionMean,
     /// tradEncoder: one MLP over all channels, in place of `encoders`.
     image_encoder: Option<Mlp>,
     /// tradDecoder: one MLP from the embedding to all channels, in place of
@@ -162,7 +166,15 @@ impl CaVae {
         let encoders = spec
             .objects
             .iter()
-            .map(|o| CoordEncoder::new(kinds[o.coordinate], hw, cfg.encoder_hidden, device))
+            .map(|o| {
+                CoordEncoder::new(
+                    kinds[o.coordinate],
+                    cfg.position_mean,
+                    hw,
+                    cfg.encoder_hidden,
+                    device,
+                )
+            })
             .collect();
         let contents = spec
             .objects
@@ -255,6 +267,7 @@ impl CaVae {
             link,
             elbow_from_content,
             pivot_from_content,
+            position_mean: cfg.position_mean,
             emb,
             system,
             variational: cfg.variant == Variant::Cavae,
@@ -422,7 +435,7 @@ impl CaVae {
                 .iter()
                 .map(|&k| {
                     let w = code_width(k);
-                    let code = code_of(k, out.clone().narrow(1, at, w));
+                    let code = code_of(k, self.position_mean, out.clone().narrow(1, at, w));
                     at += w;
                     code
                 })

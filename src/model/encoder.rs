@@ -4,6 +4,7 @@
 use crate::model::distributions::{Gaussian, VonMises};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::Pose;
+use crate::model::PositionMean;
 use crate::system::CoordKind;
 use burn::module::Module;
 use burn::tensor::activation::softplus;
@@ -18,6 +19,8 @@ pub struct CoordEncoder {
     net: Mlp,
     #[module(skip)]
     kind: CoordKind,
+    #[module(skip)]
+    position_mean: PositionMean,
 }
 
 /// What an encoder says about one coordinate over a batch.
@@ -36,7 +39,8 @@ pub enum Code {
     },
     /// A Gaussian on the line.
     Position {
-        /// Mean, tanh(.) in (-1, 1) (normalised image units), [B, 1].
+        /// Mean (normalised image units: tanh(.) in (-1, 1), or the output
+        /// itself with [`PositionMean::Linear`]), [B, 1].
         mean: Tensor<2>,
         /// Variance exp(.) + 1e-4, [B, 1].
         var: Tensor<2>,
@@ -45,7 +49,13 @@ pub enum Code {
 
 impl CoordEncoder {
     /// An encoder of a `kind` coordinate from `pixels` inputs.
-    pub fn new(kind: CoordKind, pixels: usize, hidden: usize, device: &Device) -> Self {
+    pub fn new(
+        kind: CoordKind,
+        position_mean: PositionMean,
+        pixels: usize,
+        hidden: usize,
+        device: &Device,
+    ) -> Self {
         Self {
             net: Mlp::new(
                 &[pixels, hidden, hidden, code_width(kind)],
@@ -55,6 +65,7 @@ impl CoordEncoder {
                 device,
             ),
             kind,
+            position_mean,
         }
     }
 
@@ -71,7 +82,7 @@ impl CoordEncoder {
 
     /// The code from the network's output.
     fn code(&self, out: Tensor<2>) -> Code {
-        code_of(self.kind, out)
+        code_of(self.kind, self.position_mean, out)
     }
 }
 
@@ -84,7 +95,7 @@ pub fn code_width(kind: CoordKind) -> usize {
 }
 
 /// The code of a `kind` coordinate from the [B, code_width] outputs of a net.
-pub fn code_of(kind: CoordKind, out: Tensor<2>) -> Code {
+pub fn code_of(kind: CoordKind, position_mean: PositionMean, out: Tensor<2>) -> Code {
     match kind {
         CoordKind::Angle => {
             let raw = out.clone().narrow(1, 0, 2);
@@ -93,10 +104,16 @@ pub fn code_of(kind: CoordKind, out: Tensor<2>) -> Code {
             let kappa = softplus(out.narrow(1, 2, 1), 1.0).add_scalar(1.0);
             Code::Angle { raw, mean, kappa }
         }
-        CoordKind::Position => Code::Position {
-            mean: out.clone().narrow(1, 0, 1).tanh(),
-            var: out.narrow(1, 1, 1).exp().add_scalar(1e-4),
-        },
+        CoordKind::Position => {
+            let mean = out.clone().narrow(1, 0, 1);
+            Code::Position {
+                mean: match position_mean {
+                    PositionMean::Tanh => mean.tanh(),
+                    PositionMean::Linear => mean,
+                },
+                var: out.narrow(1, 1, 1).exp().add_scalar(1e-4),
+            }
+        }
     }
 }
 

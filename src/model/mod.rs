@@ -71,6 +71,12 @@ pub struct ModelConfig {
     /// image, which is free to sit anywhere in its own frame).
     #[serde(default)]
     pub pivot: Pivot,
+    /// How a position coordinate's Gaussian mean is read from its encoder:
+    /// `tanh` (bounded to the view, the paper's) or `linear` (unbounded; the
+    /// KL to the prior then still pulls a mean that left the object back).
+    /// PAIG's Cartesian positions always use tanh.
+    #[serde(default)]
+    pub position_mean: PositionMean,
     /// Widths of the PAIG U-Net's three levels (only with `encoder: paig`).
     #[serde(default = "default_unet")]
     pub unet: [usize; 3],
@@ -173,6 +179,19 @@ pub enum Pivot {
     /// The centroid of the carrier's content image, drawn at (r, 0).
     /// Needs the coordinate-aware decoder.
     ContentCentre,
+}
+
+/// The map from an encoder's output to a position's Gaussian mean.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionMean {
+    /// tanh(.), in (-1, 1): the view in normalised image units.
+    #[default]
+    Tanh,
+    /// The output itself. A saturated tanh has no gradient, and a carrier
+    /// drawn where the object is not gets none from the image either, so a
+    /// tanh mean stuck at +-1 stays there (measured on the cartpole).
+    Linear,
 }
 
 /// Which latent dynamics.

@@ -8,6 +8,7 @@
 use crate::model::encoder::{code_of, Code};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{sample_shared, Pose};
+use crate::model::PositionMean;
 use crate::system::CoordKind;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -152,8 +153,16 @@ impl MaskEncoder {
             let mask = masks.clone().narrow(1, k, 1);
             let masked = image.clone().mul(mask).reshape([b, c * h * w]);
             let out = head.forward(masked);
-            codes.push(code_of(CoordKind::Position, out.clone().narrow(1, 0, 2)));
-            codes.push(code_of(CoordKind::Position, out.narrow(1, 2, 2)));
+            codes.push(code_of(
+                CoordKind::Position,
+                PositionMean::Tanh,
+                out.clone().narrow(1, 0, 2),
+            ));
+            codes.push(code_of(
+                CoordKind::Position,
+                PositionMean::Tanh,
+                out.narrow(1, 2, 2),
+            ));
         }
         codes
     }
