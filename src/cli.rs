@@ -533,6 +533,21 @@ fn eval(a: EvalArgs) -> Result<()> {
             "{}: fit scale {:+.4}, offset {:.3} {unit}; test error median {:.4} {unit}, p90 {:.4} {unit}",
             c.name, c.scale, c.offset, c.median_error, c.p90_error
         );
+        let bins: Vec<String> = c
+            .by_range
+            .iter()
+            .map(|b| {
+                format!(
+                    "[{:+.2}, {:+.2}) {:.3} (n={})",
+                    b.from, b.to, b.median_error, b.frames
+                )
+            })
+            .collect();
+        println!(
+            "  median error by true {} range: {}",
+            c.name,
+            bins.join(", ")
+        );
     }
     if let Some(l) = r.link_length_m {
         println!("learned link length: {l:.3} m");

@@ -61,6 +61,56 @@ pub struct CoordFit {
     pub median_error: f64,
     /// 90th percentile of the error on test frames.
     pub p90_error: f64,
+    /// The test errors by range of the true value: a model that encodes
+    /// part of the range wrongly (a saturated encoder, a flipped half) shows
+    /// here even when the overall median looks fine.
+    #[serde(default)]
+    pub by_range: Vec<ErrorBin>,
+}
+
+/// Test errors of the frames whose true coordinate lies in `[from, to)`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ErrorBin {
+    /// Lower edge (radians, or metres).
+    pub from: f64,
+    /// Upper edge.
+    pub to: f64,
+    /// Test frames in the range.
+    pub frames: usize,
+    /// Median error of those frames (NaN-free: 0 frames give 0).
+    pub median_error: f64,
+}
+
+/// Bins of the true range for [`CoordFit::by_range`].
+const ERROR_BINS: usize = 8;
+
+/// The errors `e` grouped into [`ERROR_BINS`] equal ranges of `truth`.
+pub fn error_profile(truth: &[f64], e: &[f64]) -> Vec<ErrorBin> {
+    let lo = truth.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = truth.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let width = ((hi - lo) / ERROR_BINS as f64).max(f64::MIN_POSITIVE);
+    let mut groups = vec![Vec::new(); ERROR_BINS];
+    for (t, e) in truth.iter().zip(e) {
+        let i = (((t - lo) / width) as usize).min(ERROR_BINS - 1);
+        groups[i].push(*e);
+    }
+    groups
+        .into_iter()
+        .enumerate()
+        .map(|(i, g)| ErrorBin {
+            from: lo + i as f64 * width,
+            to: lo + (i + 1) as f64 * width,
+            frames: g.len(),
+            median_error: if g.is_empty() {
+                0.0
+            } else {
+                percentile(g, 0.5)
+            },
+        })
+        .collect()
 }
 
 impl CoordFit {
@@ -236,7 +286,8 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
             scale: sign,
             offset,
             median_error: percentile(e.clone(), 0.5),
-            p90_error: percentile(e, 0.9),
+            p90_error: percentile(e.clone(), 0.9),
+            by_range: error_profile(test.1, &e),
         };
         if best.as_ref().is_none_or(|(m, _)| train_med < *m) {
             best = Some((train_med, candidate));
@@ -261,7 +312,8 @@ pub fn fit_positions(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit 
         scale,
         offset,
         median_error: percentile(e.clone(), 0.5),
-        p90_error: percentile(e, 0.9),
+        p90_error: percentile(e.clone(), 0.9),
+        by_range: error_profile(test.1, &e),
     }
 }
 

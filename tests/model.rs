@@ -355,10 +355,42 @@ fn a_position_mean_is_tanh_bounded_or_linear_and_both_keep_the_variance() {
     let (linear_mean, linear_var) = parts(PositionMean::Linear);
     assert_eq!(linear_mean, vec![-3.0, 0.2, 4.0]);
     for (t, l) in tanh_mean.iter().zip(&linear_mean) {
-        assert!((t - l.tanh()).abs() < 1e-6 && t.abs() < 1.0, "{t} vs tanh({l})");
+        assert!(
+            (t - l.tanh()).abs() < 1e-6 && t.abs() < 1.0,
+            "{t} vs tanh({l})"
+        );
     }
     assert_eq!(tanh_var, linear_var);
     for (v, raw) in linear_var.iter().zip([0.5f32, -1.0, 0.0]) {
         assert!((v - (raw.exp() + 1e-4)).abs() < 1e-6);
     }
+}
+
+#[test]
+fn the_error_profile_shows_a_range_the_fit_gets_wrong() {
+    use lagvae::eval::fit_positions;
+    // Learned = truth / 2 on the right half; stuck at -1 on the left half.
+    let truth: Vec<f64> = (0..400).map(|i| -2.0 + 4.0 * i as f64 / 399.0).collect();
+    let learned: Vec<f64> = truth
+        .iter()
+        .map(|&t| if t < 0.0 { -1.0 } else { t / 2.0 })
+        .collect();
+    let fit = fit_positions((&learned, &truth), (&learned, &truth));
+    assert_eq!(fit.by_range.len(), 8);
+    assert_eq!(fit.by_range.iter().map(|b| b.frames).sum::<usize>(), 400);
+    assert!((fit.by_range[0].from + 2.0).abs() < 1e-12 && (fit.by_range[7].to - 2.0).abs() < 1e-9);
+    let left: f64 = fit.by_range[..4]
+        .iter()
+        .map(|b| b.median_error)
+        .sum::<f64>()
+        / 4.0;
+    let right: f64 = fit.by_range[4..]
+        .iter()
+        .map(|b| b.median_error)
+        .sum::<f64>()
+        / 4.0;
+    assert!(left > 3.0 * right, "left {left}, right {right}");
+    // A perfect encoding has no error in any range.
+    let exact = fit_positions((&truth, &truth), (&truth, &truth));
+    assert!(exact.by_range.iter().all(|b| b.median_error < 1e-9));
 }

@@ -13,6 +13,7 @@ model:
     potential: 100
     input: 100
   pivot: content_centre   # the pole hangs from the centre of the cart as drawn (frame_origin: (r, 0))
+  position_mean: linear   # r = the encoder's output (tanh, the paper's, saturated at +-1 for half the track and stayed there; see results/two_dof_progress.md)
 train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper

@@ -1,0 +1,52 @@
+system: acrobot
+data: data/acrobot
+model:
+  variant: cavae
+  encoder_hidden: 300
+  content_hidden: 100
+  dynamics_hidden:
+    mass: 300
+    potential: 100
+    input: 100
+  encoder: coordinate_aware
+  decoder: coordinate_aware
+  dynamics: lagrangian
+  elbow: content_end
+  pivot: frame_origin
+  unet:
+  - 8
+  - 16
+  - 32
+train:
+  t_pred: 4
+  integrator: euler
+  lr: 0.001
+  lr_steps:
+  - - 27
+    - 0.0003
+  adam_epsilon: 1e-8
+  batch: 256
+  epochs: 1000
+  lambda: 0.01
+  lambda_anneal: true
+  homogeneous_controls: true
+  seed: 0
+  threads: 1
+eval:
+  integrator: rk4
+control:
+  start:
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  goal:
+  - 3.14
+  - 0.0
+  kp:
+  - 35.0
+  - 20.0
+  kd:
+  - 25.0
+  - 1.05
+  steps: 100
