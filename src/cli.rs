@@ -60,6 +60,15 @@ struct ReproduceArgs {
     jobs: usize,
 }
 
+/// The gain sets a run's config offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum GainSet {
+    /// The paper's (control.kp, control.kd).
+    Paper,
+    /// Tuned for this model (control.tuned).
+    Tuned,
+}
+
 #[derive(Debug, Args)]
 struct ControlArgs {
     /// A run folder (or a pretrained model folder).
@@ -88,6 +97,10 @@ struct ControlArgs {
     /// Derivative gains, one per coordinate (default: the config's control.kd).
     #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
     kd: Option<String>,
+    /// Which gains --kp / --kd default to: the paper's (control.kp, control.kd)
+    /// or those tuned for this model (control.tuned).
+    #[arg(long, value_enum, default_value = "paper")]
+    gains: GainSet,
     /// rerun logging of the first episode (frames, coordinates, controls):
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -752,6 +765,7 @@ fn control(a: ControlArgs) -> Result<()> {
         dir: None,
         kp: vector("--kp", &a.kp)?,
         kd: vector("--kd", &a.kd)?,
+        tuned: a.gains == GainSet::Tuned,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
     let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;

@@ -41,6 +41,23 @@ pub struct ControlConfig {
     pub kd: Vec<f64>,
     /// Control steps of 0.05 s.
     pub steps: usize,
+    /// Gains tuned for one trained model (`lagvae control --gains tuned`):
+    /// a learned M, V, g carry a free common scale, which divides the
+    /// paper's gains, so a model may need its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tuned: Option<TunedGains>,
+}
+
+/// Gains chosen for one trained model, and how they were chosen.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TunedGains {
+    /// Proportional gains, one per coordinate.
+    pub kp: Vec<f64>,
+    /// Derivative gains, one per coordinate.
+    pub kd: Vec<f64>,
+    /// How they were chosen (the command, the starts they were chosen on).
+    pub note: String,
 }
 
 impl ControlConfig {
@@ -53,6 +70,7 @@ impl ControlConfig {
             kp: d.kp.to_vec(),
             kd: d.kd.to_vec(),
             steps: 100,
+            tuned: None,
         }
     }
 }
@@ -194,6 +212,10 @@ impl Config {
             }
             if c.steps == 0 {
                 return Err(Error::invalid("control.steps", "must be at least 1"));
+            }
+            if let Some(t) = &c.tuned {
+                spec.check_per_coordinate("control.tuned.kp", &t.kp, "values")?;
+                spec.check_per_coordinate("control.tuned.kd", &t.kd, "values")?;
             }
         }
         if let Some((key, why)) = self.model.incompatibility() {

@@ -459,6 +459,9 @@ pub struct ControlRequest {
     pub kp: Option<Vec<f64>>,
     /// Derivative gains (default: the config's control.kd).
     pub kd: Option<Vec<f64>>,
+    /// Start from the config's `control.tuned` gains instead of the paper's
+    /// (`kp` / `kd` still override them).
+    pub tuned: bool,
 }
 
 /// One episode's result, as `summary.json` lists it.
@@ -561,9 +564,23 @@ pub fn control_run(
     if req.starts == Some(0) {
         return Err(Error::invalid("--starts", "must be at least 1"));
     }
+    let (kp, kd) = if req.tuned {
+        let t = settings.tuned.clone().ok_or_else(|| {
+            Error::invalid(
+                "--gains",
+                format!(
+                    "tuned: {} has no control.tuned section (kp, kd, note)",
+                    run.config().display()
+                ),
+            )
+        })?;
+        (t.kp, t.kd)
+    } else {
+        (settings.kp, settings.kd)
+    };
     let gains = Gains {
-        kp: req.kp.clone().unwrap_or(settings.kp),
-        kd: req.kd.clone().unwrap_or(settings.kd),
+        kp: req.kp.clone().unwrap_or(kp),
+        kd: req.kd.clone().unwrap_or(kd),
     };
     // Checked here too, so the error names the flag rather than the config.
     spec.check_per_coordinate("--kp", &gains.kp, "gains")?;

@@ -287,7 +287,8 @@ pub fn fit_angles(fit: (&[f64], &[f64]), test: (&[f64], &[f64])) -> CoordFit {
             offset,
             median_error: percentile(e.clone(), 0.5),
             p90_error: percentile(e.clone(), 0.9),
-            by_range: error_profile(test.1, &e),
+            // By the angle on the circle: (-pi, pi], not the unwrapped truth.
+            by_range: error_profile(&test.1.iter().map(|&t| wrap(t)).collect::<Vec<_>>(), &e),
         };
         if best.as_ref().is_none_or(|(m, _)| train_med < *m) {
             best = Some((train_med, candidate));

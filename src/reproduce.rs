@@ -129,13 +129,25 @@ fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
     })
 }
 
+/// One success-rate measurement of the report.
+struct ControlRow {
+    /// With the config's tuned gains (else the paper's).
+    tuned: bool,
+    /// Its folder under the system's report folder.
+    dir: String,
+    steps: usize,
+    summary: ControlSummary,
+}
+
 /// What one system's reproduction produced.
 struct SystemResult {
     system: SystemKind,
     main: RunDir,
     reused_pretrained: bool,
     eval: EvalReport,
-    controls: Vec<(usize, ControlSummary)>,
+    controls: Vec<ControlRow>,
+    /// The config's tuned gains, if any.
+    tuned: Option<crate::config::TunedGains>,
     figures: Vec<(String, PathBuf)>,
     stages: Vec<(String, f64)>,
 }
@@ -311,18 +323,33 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         stages.push(("eval".to_string(), t.elapsed().as_secs_f64()));
         let t = Instant::now();
         let mut controls = Vec::new();
-        for steps in [100, 200] {
-            let (summary, _) = control_run(
-                &main,
-                &ControlRequest {
-                    steps: Some(steps),
-                    starts: Some(budget.control_starts),
-                    seed: 0,
-                    dir: Some(dir.join(format!("control-{steps}"))),
-                    ..Default::default()
-                },
-            )?;
-            controls.push((steps, summary));
+        // The paper's gains, and those tuned for the model where its config has them.
+        let tuned = main.load_config()?.control_settings()?.tuned;
+        let sets: &[(bool, &str)] = if tuned.is_some() {
+            &[(false, ""), (true, "-tuned")]
+        } else {
+            &[(false, "")]
+        };
+        for &(use_tuned, tag) in sets {
+            for steps in [100, 200] {
+                let (summary, _) = control_run(
+                    &main,
+                    &ControlRequest {
+                        steps: Some(steps),
+                        starts: Some(budget.control_starts),
+                        seed: 0,
+                        dir: Some(dir.join(format!("control{tag}-{steps}"))),
+                        tuned: use_tuned,
+                        ..Default::default()
+                    },
+                )?;
+                controls.push(ControlRow {
+                    tuned: use_tuned,
+                    dir: format!("control{tag}-{steps}"),
+                    steps,
+                    summary,
+                });
+            }
         }
         // The paper's single start, for the control chart.
         let (single_summary, single) = control_run(
@@ -351,6 +378,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             reused_pretrained: reused,
             eval,
             controls,
+            tuned,
             figures,
             stages,
         });
@@ -616,11 +644,12 @@ fn report_markdown(
     );
     let _ = writeln!(
         md,
-        "Random starts from the data distribution (seed 0), the paper's gains; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+        "Random starts from the data distribution (seed 0), with the paper's gains and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
     );
-    let _ = writeln!(md, "| system | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| system | gains | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|---|");
     for r in results {
-        for (steps, s) in &r.controls {
+        for row in &r.controls {
+            let (steps, s) = (row.steps, &row.summary);
             let clipped = s
                 .results
                 .iter()
@@ -630,16 +659,27 @@ fn report_markdown(
             let path = opts
                 .out
                 .join(r.system.name())
-                .join(format!("control-{steps}"))
+                .join(&row.dir)
                 .join("summary.json");
+            let gains = format!(
+                "{} (Kp {:?}, Kd {:?})",
+                if row.tuned { "tuned" } else { "paper" },
+                s.gains.kp,
+                s.gains.kd
+            );
             let _ = writeln!(
                 md,
-                "| {} | {steps} | {} | {:.0} % | {clipped:.1} | [summary.json]({}) |",
+                "| {} | {gains} | {steps} | {} | {:.0} % | {clipped:.1} | [summary.json]({}) |",
                 r.system,
                 s.starts,
                 100.0 * s.success_rate,
                 rel(&opts.out, &path)
             );
+        }
+    }
+    for r in results {
+        if let Some(t) = &r.tuned {
+            let _ = writeln!(md, "\nTuned gains of the {} model: {}", r.system, t.note);
         }
     }
     for r in results {

@@ -191,4 +191,33 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     )
     .unwrap();
     assert_eq!((s.gains.kp, s.gains.kd), (vec![1.0, 2.0], vec![0.5, 0.25]));
+    // Tuned gains: refused, naming the flag and the section, until the
+    // run's config has them; then used, and --kp still overrides them.
+    let tuned = |kp: Option<Vec<f64>>| ControlRequest {
+        steps: Some(2),
+        tuned: true,
+        kp,
+        ..Default::default()
+    };
+    let e = bad(tuned(None));
+    assert!(e.contains("--gains") && e.contains("control.tuned"), "{e}");
+    let mut with = run.load_config().unwrap();
+    let mut settings = with.control_settings().unwrap();
+    settings.tuned = Some(lagvae::config::TunedGains {
+        kp: vec![3.0, 4.0],
+        kd: vec![0.3, 0.4],
+        note: "test".into(),
+    });
+    with.control = Some(settings);
+    std::fs::write(run.config(), with.to_yaml()).unwrap();
+    let (s, _) = control_run(&run, &tuned(None)).unwrap();
+    assert_eq!((s.gains.kp, s.gains.kd), (vec![3.0, 4.0], vec![0.3, 0.4]));
+    let (s, _) = control_run(&run, &tuned(Some(vec![5.0, 6.0]))).unwrap();
+    assert_eq!((s.gains.kp, s.gains.kd), (vec![5.0, 6.0], vec![0.3, 0.4]));
+    // A tuned section of the wrong length is a config error naming its key.
+    let mut wrong = with.clone();
+    wrong.control.as_mut().unwrap().tuned.as_mut().unwrap().kd = vec![1.0];
+    std::fs::write(run.config(), wrong.to_yaml()).unwrap();
+    let e = bad(tuned(None));
+    assert!(e.contains("control.tuned.kd"), "{e}");
 }

@@ -50,3 +50,7 @@ control:
   - 25.0
   - 1.05
   steps: 100
+  tuned:                    # lagvae control pretrained/acrobot --gains tuned
+    kp: [70.0, 80.0]
+    kd: [35.0, 20.0]
+    note: "chosen on the 50 seed-0 starts at 200 steps from a grid (Kp1 35/70/140, Kp2 20/40/80/160, Kd1 25/35/50/100, Kd2 1.05/5/10/20); the paper's gains (link 2: Kp 20, Kd 1.05) leave link 2 swinging (0 % of 50 starts at 100 and 200 steps). Held-out starts (seed 1): 84 % at 100 steps, 100 % at 200. See results/control.md."

@@ -27,3 +27,13 @@ train:
   threads: 0
 eval:
   integrator: rk4
+control:
+  start: [3.14, 0.0]
+  goal: [0.0]
+  kp: [6.0]
+  kd: [1.0]
+  steps: 100
+  tuned:                    # lagvae control pretrained/pendulum --gains tuned
+    kp: [11.2]
+    kd: [1.86]
+    note: "the paper's gains (Kp 6, Kd 1) times 1.86, the scale of this model's learned V against the true potential (the affine fit of lagvae reproduce's potential.png): M, V and g are learned up to one common factor, which divides the gains. Not tuned on starts. See results/control.md."
