@@ -101,6 +101,10 @@ struct ControlArgs {
     /// or those tuned for this model (control.tuned).
     #[arg(long, value_enum, default_value = "paper")]
     gains: GainSet,
+    /// Velocities from an alpha-beta filter of the encodings (the paper's:
+    /// their plain difference; default: control.tuned.filter with --gains tuned).
+    #[arg(long, value_name = "ALPHA,BETA")]
+    filter: Option<String>,
     /// rerun logging of the first episode (frames, coordinates, controls):
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -566,7 +570,10 @@ fn eval(a: EvalArgs) -> Result<()> {
         println!("learned link length: {l:.3} m");
     }
     match r.potential_corr {
-        Some(c) => println!("corr(V learned, V true) = {c:.4}"),
+        Some(c) => println!(
+            "corr(V learned, V true) = {c:.4}; V learned = {:.4} x V true + const (the learned energy scale; the control gains act divided by it)",
+            r.potential_scale.unwrap_or(f64::NAN)
+        ),
         None => println!("no learned V (MLP dynamics)"),
     }
     eprintln!("wrote {}", path.display());
@@ -766,6 +773,14 @@ fn control(a: ControlArgs) -> Result<()> {
         kp: vector("--kp", &a.kp)?,
         kd: vector("--kd", &a.kd)?,
         tuned: a.gains == GainSet::Tuned,
+        filter: match vector("--filter", &a.filter)? {
+            Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter {
+                alpha: v[0],
+                beta: v[1],
+            }),
+            Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
+            None => None,
+        },
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
     let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;

@@ -56,6 +56,10 @@ pub struct TunedGains {
     pub kp: Vec<f64>,
     /// Derivative gains, one per coordinate.
     pub kd: Vec<f64>,
+    /// Velocities from an alpha-beta filter of the encodings (absent: their
+    /// plain difference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<crate::control::VelocityFilter>,
     /// How they were chosen (the command, the starts they were chosen on).
     pub note: String,
 }
@@ -216,6 +220,9 @@ impl Config {
             if let Some(t) = &c.tuned {
                 spec.check_per_coordinate("control.tuned.kp", &t.kp, "values")?;
                 spec.check_per_coordinate("control.tuned.kd", &t.kd, "values")?;
+                if let Some(f) = &t.filter {
+                    f.check("control.tuned.filter")?;
+                }
             }
         }
         if let Some((key, why)) = self.model.incompatibility() {

@@ -26,6 +26,57 @@ pub const GOAL_TOLERANCE: f64 = 0.1;
 /// ... and every velocity below this in magnitude, over [`SETTLE_STEPS`].
 pub const VELOCITY_TOLERANCE: f64 = 0.5;
 
+/// An alpha-beta filter of the encoded coordinates (a constant-velocity
+/// tracker): each frame the track is predicted one step, and the residual r
+/// of the encoding against the prediction corrects it, q += alpha r and
+/// qdot += beta r / dt. The paper's plain difference of successive
+/// encodings turns an encoder's one-pixel steps (a hard-edged 9-pixel cart
+/// moves in steps of 0.075 m) into velocity spikes of 1.5 m/s that the
+/// derivative gain amplifies; the filter trades them for a short lag.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VelocityFilter {
+    /// Position correction, in (0, 1].
+    pub alpha: f64,
+    /// Velocity correction, in (0, 4 - 2 alpha) (the filter's stable range).
+    pub beta: f64,
+}
+
+impl VelocityFilter {
+    /// Refuses values outside the stable range, naming `key`.
+    pub fn check(&self, key: &str) -> Result<()> {
+        let (a, b) = (self.alpha, self.beta);
+        if !(a > 0.0 && a <= 1.0 && b > 0.0 && b < 4.0 - 2.0 * a) {
+            return Err(Error::invalid(
+                key,
+                format!("alpha {a}, beta {b}: need 0 < alpha <= 1 and 0 < beta < 4 - 2 alpha"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// One update of the track (q, qdot) by a measurement of q taken `dt`
+    /// after it; residuals of angles (`angle[j]`) are wrapped to (-pi, pi].
+    pub fn step(
+        &self,
+        (q, v): (&[f64], &[f64]),
+        measured: &[f64],
+        angle: &[bool],
+        dt: f64,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let mut q1 = Vec::with_capacity(q.len());
+        let mut v1 = Vec::with_capacity(q.len());
+        for j in 0..q.len() {
+            let predicted = q[j] + v[j] * dt;
+            let d = measured[j] - predicted;
+            let r = if angle[j] { d.sin().atan2(d.cos()) } else { d };
+            q1.push(predicted + self.alpha * r);
+            v1.push(v[j] + self.beta * r / dt);
+        }
+        (q1, v1)
+    }
+}
+
 /// The controller's diagonal gains.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Gains {
@@ -238,28 +289,77 @@ impl Observer for TrueStates {
 }
 
 /// Rendered frames through a trained model's encoder; velocities by the
-/// model's own finite difference of successive encodings.
+/// model's own finite difference of successive encodings, or by an
+/// alpha-beta filter of them.
 pub struct ImageObserver<'a> {
     model: &'a CaVae,
     renderer: FrameRenderer,
     device: Device,
     previous: Option<Vec<Code>>,
+    filter: Option<VelocityFilter>,
+    /// The filter's track (coordinates, velocities) after the last frame.
+    track: Option<(Vec<f64>, Vec<f64>)>,
+    /// Frames observed this episode.
+    frames: usize,
 }
 
 impl<'a> ImageObserver<'a> {
     /// An observer rendering with a new off-screen renderer for `sim`.
-    pub fn new(model: &'a CaVae, sim: &Simulator, device: &Device) -> Result<Self> {
+    pub fn new(
+        model: &'a CaVae,
+        sim: &Simulator,
+        device: &Device,
+        filter: Option<VelocityFilter>,
+    ) -> Result<Self> {
         Ok(Self {
             model,
             renderer: FrameRenderer::new(sim)?,
             device: device.clone(),
             previous: None,
+            filter,
+            track: None,
+            frames: 0,
         })
     }
 
     /// Forgets the previous frame (a new episode).
     pub fn reset(&mut self) {
         self.previous = None;
+        self.track = None;
+        self.frames = 0;
+    }
+
+    /// The filter's (embedding, velocity) for this frame's codes, given the
+    /// plain difference `diff`: the first two frames start the track (at
+    /// the encoding, with the plain difference as velocity), later ones
+    /// update it.
+    fn filtered(
+        &mut self,
+        f: VelocityFilter,
+        codes: &[Code],
+        embedding: Vec<f64>,
+        diff: Vec<f64>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let angle: Vec<bool> = codes
+            .iter()
+            .map(|c| matches!(c, Code::Angle { .. }))
+            .collect();
+        let measured: Vec<f64> = codes
+            .iter()
+            .flat_map(|c| to_f64(c.mean_coordinate()))
+            .collect();
+        let Some((q, v)) = self.track.take().filter(|_| self.frames >= 2) else {
+            self.track = Some((measured, diff.clone()));
+            return (embedding, diff);
+        };
+        let (q1, v1) = f.step((&q, &v), &measured, &angle, DT);
+        let embedding = q1
+            .iter()
+            .zip(&angle)
+            .flat_map(|(&q, &a)| if a { vec![q.cos(), q.sin()] } else { vec![q] })
+            .collect();
+        self.track = Some((q1, v1.clone()));
+        (embedding, v1)
     }
 
     fn encode(&mut self, sim: &mut Simulator, state: &[f64]) -> Result<(Vec<Code>, Vec<u8>)> {
@@ -296,11 +396,11 @@ impl Observer for ImageObserver<'_> {
         state: &[f64],
     ) -> Result<(Observation, Option<Vec<u8>>)> {
         let (codes, frame) = self.encode(sim, state)?;
-        let embedding = codes
+        let mut embedding: Vec<f64> = codes
             .iter()
             .flat_map(|c| to_f64(c.mean_embedding()))
             .collect();
-        let velocity = match &self.previous {
+        let mut velocity: Vec<f64> = match &self.previous {
             Some(prev) => prev
                 .iter()
                 .zip(&codes)
@@ -308,6 +408,10 @@ impl Observer for ImageObserver<'_> {
                 .collect(),
             None => vec![0.0; codes.len()],
         };
+        if let Some(f) = self.filter {
+            (embedding, velocity) = self.filtered(f, &codes, embedding, velocity);
+        }
+        self.frames += 1;
         self.previous = Some(codes);
         Ok((
             Observation {
@@ -459,9 +563,12 @@ pub struct ControlRequest {
     pub kp: Option<Vec<f64>>,
     /// Derivative gains (default: the config's control.kd).
     pub kd: Option<Vec<f64>>,
-    /// Start from the config's `control.tuned` gains instead of the paper's
-    /// (`kp` / `kd` still override them).
+    /// Start from the config's `control.tuned` gains (and its filter)
+    /// instead of the paper's (`kp` / `kd` / `filter` still override them).
     pub tuned: bool,
+    /// Velocities from an alpha-beta filter of the encodings instead of
+    /// their plain difference.
+    pub filter: Option<VelocityFilter>,
 }
 
 /// One episode's result, as `summary.json` lists it.
@@ -490,6 +597,9 @@ pub struct ControlSummary {
     pub goal: Vec<f64>,
     /// Gains used.
     pub gains: Gains,
+    /// The velocity filter used (None: the plain difference of encodings).
+    #[serde(default)]
+    pub velocity_filter: Option<VelocityFilter>,
     /// Control steps per episode (of 0.05 s).
     pub steps: usize,
     /// Episodes run.
@@ -564,7 +674,7 @@ pub fn control_run(
     if req.starts == Some(0) {
         return Err(Error::invalid("--starts", "must be at least 1"));
     }
-    let (kp, kd) = if req.tuned {
+    let (kp, kd, filter) = if req.tuned {
         let t = settings.tuned.clone().ok_or_else(|| {
             Error::invalid(
                 "--gains",
@@ -574,9 +684,9 @@ pub fn control_run(
                 ),
             )
         })?;
-        (t.kp, t.kd)
+        (t.kp, t.kd, t.filter)
     } else {
-        (settings.kp, settings.kd)
+        (settings.kp, settings.kd, None)
     };
     let gains = Gains {
         kp: req.kp.clone().unwrap_or(kp),
@@ -585,13 +695,17 @@ pub fn control_run(
     // Checked here too, so the error names the flag rather than the config.
     spec.check_per_coordinate("--kp", &gains.kp, "gains")?;
     spec.check_per_coordinate("--kd", &gains.kd, "gains")?;
+    let filter = req.filter.or(filter);
+    if let Some(f) = &req.filter {
+        f.check("--filter")?;
+    }
     let starts = match req.starts {
         Some(k) => random_starts(spec, k, req.seed),
         None => vec![start],
     };
     let learned = LearnedControl::new(&model, &device)?;
     let mut sim = Simulator::new(spec)?;
-    let mut observer = ImageObserver::new(&model, &sim, &device)?;
+    let mut observer = ImageObserver::new(&model, &sim, &device, filter)?;
     let dir = req.dir.clone().unwrap_or_else(|| run.root.join("control"));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let (mut episodes, mut results, mut files) = (Vec::new(), Vec::new(), Vec::new());
@@ -620,6 +734,7 @@ pub fn control_run(
         system: spec.name.to_string(),
         goal,
         gains,
+        velocity_filter: filter,
         steps,
         starts: results.len(),
         seed: req.starts.map(|_| req.seed),

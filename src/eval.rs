@@ -39,6 +39,12 @@ pub struct EvalReport {
     /// test frames' true configurations (mapped through the fits); None for
     /// MLP dynamics, which have no V, and for a Cartesian latent.
     pub potential_corr: Option<f64>,
+    /// The least-squares scale of the learned V against the true one (V
+    /// learned ~ scale * V true + offset): M, V and g are learned up to one
+    /// common factor, and this is it; the controller's gains act divided by
+    /// it. None where `potential_corr` is.
+    #[serde(default)]
+    pub potential_scale: Option<f64>,
     /// The learned link length in metres, for systems with one.
     pub link_length_m: Option<f64>,
 }
@@ -349,16 +355,16 @@ pub fn fit_coordinates(
         .collect()
 }
 
-/// Pearson correlation of the learned V with the true V at the true
-/// configurations of up to 2048 frames of `ds`, each mapped to learned
-/// coordinates through the inverse fits (None without a learned V: the MLP
-/// dynamics).
-pub fn potential_correlation(
+/// Pearson correlation and least-squares scale of the learned V against the
+/// true V at the true configurations of up to 2048 frames of `ds`, each
+/// mapped to learned coordinates through the inverse fits (None without a
+/// learned V: the MLP dynamics).
+pub fn potential_fit(
     model: &CaVae,
     fits: &[CoordFit],
     ds: &DataSet,
     device: &Device,
-) -> Option<f64> {
+) -> Option<(f64, f64)> {
     let parts = model.parts()?;
     let spec = ds.spec();
     let truth = TrueModel::new(spec.kind);
@@ -385,7 +391,7 @@ pub fn potential_correlation(
         .into_iter()
         .map(|x| x as f64)
         .collect();
-    Some(pearson(&v, &true_v))
+    Some((pearson(&v, &true_v), affine_fit(&true_v, &v).0))
 }
 
 /// Pearson correlation coefficient.
@@ -414,13 +420,13 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
     let spec = train.spec();
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one, so they get no coordinate or V comparison.
-    let (coordinates, potential_corr) = if model.cartesian() {
+    let (coordinates, potential) = if model.cartesian() {
         (Vec::new(), None)
     } else {
         let fit = learned_and_true(&model, &train, &device);
         let held = learned_and_true(&model, &test, &device);
         let coordinates = fit_coordinates(spec, &fit, &held);
-        let potential = potential_correlation(&model, &coordinates, &test, &device);
+        let potential = potential_fit(&model, &coordinates, &test, &device);
         (coordinates, potential)
     };
     // Normalised image units are half the view per unit.
@@ -436,7 +442,8 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
         test_mse,
         windows: (n_train, n_test),
         coordinates,
-        potential_corr,
+        potential_corr: potential.map(|p| p.0),
+        potential_scale: potential.map(|p| p.1),
         link_length_m,
     })
 }

@@ -191,6 +191,33 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     )
     .unwrap();
     assert_eq!((s.gains.kp, s.gains.kd), (vec![1.0, 2.0], vec![0.5, 0.25]));
+    assert_eq!(
+        s.velocity_filter, None,
+        "the paper's plain difference by default"
+    );
+    // A velocity filter is used and recorded; one outside its range is refused.
+    let filter = lagvae::control::VelocityFilter {
+        alpha: 0.5,
+        beta: 0.1,
+    };
+    let (s, _) = control_run(
+        &run,
+        &ControlRequest {
+            steps: Some(4),
+            filter: Some(filter),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.velocity_filter, Some(filter));
+    let e = bad(ControlRequest {
+        filter: Some(lagvae::control::VelocityFilter {
+            alpha: 0.0,
+            beta: 0.1,
+        }),
+        ..Default::default()
+    });
+    assert!(e.contains("--filter"), "{e}");
     // Tuned gains: refused, naming the flag and the section, until the
     // run's config has them; then used, and --kp still overrides them.
     let tuned = |kp: Option<Vec<f64>>| ControlRequest {
@@ -206,6 +233,7 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     settings.tuned = Some(lagvae::config::TunedGains {
         kp: vec![3.0, 4.0],
         kd: vec![0.3, 0.4],
+        filter: None,
         note: "test".into(),
     });
     with.control = Some(settings);
@@ -220,4 +248,61 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     std::fs::write(run.config(), wrong.to_yaml()).unwrap();
     let e = bad(tuned(None));
     assert!(e.contains("control.tuned.kd"), "{e}");
+}
+
+#[test]
+fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
+    use lagvae::control::VelocityFilter;
+    let f = VelocityFilter {
+        alpha: 0.5,
+        beta: 0.1,
+    };
+    let dt = 0.05;
+    // A cart at 0.6 m/s seen through a 0.075 m pixel grid (and a pole angle
+    // at 2 rad/s): the plain difference jumps between 0 and 1.5 m/s.
+    let (speed, omega, px) = (0.6, 2.0, 0.075);
+    let seen = |k: usize| {
+        let t = k as f64 * dt;
+        let r = ((0.1 + speed * t) / px).round() * px;
+        let phi = 3.0 + omega * t; // crosses pi at t = 0.07 s
+        (r, phi.sin().atan2(phi.cos()))
+    };
+    let (r0, p0) = seen(0);
+    let (r1, p1) = seen(1);
+    let mut q = vec![r1, p1];
+    let mut v = vec![(r1 - r0) / dt, (p1 - p0) / dt];
+    let (mut filtered, mut plain) = (Vec::new(), Vec::new());
+    let mut prev = r1;
+    for k in 2..200 {
+        let (r, p) = seen(k);
+        (q, v) = f.step((&q, &v), &[r, p], &[false, true], dt);
+        if k >= 60 {
+            filtered.push(v[0]);
+            plain.push((r - prev) / dt);
+            assert!((v[1] - omega).abs() < 0.05, "step {k}: pole {}", v[1]);
+        }
+        prev = r;
+    }
+    let stats = |x: &[f64]| {
+        let m = x.iter().sum::<f64>() / x.len() as f64;
+        let sd = (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
+        (m, sd)
+    };
+    let (mf, sf) = stats(&filtered);
+    let (mp, sp) = stats(&plain);
+    assert!(
+        (mf - speed).abs() < 0.05 && (mp - speed).abs() < 0.05,
+        "{mf} {mp}"
+    );
+    assert!(sf < sp / 3.0, "filtered sd {sf}, plain sd {sp}");
+    // Outside the stable range it is refused, naming the key.
+    let e = VelocityFilter {
+        alpha: 0.9,
+        beta: 2.5,
+    }
+    .check("--filter")
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--filter") && e.contains("beta"), "{e}");
+    assert!(f.check("--filter").is_ok());
 }
