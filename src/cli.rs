@@ -60,6 +60,15 @@ struct ReproduceArgs {
     jobs: usize,
 }
 
+/// The one-step predictions of `--filter`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FilterPredict {
+    /// At constant velocity.
+    Constant,
+    /// By the learned dynamics under the applied control.
+    Learned,
+}
+
 /// The gain sets a run's config offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum GainSet {
@@ -105,6 +114,10 @@ struct ControlArgs {
     /// their plain difference; default: control.tuned.filter with --gains tuned).
     #[arg(long, value_name = "ALPHA,BETA")]
     filter: Option<String>,
+    /// How --filter predicts the track one step: at constant velocity, or by
+    /// the learned dynamics under the applied control.
+    #[arg(long, value_enum, default_value = "constant", requires = "filter")]
+    filter_predict: FilterPredict,
     /// rerun logging of the first episode (frames, coordinates, controls):
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -777,6 +790,10 @@ fn control(a: ControlArgs) -> Result<()> {
             Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter {
                 alpha: v[0],
                 beta: v[1],
+                predict: match a.filter_predict {
+                    FilterPredict::Constant => lagvae::control::Prediction::Constant,
+                    FilterPredict::Learned => lagvae::control::Prediction::Learned,
+                },
             }),
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
             None => None,

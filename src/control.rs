@@ -40,6 +40,21 @@ pub struct VelocityFilter {
     pub alpha: f64,
     /// Velocity correction, in (0, 4 - 2 alpha) (the filter's stable range).
     pub beta: f64,
+    /// How the track is predicted one step.
+    #[serde(default)]
+    pub predict: Prediction,
+}
+
+/// The filter's one-step prediction of the track.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// At constant velocity.
+    #[default]
+    Constant,
+    /// By the learned dynamics under the control just applied (RK4): no
+    /// lag where the controls accelerate the system.
+    Learned,
 }
 
 impl VelocityFilter {
@@ -56,8 +71,21 @@ impl VelocityFilter {
     }
 
     /// One update of the track (q, qdot) by a measurement of q taken `dt`
-    /// after it; residuals of angles (`angle[j]`) are wrapped to (-pi, pi].
+    /// after it, predicting at constant velocity.
     pub fn step(
+        &self,
+        (q, v): (&[f64], &[f64]),
+        measured: &[f64],
+        angle: &[bool],
+        dt: f64,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let predicted: Vec<f64> = q.iter().zip(v).map(|(q, v)| q + v * dt).collect();
+        self.correct((&predicted, v), measured, angle, dt)
+    }
+
+    /// The correction of a predicted track (q, qdot) by a measurement of q;
+    /// residuals of angles (`angle[j]`) are wrapped to (-pi, pi].
+    pub fn correct(
         &self,
         (q, v): (&[f64], &[f64]),
         measured: &[f64],
@@ -67,10 +95,9 @@ impl VelocityFilter {
         let mut q1 = Vec::with_capacity(q.len());
         let mut v1 = Vec::with_capacity(q.len());
         for j in 0..q.len() {
-            let predicted = q[j] + v[j] * dt;
-            let d = measured[j] - predicted;
+            let d = measured[j] - q[j];
             let r = if angle[j] { d.sin().atan2(d.cos()) } else { d };
-            q1.push(predicted + self.alpha * r);
+            q1.push(q[j] + self.alpha * r);
             v1.push(v[j] + self.beta * r / dt);
         }
         (q1, v1)
@@ -260,6 +287,8 @@ pub trait Observer {
         sim: &mut Simulator,
         state: &[f64],
     ) -> Result<(Observation, Option<Vec<u8>>)>;
+    /// The control held from the last observed state to the next.
+    fn applied(&mut self, _u: &[f64]) {}
 }
 
 /// True states, as the true model's coordinates: the test of the loop.
@@ -301,6 +330,8 @@ pub struct ImageObserver<'a> {
     track: Option<(Vec<f64>, Vec<f64>)>,
     /// Frames observed this episode.
     frames: usize,
+    /// The control applied since the last frame.
+    last_u: Vec<f64>,
 }
 
 impl<'a> ImageObserver<'a> {
@@ -319,6 +350,7 @@ impl<'a> ImageObserver<'a> {
             filter,
             track: None,
             frames: 0,
+            last_u: Vec::new(),
         })
     }
 
@@ -327,6 +359,44 @@ impl<'a> ImageObserver<'a> {
         self.previous = None;
         self.track = None;
         self.frames = 0;
+        self.last_u.clear();
+    }
+
+    /// The track (q, qdot) one frame on under the learned dynamics and the
+    /// control applied since (RK4, as the evaluation).
+    fn predict_learned(&self, q: &[f64], v: &[f64], angle: &[bool]) -> (Vec<f64>, Vec<f64>) {
+        let mut z: Vec<f32> = q
+            .iter()
+            .zip(angle)
+            .flat_map(|(&q, &a)| if a { vec![q.cos(), q.sin()] } else { vec![q] })
+            .map(|x| x as f32)
+            .collect();
+        z.extend(v.iter().map(|&x| x as f32));
+        let width = z.len();
+        let z = Tensor::<2>::from_data(TensorData::new(z, [1, width]), &self.device);
+        let u: Vec<f32> = self.last_u.iter().map(|&x| x as f32).collect();
+        let m = u.len();
+        let u = Tensor::<2>::from_data(TensorData::new(u, [1, m]), &self.device);
+        let z1 = to_f64(
+            self.model
+                .rollout(z, u, 1, crate::model::integrate::Integrator::Rk4)
+                .pop()
+                .expect("a rollout of one step has two states"),
+        );
+        let de = width - q.len();
+        let (e1, v1) = z1.split_at(de);
+        let mut q1 = Vec::with_capacity(q.len());
+        let mut at = 0;
+        for &a in angle {
+            if a {
+                q1.push(e1[at + 1].atan2(e1[at]));
+                at += 2;
+            } else {
+                q1.push(e1[at]);
+                at += 1;
+            }
+        }
+        (q1, v1.to_vec())
     }
 
     /// The filter's (embedding, velocity) for this frame's codes, given the
@@ -352,7 +422,13 @@ impl<'a> ImageObserver<'a> {
             self.track = Some((measured, diff.clone()));
             return (embedding, diff);
         };
-        let (q1, v1) = f.step((&q, &v), &measured, &angle, DT);
+        let (q1, v1) = match f.predict {
+            Prediction::Learned if !self.last_u.is_empty() => {
+                let predicted = self.predict_learned(&q, &v, &angle);
+                f.correct((&predicted.0, &predicted.1), &measured, &angle, DT)
+            }
+            _ => f.step((&q, &v), &measured, &angle, DT),
+        };
         let embedding = q1
             .iter()
             .zip(&angle)
@@ -420,6 +496,10 @@ impl Observer for ImageObserver<'_> {
             },
             Some(frame),
         ))
+    }
+
+    fn applied(&mut self, u: &[f64]) {
+        self.last_u = u.to_vec();
     }
 }
 
@@ -514,6 +594,7 @@ pub fn run_episode(
             clipped_steps += 1;
         }
         let u: Vec<f64> = u.iter().map(|x| x.clamp(-limit, limit)).collect();
+        observer.applied(&u);
         sim.set(&state, &u)?;
         sim.step_frame()?;
         state = sim.state();

@@ -5,7 +5,7 @@
 mod common;
 
 use lagvae::config::ControlConfig;
-use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
+use lagvae::control::{control_run, run_episode, ControlRequest, Gains, Prediction, TrueStates};
 use lagvae::physics::TrueModel;
 use lagvae::sim::Simulator;
 use lagvae::system::SystemKind;
@@ -196,24 +196,30 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
         "the paper's plain difference by default"
     );
     // A velocity filter is used and recorded; one outside its range is refused.
-    let filter = lagvae::control::VelocityFilter {
-        alpha: 0.5,
-        beta: 0.1,
-    };
-    let (s, _) = control_run(
-        &run,
-        &ControlRequest {
-            steps: Some(4),
-            filter: Some(filter),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    assert_eq!(s.velocity_filter, Some(filter));
+    for predict in [Prediction::Constant, Prediction::Learned] {
+        let filter = lagvae::control::VelocityFilter {
+            alpha: 0.5,
+            beta: 0.1,
+            predict,
+        };
+        let (s, eps) = control_run(
+            &run,
+            &ControlRequest {
+                steps: Some(5),
+                filter: Some(filter),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(s.velocity_filter, Some(filter));
+        let observed = eps[0].observed.iter().flatten();
+        assert!(observed.into_iter().all(|x| x.is_finite()), "{predict:?}");
+    }
     let e = bad(ControlRequest {
         filter: Some(lagvae::control::VelocityFilter {
             alpha: 0.0,
             beta: 0.1,
+            predict: Prediction::Constant,
         }),
         ..Default::default()
     });
@@ -256,6 +262,7 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     let f = VelocityFilter {
         alpha: 0.5,
         beta: 0.1,
+        predict: lagvae::control::Prediction::Constant,
     };
     let dt = 0.05;
     // A cart at 0.6 m/s seen through a 0.075 m pixel grid (and a pole angle
@@ -299,6 +306,7 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     let e = VelocityFilter {
         alpha: 0.9,
         beta: 2.5,
+        predict: lagvae::control::Prediction::Constant,
     }
     .check("--filter")
     .unwrap_err()
