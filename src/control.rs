@@ -26,10 +26,10 @@ pub const GOAL_TOLERANCE: f64 = 0.1;
 /// ... and every velocity below this in magnitude, over [`SETTLE_STEPS`].
 pub const VELOCITY_TOLERANCE: f64 = 0.5;
 
-/// An alpha-beta filter of the encoded coordinates (a constant-velocity
-/// tracker): each frame the track is predicted one step, and the residual r
-/// of the encoding against the prediction corrects it, q += alpha r and
-/// qdot += beta r / dt. The paper's plain difference of successive
+/// An alpha-beta filter of the encoded coordinates, for the velocities:
+/// each frame the track is predicted one step (at constant velocity, or by
+/// the learned dynamics), and the residual r of the encoding against the
+/// prediction corrects it, q += alpha r and qdot += beta r / dt. The paper's plain difference of successive
 /// encodings turns an encoder's one-pixel steps (a hard-edged 9-pixel cart
 /// moves in steps of 0.075 m) into velocity spikes of 1.5 m/s that the
 /// derivative gain amplifies; the filter trades them for a short lag.
@@ -399,17 +399,14 @@ impl<'a> ImageObserver<'a> {
         (q1, v1.to_vec())
     }
 
-    /// The filter's (embedding, velocity) for this frame's codes, given the
-    /// plain difference `diff`: the first two frames start the track (at
-    /// the encoding, with the plain difference as velocity), later ones
-    /// update it.
-    fn filtered(
-        &mut self,
-        f: VelocityFilter,
-        codes: &[Code],
-        embedding: Vec<f64>,
-        diff: Vec<f64>,
-    ) -> (Vec<f64>, Vec<f64>) {
+    /// The filter's velocity for this frame's codes, given the plain
+    /// difference `diff`: the first two frames start the track (at the
+    /// encoding, with the plain difference as velocity), later ones update
+    /// it. Only the velocity is used: the track's position lags the
+    /// encoding wherever the prediction is biased (measured on the cartpole:
+    /// the pole held 0.3 rad off the goal), while the encoding's own error
+    /// is a fraction of a pixel.
+    fn filtered(&mut self, f: VelocityFilter, codes: &[Code], diff: Vec<f64>) -> Vec<f64> {
         let angle: Vec<bool> = codes
             .iter()
             .map(|c| matches!(c, Code::Angle { .. }))
@@ -420,7 +417,7 @@ impl<'a> ImageObserver<'a> {
             .collect();
         let Some((q, v)) = self.track.take().filter(|_| self.frames >= 2) else {
             self.track = Some((measured, diff.clone()));
-            return (embedding, diff);
+            return diff;
         };
         let (q1, v1) = match f.predict {
             Prediction::Learned if !self.last_u.is_empty() => {
@@ -429,13 +426,8 @@ impl<'a> ImageObserver<'a> {
             }
             _ => f.step((&q, &v), &measured, &angle, DT),
         };
-        let embedding = q1
-            .iter()
-            .zip(&angle)
-            .flat_map(|(&q, &a)| if a { vec![q.cos(), q.sin()] } else { vec![q] })
-            .collect();
         self.track = Some((q1, v1.clone()));
-        (embedding, v1)
+        v1
     }
 
     fn encode(&mut self, sim: &mut Simulator, state: &[f64]) -> Result<(Vec<Code>, Vec<u8>)> {
@@ -472,7 +464,7 @@ impl Observer for ImageObserver<'_> {
         state: &[f64],
     ) -> Result<(Observation, Option<Vec<u8>>)> {
         let (codes, frame) = self.encode(sim, state)?;
-        let mut embedding: Vec<f64> = codes
+        let embedding: Vec<f64> = codes
             .iter()
             .flat_map(|c| to_f64(c.mean_embedding()))
             .collect();
@@ -485,7 +477,7 @@ impl Observer for ImageObserver<'_> {
             None => vec![0.0; codes.len()],
         };
         if let Some(f) = self.filter {
-            (embedding, velocity) = self.filtered(f, &codes, embedding, velocity);
+            velocity = self.filtered(f, &codes, velocity);
         }
         self.frames += 1;
         self.previous = Some(codes);
