@@ -18,7 +18,7 @@ train:
   t_pred: 4               # windows of 5 frames
   integrator: euler       # Euler while training, as the paper
   lr: 1.0e-3
-  lr_steps: [[30, 3.0e-4]]  # [epoch, lr]: lr from that epoch on (the training recon stopped falling at 1e-3 from epoch 23, 97-105)
+  lr_steps: [[30, 3.0e-4], [51, 1.0e-4]]  # [epoch, lr]: lr from that epoch on (the training recon stopped falling at 1e-3 from epoch 23, 97-105, and at 3e-4 from epoch 44, 90-91)
   adam_epsilon: 1.0e-8    # PyTorch's default
   batch: 1024
   epochs: 500
