@@ -818,7 +818,11 @@ fn control(a: ControlArgs) -> Result<()> {
                 .collect::<Vec<_>>(),
             r.clipped_steps,
             summary.steps,
-            if r.success { "success" } else { "failure" }
+            match (r.success, r.diverged_at) {
+                (true, _) => "success".to_string(),
+                (false, Some(k)) => format!("failure (non-finite control at step {k}: ended)"),
+                (false, None) => "failure".to_string(),
+            }
         );
     }
     eprintln!(

@@ -515,8 +515,12 @@ pub struct Episode {
     /// The largest goal error over the last [`SETTLE_STEPS`] states.
     pub settle_error: f64,
     /// Within [`GOAL_TOLERANCE`] and [`VELOCITY_TOLERANCE`] over the last
-    /// [`SETTLE_STEPS`] states.
+    /// [`SETTLE_STEPS`] states (never for an episode that diverged).
     pub success: bool,
+    /// The step at which the control law gave a non-finite control (a
+    /// learned model driven far outside its data); the episode ends there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged_at: Option<usize>,
     /// Rendered frames (when the observer renders), one per state observed.
     #[serde(skip)]
     pub frames: Vec<Vec<u8>>,
@@ -562,6 +566,7 @@ pub fn run_episode(
     let mut states = vec![state.clone()];
     let (mut controls, mut observed, mut frames) = (Vec::new(), Vec::new(), Vec::new());
     let mut clipped_steps = 0;
+    let mut diverged_at = None;
     for step in 0..=steps {
         let (obs, frame) = observer.observe(sim, &state)?;
         observed.push(coordinates(&model.kinds(), &obs.embedding));
@@ -577,10 +582,10 @@ pub fn run_episode(
             control_law(model, &obs, &goal_observed, gains)
         };
         if u.iter().any(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                "control",
-                format!("the control law gave a non-finite control {u:?} at step {step}"),
-            ));
+            // One diverging episode is that start's failure, not the end of
+            // a run over many starts.
+            diverged_at = Some(step);
+            break;
         }
         if u.iter().any(|x| x.abs() > limit) {
             clipped_steps += 1;
@@ -605,7 +610,10 @@ pub fn run_episode(
     let last = states.last().expect("the start is a state");
     Ok(Episode {
         final_error: goal_error(spec, &last[..n], goal_true),
-        success: settle_error < GOAL_TOLERANCE && settle_velocity < VELOCITY_TOLERANCE,
+        success: diverged_at.is_none()
+            && settle_error < GOAL_TOLERANCE
+            && settle_velocity < VELOCITY_TOLERANCE,
+        diverged_at,
         settle_error,
         settle_velocity,
         states,
@@ -659,6 +667,9 @@ pub struct StartResult {
     pub clipped_steps: usize,
     /// The success criterion.
     pub success: bool,
+    /// The step at which the control became non-finite (the episode ended).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged_at: Option<usize>,
 }
 
 /// What `lagvae control` writes to RUN/control/summary.json (and prints).
@@ -792,6 +803,7 @@ pub fn control_run(
             settle_velocity: ep.settle_velocity,
             clipped_steps: ep.clipped_steps,
             success: ep.success,
+            diverged_at: ep.diverged_at,
         });
         if i < KEPT_EPISODES {
             let name = match req.starts {

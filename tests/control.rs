@@ -314,3 +314,48 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     assert!(e.contains("--filter") && e.contains("beta"), "{e}");
     assert!(f.check("--filter").is_ok());
 }
+
+#[test]
+fn an_episode_whose_control_turns_non_finite_ends_as_a_failure_at_that_step() {
+    // A model whose V gradient is NaN once the pendulum has moved away from
+    // its start: the episode stops there, marked, instead of failing the run.
+    struct Breaks(TrueModel);
+    impl lagvae::control::ControlModel for Breaks {
+        fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
+            lagvae::control::ControlModel::kinds(&self.0)
+        }
+        fn potential_grad(&self, e: &[f64]) -> nalgebra::DVector<f64> {
+            let g = lagvae::control::ControlModel::potential_grad(&self.0, e);
+            // e = (cos phi, sin phi); the start is phi = 3.14.
+            if e[0] > -0.99 {
+                g.map(|_| f64::NAN)
+            } else {
+                g
+            }
+        }
+        fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+            lagvae::control::ControlModel::input_matrix(&self.0, e)
+        }
+    }
+    let kind = SystemKind::Pendulum;
+    let task = ControlConfig::paper(kind);
+    let mut sim = Simulator::new(kind.spec()).unwrap();
+    let ep = run_episode(
+        &mut sim,
+        &mut TrueStates,
+        &Breaks(TrueModel::new(kind)),
+        &task.start,
+        &task.goal,
+        &Gains {
+            kp: task.kp.clone(),
+            kd: task.kd.clone(),
+        },
+        200,
+    )
+    .unwrap();
+    let k = ep.diverged_at.expect("the control turned non-finite");
+    assert!(k > 1 && k < 200, "step {k}");
+    assert!(!ep.success);
+    assert_eq!(ep.controls.len(), k, "one control per step before it");
+    assert!(ep.controls.iter().flatten().all(|u| u.is_finite()));
+}
