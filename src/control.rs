@@ -364,39 +364,29 @@ impl<'a> ImageObserver<'a> {
 
     /// The track (q, qdot) one frame on under the learned dynamics and the
     /// control applied since (RK4, as the evaluation).
-    fn predict_learned(&self, q: &[f64], v: &[f64], angle: &[bool]) -> (Vec<f64>, Vec<f64>) {
-        let mut z: Vec<f32> = q
-            .iter()
-            .zip(angle)
-            .flat_map(|(&q, &a)| if a { vec![q.cos(), q.sin()] } else { vec![q] })
-            .map(|x| x as f32)
-            .collect();
-        z.extend(v.iter().map(|&x| x as f32));
-        let width = z.len();
-        let z = Tensor::<2>::from_data(TensorData::new(z, [1, width]), &self.device);
-        let u: Vec<f32> = self.last_u.iter().map(|&x| x as f32).collect();
-        let m = u.len();
-        let u = Tensor::<2>::from_data(TensorData::new(u, [1, m]), &self.device);
+    fn predict_learned(&self, q: &[f64], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let kinds = self.model.embedding().kinds();
+        let mut z = embed(kinds, q);
+        let de = z.len();
+        z.extend(v);
+        let row = |x: &[f64]| {
+            let x: Vec<f32> = x.iter().map(|&x| x as f32).collect();
+            let n = x.len();
+            Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device)
+        };
         let z1 = to_f64(
             self.model
-                .rollout(z, u, 1, crate::model::integrate::Integrator::Rk4)
+                .rollout(
+                    row(&z),
+                    row(&self.last_u),
+                    1,
+                    crate::model::integrate::Integrator::Rk4,
+                )
                 .pop()
                 .expect("a rollout of one step has two states"),
         );
-        let de = width - q.len();
         let (e1, v1) = z1.split_at(de);
-        let mut q1 = Vec::with_capacity(q.len());
-        let mut at = 0;
-        for &a in angle {
-            if a {
-                q1.push(e1[at + 1].atan2(e1[at]));
-                at += 2;
-            } else {
-                q1.push(e1[at]);
-                at += 1;
-            }
-        }
-        (q1, v1.to_vec())
+        (coordinates(kinds, e1), v1.to_vec())
     }
 
     /// The filter's velocity for this frame's codes, given the plain
@@ -407,9 +397,8 @@ impl<'a> ImageObserver<'a> {
     /// the pole held 0.3 rad off the goal), while the encoding's own error
     /// is a fraction of a pixel.
     fn filtered(&mut self, f: VelocityFilter, codes: &[Code], diff: Vec<f64>) -> Vec<f64> {
-        let angle: Vec<bool> = codes
-            .iter()
-            .map(|c| matches!(c, Code::Angle { .. }))
+        let angle: Vec<bool> = (self.model.embedding().kinds().iter())
+            .map(|&k| k == CoordKind::Angle)
             .collect();
         let measured: Vec<f64> = codes
             .iter()
@@ -421,7 +410,7 @@ impl<'a> ImageObserver<'a> {
         };
         let (q1, v1) = match f.predict {
             Prediction::Learned if !self.last_u.is_empty() => {
-                let predicted = self.predict_learned(&q, &v, &angle);
+                let predicted = self.predict_learned(&q, &v);
                 f.correct((&predicted.0, &predicted.1), &measured, &angle, DT)
             }
             _ => f.step((&q, &v), &measured, &angle, DT),

@@ -58,29 +58,36 @@ fn the_true_model_on_true_states_swings_every_system_up() {
     }
 }
 
+/// The true model with its potential gradient replaced by `f`.
+struct WithPotentialGrad<F>(TrueModel, F);
+
+impl<F: Fn(&TrueModel, &[f64]) -> nalgebra::DVector<f64>> lagvae::control::ControlModel
+    for WithPotentialGrad<F>
+{
+    fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
+        lagvae::control::ControlModel::kinds(&self.0)
+    }
+    fn potential_grad(&self, e: &[f64]) -> nalgebra::DVector<f64> {
+        (self.1)(&self.0, e)
+    }
+    fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+        lagvae::control::ControlModel::input_matrix(&self.0, e)
+    }
+}
+
 #[test]
 fn without_control_nothing_swings_up() {
     // The same loop with zero gains and no potential cancellation is the
     // uncontrolled system: it must fail the criterion (the test above can fail).
-    struct Free(TrueModel);
-    impl lagvae::control::ControlModel for Free {
-        fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
-            lagvae::control::ControlModel::kinds(&self.0)
-        }
-        fn potential_grad(&self, _e: &[f64]) -> nalgebra::DVector<f64> {
-            nalgebra::DVector::zeros(self.kinds().len())
-        }
-        fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
-            lagvae::control::ControlModel::input_matrix(&self.0, e)
-        }
-    }
     let kind = SystemKind::Pendulum;
     let task = ControlConfig::paper(kind);
     let mut sim = Simulator::new(kind.spec()).unwrap();
     let ep = run_episode(
         &mut sim,
         &mut TrueStates,
-        &Free(TrueModel::new(kind)),
+        &WithPotentialGrad(TrueModel::new(kind), |_: &TrueModel, _: &[f64]| {
+            nalgebra::DVector::zeros(1)
+        }),
         &task.start,
         &task.goal,
         &Gains {
@@ -319,31 +326,21 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
 fn an_episode_whose_control_turns_non_finite_ends_as_a_failure_at_that_step() {
     // A model whose V gradient is NaN once the pendulum has moved away from
     // its start: the episode stops there, marked, instead of failing the run.
-    struct Breaks(TrueModel);
-    impl lagvae::control::ControlModel for Breaks {
-        fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
-            lagvae::control::ControlModel::kinds(&self.0)
-        }
-        fn potential_grad(&self, e: &[f64]) -> nalgebra::DVector<f64> {
-            let g = lagvae::control::ControlModel::potential_grad(&self.0, e);
-            // e = (cos phi, sin phi); the start is phi = 3.14.
-            if e[0] > -0.99 {
-                g.map(|_| f64::NAN)
-            } else {
-                g
-            }
-        }
-        fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
-            lagvae::control::ControlModel::input_matrix(&self.0, e)
-        }
-    }
     let kind = SystemKind::Pendulum;
     let task = ControlConfig::paper(kind);
     let mut sim = Simulator::new(kind.spec()).unwrap();
     let ep = run_episode(
         &mut sim,
         &mut TrueStates,
-        &Breaks(TrueModel::new(kind)),
+        &WithPotentialGrad(TrueModel::new(kind), |t: &TrueModel, e: &[f64]| {
+            let g = lagvae::control::ControlModel::potential_grad(t, e);
+            // e = (cos phi, sin phi); the start is phi = 3.14.
+            if e[0] > -0.99 {
+                g.map(|_| f64::NAN)
+            } else {
+                g
+            }
+        }),
         &task.start,
         &task.goal,
         &Gains {
