@@ -554,6 +554,22 @@ fn eval(a: EvalArgs) -> Result<()> {
         r.test_mse * 1e3
     );
     println!("| windows | {} | {} |", r.windows.0, r.windows.1);
+    if let Some(b) = &r.test_breakdown {
+        let fmt = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{:.3}", x * 1e3))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        };
+        println!(
+            "test per-pixel MSE x 1e-3 by frame (0 reconstructed, the rest rolled out): {}",
+            fmt(&b.by_frame)
+        );
+        println!(
+            "test per-pixel MSE x 1e-3 by channel (sums to the total): {}",
+            fmt(&b.by_channel)
+        );
+    }
     for c in &r.coordinates {
         let unit = match c.kind {
             lagvae::system::CoordKind::Angle => "rad",

@@ -109,6 +109,11 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Compute threads (0: all cores).
     pub threads: usize,
+    /// A checkpoint folder whose model weights start this run (fine-tuning);
+    /// the optimiser and the epoch count start fresh. Relative paths are
+    /// taken from the working directory, like `data`.
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
 }
 
 /// Evaluation settings.

@@ -32,6 +32,9 @@ pub struct EvalReport {
     pub test_mse: f64,
     /// Windows evaluated (train, test).
     pub windows: (usize, usize),
+    /// Where the test error is: by frame of the window and by colour channel.
+    #[serde(default)]
+    pub test_breakdown: Option<MseBreakdown>,
     /// Learned-vs-true coordinates after the fit, one per coordinate (none
     /// for a Cartesian latent: PAIG).
     pub coordinates: Vec<CoordFit>,
@@ -47,6 +50,25 @@ pub struct EvalReport {
     pub potential_scale: Option<f64>,
     /// The learned link length in metres, for systems with one.
     pub link_length_m: Option<f64>,
+}
+
+/// One per-pixel MSE split two ways, so a reader sees whether the error is in
+/// the reconstructed frame 0 or the rolled-out ones, and in which object's
+/// channel.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MseBreakdown {
+    /// Per-pixel MSE of each frame of the window (their mean is the total).
+    pub by_frame: Vec<f64>,
+    /// Each channel's share of the total per-pixel MSE (their sum is the
+    /// total); with one object per channel, the error of each object.
+    pub by_channel: Vec<f64>,
+}
+
+impl MseBreakdown {
+    /// The total per-pixel MSE it splits.
+    pub fn total(&self) -> f64 {
+        self.by_channel.iter().sum()
+    }
 }
 
 /// The fit of one true coordinate from its learned one (on train) and its
@@ -164,9 +186,23 @@ pub fn per_pixel_mse(
     method: Integrator,
     device: &Device,
 ) -> (f64, usize) {
+    let (b, n) = mse_breakdown(model, ds, len, method, device);
+    (b.total(), n)
+}
+
+/// [`per_pixel_mse`] split by frame of the window and by channel.
+pub fn mse_breakdown(
+    model: &CaVae,
+    ds: &DataSet,
+    len: usize,
+    method: Integrator,
+    device: &Device,
+) -> (MseBreakdown, usize) {
     let windows = all_windows(ds, len);
     let img = ds.spec().image;
-    let mut total = 0.0;
+    let (c, hw) = (img.channels, img.height * img.width);
+    // Squared error summed over windows and pixels, per (frame, channel).
+    let mut sums = vec![0.0f64; len * c];
     for chunk in windows.chunks(512) {
         let (x, u) = batch_tensors(ds, chunk, len, device);
         let [t1, b, px] = x.dims();
@@ -174,11 +210,33 @@ pub fn per_pixel_mse(
         let pred = model
             .predict(frame(0), frame(1), u, t1 - 1, method)
             .reshape([t1, b, px]);
-        let sq: f64 = pred.sub(x).powi_scalar(2).sum().into_scalar::<f32>() as f64;
-        total += sq;
+        let sq: Vec<f32> = pred
+            .sub(x)
+            .powi_scalar(2)
+            .reshape([t1, b, c, hw])
+            .sum_dim(3)
+            .sum_dim(1)
+            .try_into_vec_as::<f32>()
+            .expect("float tensor");
+        for (acc, v) in sums.iter_mut().zip(sq) {
+            *acc += v as f64;
+        }
     }
     let n = windows.len();
-    (total / n as f64 / (img.height * img.width * len) as f64, n)
+    let per_pixel = (n * hw) as f64;
+    let by_frame = (0..len)
+        .map(|t| sums[t * c..(t + 1) * c].iter().sum::<f64>() / per_pixel)
+        .collect();
+    let by_channel = (0..c)
+        .map(|k| (0..len).map(|t| sums[t * c + k]).sum::<f64>() / (per_pixel * len as f64))
+        .collect();
+    (
+        MseBreakdown {
+            by_frame,
+            by_channel,
+        },
+        n,
+    )
 }
 
 fn wrap(a: f64) -> f64 {
@@ -416,7 +474,8 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
     let len = cfg.train.t_pred + 1;
     let method = cfg.eval.integrator;
     let (train_mse, n_train) = per_pixel_mse(&model, &train, len, method, &device);
-    let (test_mse, n_test) = per_pixel_mse(&model, &test, len, method, &device);
+    let (breakdown, n_test) = mse_breakdown(&model, &test, len, method, &device);
+    let test_mse = breakdown.total();
     let spec = train.spec();
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one, so they get no coordinate or V comparison.
@@ -441,6 +500,7 @@ pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
         train_mse,
         test_mse,
         windows: (n_train, n_test),
+        test_breakdown: Some(breakdown),
         coordinates,
         potential_corr: potential.map(|p| p.0),
         potential_scale: potential.map(|p| p.1),

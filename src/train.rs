@@ -239,6 +239,17 @@ pub fn train_observed(
         state = s;
         truncate_metrics(&run.metrics(), state.step)?;
     } else {
+        if let Some(from) = &cfg.train.init_from {
+            if !checkpoint::exists(from) {
+                return Err(Error::invalid(
+                    "train.init_from",
+                    format!("{}: no checkpoint here", from.display()),
+                ));
+            }
+            model = checkpoint::load(from, model, None)
+                .map_err(|e| Error::invalid("train.init_from", e.to_string()))?
+                .0;
+        }
         let _ = std::fs::remove_file(run.metrics());
     }
     let mut log = std::fs::OpenOptions::new()

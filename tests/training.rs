@@ -1,6 +1,7 @@
 //! Short trainings on a small generated pendulum data set: the loss falls and
 //! the learned angle moves toward the truth for several seeds, and a resumed
-//! run retraces an uninterrupted one. One test function, so that no other
+//! run retraces an uninterrupted one, and a fine-tuned run starts from its
+//! source's weights. One test function, so that no other
 //! training in this binary draws from burn's seeded generator meanwhile.
 mod common;
 
@@ -40,6 +41,7 @@ fn short_trainings_learn_and_resume_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 16, 20, 5);
 
+    let mut first_epoch_loss = f64::NAN;
     for seed in [1, 2] {
         let cfg = config(&data_dir, seed, 25);
         let run = RunDir::new(dir.path().join(format!("run-{seed}")));
@@ -58,6 +60,7 @@ fn short_trainings_learn_and_resume_exactly() {
             last < 0.5 * first,
             "seed {seed}: loss {first:.2} -> {last:.2}"
         );
+        first_epoch_loss = first;
         let (_, model, _) = lagvae::eval::load_model(&run, &eval_device()).unwrap();
         let after = angle_error(&cfg, &model);
         eprintln!(
@@ -130,4 +133,34 @@ fn short_trainings_learn_and_resume_exactly() {
     let mut other = config(&data_dir, 3, 3);
     other.train.lr = 5e-4;
     assert!(train(&other, &split, true, &mut |_| {}).is_err());
+
+    // Fine-tuning: a run started from seed 2's trained weights begins where
+    // that run ended, not where a fresh model does, and records the source in
+    // its saved config.
+    let source = RunDir::new(dir.path().join("run-2"));
+    let tuned = RunDir::new(dir.path().join("tuned"));
+    let mut cfg = config(&data_dir, 2, 1);
+    cfg.train.init_from = Some(source.best());
+    train(&cfg, &tuned, false, &mut |_| {}).unwrap();
+    let log = read_log(&tuned);
+    let mean = log.iter().map(|s| s.loss).sum::<f64>() / log.len() as f64;
+    assert!(
+        mean < 0.5 * first_epoch_loss,
+        "fine-tuned epoch 0 loss {mean:.2}, a fresh run's {first_epoch_loss:.2}"
+    );
+    assert_eq!(
+        tuned.load_config().unwrap().train.init_from,
+        Some(source.best())
+    );
+    // A missing folder, or weights of another shape, are refused by key.
+    for (from, width) in [(dir.path().join("nowhere"), 300), (source.best(), 16)] {
+        let mut cfg = config(&data_dir, 2, 1);
+        cfg.model.encoder_hidden = width;
+        cfg.train.init_from = Some(from.clone());
+        let out = RunDir::new(dir.path().join(format!("bad-{width}")));
+        let err = train(&cfg, &out, false, &mut |_| {})
+            .expect_err("a bad init_from must be refused")
+            .to_string();
+        assert!(err.contains("train.init_from"), "{}: {err}", from.display());
+    }
 }

@@ -268,6 +268,16 @@ fn short_trainings_lower_the_loss_of_both_systems() {
         // The trained run evaluates end to end: finite MSE, a fit per coordinate.
         let report = lagvae::eval::evaluate(&run, None).unwrap();
         assert!(report.test_mse.is_finite() && report.test_mse > 0.0);
+        // The breakdown splits exactly that error: its frames average to it,
+        // its channels sum to it, and the channel no object is drawn in
+        // (blue) has none.
+        let b = report.test_breakdown.as_ref().expect("a breakdown");
+        assert_eq!((b.by_frame.len(), b.by_channel.len()), (5, 3));
+        let frames = b.by_frame.iter().sum::<f64>() / 5.0;
+        assert!((frames - report.test_mse).abs() < 1e-9 * report.test_mse.max(1.0));
+        assert!((b.total() - report.test_mse).abs() < 1e-12);
+        assert!(b.by_channel[0] > 0.0 && b.by_channel[1] > 0.0);
+        assert_eq!(b.by_channel[2], 0.0, "{kind}: nothing is drawn in blue");
         assert_eq!(report.coordinates.len(), 2);
         assert_eq!(report.link_length_m.is_some(), kind == SystemKind::Acrobot);
     }
