@@ -211,6 +211,21 @@ struct EvalArgs {
     /// Data folder to evaluate on (default: the config's).
     #[arg(long)]
     data: Option<PathBuf>,
+    /// Integrator of the rollouts (default: the config's eval.integrator).
+    #[arg(long, value_enum)]
+    integrator: Option<EvalIntegrator>,
+    /// Where to write the report (default: RUN/eval.json).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The rollout integrators `lagvae eval --integrator` offers.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum EvalIntegrator {
+    /// Classical fourth-order Runge-Kutta (the paper's for evaluation).
+    Rk4,
+    /// Explicit Euler (the paper's for training).
+    Euler,
 }
 
 #[derive(Debug, Args)]
@@ -539,8 +554,12 @@ fn train(a: TrainArgs) -> Result<()> {
 
 fn eval(a: EvalArgs) -> Result<()> {
     let run = lagvae::train::RunDir::new(&a.run);
-    let r = lagvae::eval::evaluate(&run, a.data.as_deref())?;
-    let path = a.run.join("eval.json");
+    let integrator = a.integrator.map(|m| match m {
+        EvalIntegrator::Rk4 => lagvae::model::integrate::Integrator::Rk4,
+        EvalIntegrator::Euler => lagvae::model::integrate::Integrator::Euler,
+    });
+    let r = lagvae::eval::evaluate_with(&run, a.data.as_deref(), integrator)?;
+    let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));
     let json = serde_json::to_string_pretty(&r)?;
     lagvae::data::store::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;
     println!(

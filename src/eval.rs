@@ -464,10 +464,23 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
 
 /// Evaluates a run (on the data folder of its config, or `data`).
 pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
+    evaluate_with(run, data, None)
+}
+
+/// [`evaluate`] with the rollouts' integrator chosen (default: the config's
+/// `eval.integrator`).
+pub fn evaluate_with(
+    run: &RunDir,
+    data: Option<&Path>,
+    integrator: Option<Integrator>,
+) -> Result<EvalReport> {
     let device = eval_device();
     let (mut cfg, model, ckpt) = load_model(run, &device)?;
     if let Some(d) = data {
         cfg.data = d.to_path_buf();
+    }
+    if let Some(m) = integrator {
+        cfg.eval.integrator = m;
     }
     let train = load_split_or_generate(&cfg, "train")?;
     let test = load_split_or_generate(&cfg, "test")?;

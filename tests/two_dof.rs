@@ -278,6 +278,36 @@ fn short_trainings_lower_the_loss_of_both_systems() {
         assert!((b.total() - report.test_mse).abs() < 1e-12);
         assert!(b.by_channel[0] > 0.0 && b.by_channel[1] > 0.0);
         assert_eq!(b.by_channel[2], 0.0, "{kind}: nothing is drawn in blue");
+        // `lagvae eval --integrator euler --out F` rolls out with Euler and
+        // leaves RUN/eval.json alone; frame 1 is then the encoding of frame 1
+        // itself, so only the later frames differ from RK4's.
+        let before = std::fs::read(run.root.join("eval.json")).ok();
+        let out = dir.path().join(format!("eval-euler-{kind}.json"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))
+            .arg("eval")
+            .arg(&run.root)
+            .args(["--integrator", "euler", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        let euler: lagvae::eval::EvalReport =
+            serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        assert_eq!(
+            euler.integrator,
+            lagvae::model::integrate::Integrator::Euler
+        );
+        assert_eq!(std::fs::read(run.root.join("eval.json")).ok(), before);
+        let e = euler.test_breakdown.unwrap();
+        assert!((e.by_frame[0] - b.by_frame[0]).abs() < 1e-6 * b.by_frame[0]);
+        assert!(
+            e.by_frame[4] != b.by_frame[4],
+            "{kind}: Euler rolled out like RK4"
+        );
         assert_eq!(report.coordinates.len(), 2);
         assert_eq!(report.link_length_m.is_some(), kind == SystemKind::Acrobot);
     }
