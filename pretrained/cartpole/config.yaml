@@ -20,21 +20,20 @@ model:
   - 32
 train:
   t_pred: 4
-  integrator: euler
-  lr: 0.001
+  integrator: rk4
+  lr: 0.0001
   lr_steps:
-  - - 30
-    - 0.0003
-  - - 51
-    - 0.0001
+  - - 11
+    - 0.00003
   adam_epsilon: 1e-8
   batch: 1024
-  epochs: 500
+  epochs: 60
   lambda: 0.01
   lambda_anneal: false
   homogeneous_controls: true
   seed: 0
   threads: 2
+  init_from: pretrained/cartpole-euler/checkpoints/best
 eval:
   integrator: rk4
 control:
