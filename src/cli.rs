@@ -624,6 +624,33 @@ fn eval(a: EvalArgs) -> Result<()> {
         ),
         None => println!("no learned V (MLP dynamics)"),
     }
+    if let Some(ir) = &r.input_response {
+        let fmt = |a: &[Vec<f64>]| {
+            a.iter()
+                .map(|row| {
+                    row.iter()
+                        .map(|x| format!("{x:+.3}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        println!(
+            "M^-1 g at the control goal q = {:?} (true coordinates): learned [{}], true [{}]",
+            ir.at,
+            fmt(&ir.learned),
+            fmt(&ir.truth)
+        );
+        if let (Some(a), Some(b)) = (ir.det_learned, ir.det_true) {
+            let verdict = if a * b > 0.0 {
+                "same orientation"
+            } else {
+                "OPPOSITE orientation: the controller's inverse of the learned g pushes the wrong way there"
+            };
+            println!("  det learned {a:+.3}, true {b:+.3}: {verdict}");
+        }
+    }
     eprintln!("wrote {}", path.display());
     Ok(())
 }

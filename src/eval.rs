@@ -7,11 +7,13 @@ use crate::config::Config;
 use crate::data::windows::{all_windows, batch_tensors};
 use crate::data::DataSet;
 use crate::error::{Error, Result};
+use crate::model::lagrangian::{Embedding, LagrangianParts};
 use crate::model::{integrate::Integrator, CaVae};
 use crate::physics::TrueModel;
-use crate::system::{Anchor, CoordKind};
+use crate::system::{Anchor, CoordKind, SystemKind};
 use crate::train::{load_split_or_generate, new_model, RunDir};
 use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -50,6 +52,31 @@ pub struct EvalReport {
     pub potential_scale: Option<f64>,
     /// The learned link length in metres, for systems with one.
     pub link_length_m: Option<f64>,
+    /// The learned forced response M^-1 g against the true one at the
+    /// control goal (None where `potential_corr` is).
+    #[serde(default)]
+    pub input_response: Option<InputResponse>,
+}
+
+/// How the configuration accelerates per unit of each input, M(q)^-1 g(q)
+/// [n x m], learned and true, at one true configuration. M and g are learned
+/// up to one common factor, which cancels here, so the two compare directly
+/// once the learned rows are mapped to true coordinates through the fits.
+/// The energy-based controller inverts the learned g at the goal: where the
+/// learned response turns the plane the other way (determinants of opposite
+/// sign), its controls push the wrong way and no gains help.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InputResponse {
+    /// The true configuration q (the control goal).
+    pub at: Vec<f64>,
+    /// Learned M^-1 g, rows in true coordinates (joint angles, metres).
+    pub learned: Vec<Vec<f64>>,
+    /// True M^-1 g.
+    pub truth: Vec<Vec<f64>>,
+    /// det of the learned response (square systems).
+    pub det_learned: Option<f64>,
+    /// det of the true response (square systems).
+    pub det_true: Option<f64>,
 }
 
 /// One per-pixel MSE split two ways, so a reader sees whether the error is in
@@ -452,6 +479,73 @@ pub fn potential_fit(
     Some((pearson(&v, &true_v), affine_fit(&true_v, &v).0))
 }
 
+/// [`InputResponse`] of `parts` (on embedding `emb`, coordinates related to
+/// the truth by `fits`) at the true configuration `q`.
+pub fn input_response(
+    parts: &dyn LagrangianParts,
+    emb: &Embedding,
+    fits: &[CoordFit],
+    kind: SystemKind,
+    q: &[f64],
+    device: &Device,
+) -> InputResponse {
+    let spec = kind.spec();
+    let n = fits.len();
+    let learned_q: Vec<f32> = (0..n)
+        .map(|j| fits[j].invert(object_truth(spec, j, q)) as f32)
+        .collect();
+    let e = emb.embed(Tensor::<2>::from_data(
+        TensorData::new(learned_q, [1, n]),
+        device,
+    ));
+    let (m, _) = parts.mass_jvp(e.clone(), emb.tangents(e.clone()));
+    let g = parts.input_matrix(e);
+    let inputs = g.dims()[2];
+    let host = |t: Tensor<3>, rows: usize, cols: usize| {
+        let v: Vec<f32> = t.try_into_vec_as::<f32>().expect("float tensor");
+        DMatrix::from_row_iterator(rows, cols, v.into_iter().map(f64::from))
+    };
+    let (m, g) = (host(m, n, n), host(g, n, inputs));
+    let solve = |m: DMatrix<f64>, g: &DMatrix<f64>| {
+        m.lu()
+            .solve(g)
+            .unwrap_or_else(|| DMatrix::from_element(g.nrows(), g.ncols(), f64::NAN))
+    };
+    // Learned coordinate j = (object_truth_j(q) - offset_j) / scale_j, and
+    // object_truth is linear in q (a sum of joint angles up the chain): so
+    // learned accelerations are D T qddot with D = diag(1 / scale) and T
+    // that sum; their true-coordinate rows are T^-1 D^-1 times the learned.
+    let mut t = DMatrix::<f64>::zeros(n, n);
+    for k in 0..n {
+        let mut unit = vec![0.0; n];
+        unit[k] = 1.0;
+        for j in 0..n {
+            t[(j, k)] = object_truth(spec, j, &unit);
+        }
+    }
+    let d_inv = DMatrix::from_diagonal(&DVector::from_iterator(n, fits.iter().map(|f| f.scale)));
+    let to_true = t
+        .try_inverse()
+        .expect("a chain of joint angles is invertible")
+        * d_inv;
+    let learned = to_true * solve(m, &g);
+    let truth_model = TrueModel::new(kind);
+    let truth = solve(truth_model.mass(q), &truth_model.input_matrix(q));
+    let rows = |a: &DMatrix<f64>| {
+        (0..a.nrows())
+            .map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect())
+            .collect()
+    };
+    let det = |a: &DMatrix<f64>| a.is_square().then(|| a.determinant());
+    InputResponse {
+        at: q.to_vec(),
+        det_learned: det(&learned),
+        det_true: det(&truth),
+        learned: rows(&learned),
+        truth: rows(&truth),
+    }
+}
+
 /// Pearson correlation coefficient.
 pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;
@@ -501,6 +595,24 @@ pub fn evaluate_with(
         let potential = potential_fit(&model, &coordinates, &test, &device);
         (coordinates, potential)
     };
+    let input_response = match (model.parts(), potential) {
+        (Some(parts), Some(_)) => {
+            let goal = cfg
+                .control
+                .clone()
+                .unwrap_or_else(|| crate::config::ControlConfig::paper(spec.kind))
+                .goal;
+            Some(input_response(
+                parts,
+                model.embedding(),
+                &coordinates,
+                spec.kind,
+                &goal,
+                &device,
+            ))
+        }
+        _ => None,
+    };
     // Normalised image units are half the view per unit.
     let link_length_m = model.link_length().map(|l| {
         l.try_into_vec_as::<f32>().expect("float tensor")[0] as f64 * spec.image.view_m / 2.0
@@ -518,5 +630,6 @@ pub fn evaluate_with(
         potential_corr: potential.map(|p| p.0),
         potential_scale: potential.map(|p| p.1),
         link_length_m,
+        input_response,
     })
 }

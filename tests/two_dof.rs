@@ -361,3 +361,90 @@ fn the_content_end_elbow_is_twice_the_centroid_of_what_link_1_draws() {
     .to_string();
     assert!(e.contains("model.elbow"), "{e}");
 }
+
+/// The true cartpole seen through a learned-looking frame: r halved, phi
+/// mirrored and shifted (q = J q_l + c, J = diag(2, -1), c = (0, 0.5)), so
+/// its M and g are those of the learned coordinates (J^T M J, J^T g).
+struct MirroredCartpole(TrueParts);
+
+const J: [f32; 2] = [2.0, -1.0];
+const SHIFT: f32 = 0.5;
+
+impl lagvae::model::lagrangian::LagrangianParts for MirroredCartpole {
+    fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
+        let (m, dm) = self.0.mass_jvp(true_embedding(e), t);
+        let jj = TensorData::new(
+            vec![J[0] * J[0], J[0] * J[1], J[1] * J[0], J[1] * J[1]],
+            [1, 2, 2],
+        );
+        (m.mul(Tensor::<3>::from_data(jj, &device())), dm)
+    }
+    fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
+        self.0.potential_jvp(true_embedding(e), t)
+    }
+    fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
+        let rows = TensorData::new(vec![J[0], J[0], J[1], J[1]], [1, 2, 2]);
+        self.0
+            .input_matrix(true_embedding(e))
+            .mul(Tensor::<3>::from_data(rows, &device()))
+    }
+}
+
+/// (r_l, cos phi_l, sin phi_l) -> (2 r_l, cos(SHIFT - phi_l), sin(SHIFT - phi_l)).
+fn true_embedding(e: Tensor<2>) -> Tensor<2> {
+    let v = host(e);
+    let phi = SHIFT - v[2].atan2(v[1]);
+    Tensor::<2>::from_data(
+        TensorData::new(vec![J[0] * v[0], phi.cos(), phi.sin()], [1, 3]),
+        &device(),
+    )
+}
+
+#[test]
+fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
+    use lagvae::eval::{input_response, CoordFit};
+    let kind = SystemKind::Cartpole;
+    let kinds = [CoordKind::Position, CoordKind::Angle];
+    let emb = lagvae::model::lagrangian::Embedding::new(&kinds);
+    let fit = |name: &str, kind: CoordKind, scale: f64, offset: f64| CoordFit {
+        name: name.into(),
+        kind,
+        scale,
+        offset,
+        median_error: 0.0,
+        p90_error: 0.0,
+        by_range: Vec::new(),
+    };
+    let close = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .all(|(x, y)| (x - y).abs() < 1e-4 * (1.0 + y.abs()))
+    };
+    for q in [[0.0, 0.0], [0.7, 2.0], [-1.2, -0.4]] {
+        // The true parts in the true frame give the true response.
+        let same = [
+            fit("r", CoordKind::Position, 1.0, 0.0),
+            fit("phi", CoordKind::Angle, 1.0, 0.0),
+        ];
+        let r = input_response(&TrueParts::new(kind), &emb, &same, kind, &q, &device());
+        assert!(close(&r.learned, &r.truth), "{q:?}: {r:?}");
+        assert!(r.det_true.unwrap() > 0.0);
+        // In a halved, mirrored, shifted frame, and told so by the fits, too.
+        let mirrored = [
+            fit("r", CoordKind::Position, 2.0, 0.0),
+            fit("phi", CoordKind::Angle, -1.0, SHIFT as f64),
+        ];
+        let parts = MirroredCartpole(TrueParts::new(kind));
+        let r = input_response(&parts, &emb, &mirrored, kind, &q, &device());
+        assert!(close(&r.learned, &r.truth), "{q:?}: {r:?}");
+        // Told the wrong sign, the rows of phi come out negated: the check
+        // sees the frame, not only the matrix.
+        let wrong = [
+            mirrored[0].clone(),
+            fit("phi", CoordKind::Angle, 1.0, -(SHIFT as f64)),
+        ];
+        let r = input_response(&parts, &emb, &wrong, kind, &q, &device());
+        assert!(!close(&r.learned, &r.truth), "{q:?}: {r:?}");
+    }
+}
