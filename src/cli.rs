@@ -887,6 +887,9 @@ fn control(a: ControlArgs) -> Result<()> {
             }
         );
     }
+    if let Some(w) = lagvae::eval::orientation_warning(&run.root, &summary.goal) {
+        eprintln!("warning: {w}");
+    }
     eprintln!(
         "{}: success rate {:.1} % of {} start(s) ({})",
         summary.system,

@@ -546,6 +546,25 @@ pub fn input_response(
     }
 }
 
+/// A warning for a controller aimed at `goal`, when the run's saved
+/// `eval.json` found the learned forced response there turned the other way
+/// round from the true one; None when it did not, or says nothing of that
+/// goal (no report, an older one, another goal).
+pub fn orientation_warning(run: &Path, goal: &[f64]) -> Option<String> {
+    let path = run.join("eval.json");
+    let report: EvalReport = serde_json::from_slice(&std::fs::read(&path).ok()?).ok()?;
+    let ir = report.input_response?;
+    let same_goal =
+        ir.at.len() == goal.len() && ir.at.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-9);
+    let (learned, truth) = (ir.det_learned?, ir.det_true?);
+    (same_goal && learned * truth <= 0.0).then(|| {
+        format!(
+            "{}: the learned forced response M^-1 g at this goal has the opposite orientation to the true one (det {learned:+.3} against {truth:+.3}); the controller inverts the learned g there, so expect it to fail whatever the gains",
+            path.display()
+        )
+    })
+}
+
 /// Pearson correlation coefficient.
 pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;

@@ -356,3 +356,51 @@ fn an_episode_whose_control_turns_non_finite_ends_as_a_failure_at_that_step() {
     assert_eq!(ep.controls.len(), k, "one control per step before it");
     assert!(ep.controls.iter().flatten().all(|u| u.is_finite()));
 }
+
+#[test]
+fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
+    use lagvae::eval::{orientation_warning, EvalReport, InputResponse};
+    let dir = tempfile::tempdir().unwrap();
+    // No report, or one that is not JSON: nothing to say.
+    assert_eq!(orientation_warning(dir.path(), &[0.0, 0.0]), None);
+    std::fs::write(dir.path().join("eval.json"), "not json").unwrap();
+    assert_eq!(orientation_warning(dir.path(), &[0.0, 0.0]), None);
+    let write = |det_learned: f64| {
+        let report = EvalReport {
+            system: "cartpole".into(),
+            checkpoint: "x".into(),
+            integrator: lagvae::model::integrate::Integrator::Rk4,
+            window: 5,
+            train_mse: 1e-3,
+            test_mse: 1e-3,
+            windows: (1, 1),
+            test_breakdown: None,
+            coordinates: Vec::new(),
+            potential_corr: Some(1.0),
+            potential_scale: Some(1.0),
+            link_length_m: None,
+            input_response: Some(InputResponse {
+                at: vec![0.0, 0.0],
+                learned: vec![vec![1.0, 0.0], vec![0.0, det_learned]],
+                truth: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+                det_learned: Some(det_learned),
+                det_true: Some(1.0),
+            }),
+        };
+        std::fs::write(
+            dir.path().join("eval.json"),
+            serde_json::to_string(&report).unwrap(),
+        )
+        .unwrap();
+    };
+    write(-0.5);
+    let w = orientation_warning(dir.path(), &[0.0, 0.0]).expect("turned round: a warning");
+    assert!(
+        w.contains("opposite orientation") && w.contains("eval.json"),
+        "{w}"
+    );
+    // Another goal than the one the report checked: it says nothing of it.
+    assert_eq!(orientation_warning(dir.path(), &[0.5, 0.0]), None);
+    write(0.5);
+    assert_eq!(orientation_warning(dir.path(), &[0.0, 0.0]), None);
+}
