@@ -642,11 +642,11 @@ fn eval(a: EvalArgs) -> Result<()> {
             fmt(&ir.learned),
             fmt(&ir.truth)
         );
-        if let (Some(a), Some(b)) = (ir.det_learned, ir.det_true) {
-            let verdict = if a * b > 0.0 {
-                "same orientation"
-            } else {
+        if let (Some(a), Some(b), Some(round)) = (ir.det_learned, ir.det_true, ir.turned_round()) {
+            let verdict = if round {
                 "OPPOSITE orientation: the controller's inverse of the learned g pushes the wrong way there"
+            } else {
+                "same orientation"
             };
             println!("  det learned {a:+.3}, true {b:+.3}: {verdict}");
         }

@@ -79,6 +79,15 @@ pub struct InputResponse {
     pub det_true: Option<f64>,
 }
 
+impl InputResponse {
+    /// Whether the learned response turns the plane the other way round from
+    /// the true one (determinants of opposite sign, or a singular learned
+    /// one); None where the response is not square.
+    pub fn turned_round(&self) -> Option<bool> {
+        Some(self.det_learned? * self.det_true? <= 0.0)
+    }
+}
+
 /// One per-pixel MSE split two ways, so a reader sees whether the error is in
 /// the reconstructed frame 0 or the rolled-out ones, and in which object's
 /// channel.
@@ -557,7 +566,7 @@ pub fn orientation_warning(run: &Path, goal: &[f64]) -> Option<String> {
     let same_goal =
         ir.at.len() == goal.len() && ir.at.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-9);
     let (learned, truth) = (ir.det_learned?, ir.det_true?);
-    (same_goal && learned * truth <= 0.0).then(|| {
+    (same_goal && ir.turned_round()?).then(|| {
         format!(
             "{}: the learned forced response M^-1 g at this goal has the opposite orientation to the true one (det {learned:+.3} against {truth:+.3}); the controller inverts the learned g there, so expect it to fail whatever the gains",
             path.display()
