@@ -4,7 +4,7 @@
 //! coordinates, energy along a rollout, and a controlled episode.
 use crate::control::Episode;
 use crate::data::DataSet;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
 use crate::figures::{save_grid_png, to_u8};
 use crate::model::integrate::Integrator;
@@ -13,9 +13,9 @@ use crate::physics::TrueModel;
 use crate::plots::{save_chart, Chart, Series};
 use crate::predict::{rollout_against_truth, Rollout};
 use crate::sim::{FrameRenderer, Simulator};
-use crate::system::{CoordKind, SystemSpec};
+use crate::system::{CoordKind, SystemKind, SystemSpec};
 use burn::tensor::{Device, Tensor, TensorData};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// RK4 predictions of `steps` frames from the first two frames of each of
 /// the first `trajectories` test trajectories (zero control), next to
@@ -91,6 +91,65 @@ pub fn horizon_chart(path: &Path, system: &str, curves: &[(String, Vec<f64>)]) -
 pub fn prediction_strip(path: &Path, spec: &SystemSpec, r: &Rollout) -> Result<()> {
     let pick = |v: &[Vec<u8>]| v.iter().step_by(4).cloned().collect::<Vec<_>>();
     save_grid_png(path, &[pick(&r.truth), pick(&r.predicted)], spec.image, 2)
+}
+
+/// The per-variant figures of one system (the paper's Figures 3, 5, 6 and
+/// 7), into `dir`: for each `(tag, caption name, model)` a 60-step strip
+/// `predict_<tag>.png` and, for the acrobot, `reconstruct_<tag>.png`; then
+/// every model's horizon curve in `mse_horizon.png` and `mse_horizon.csv`.
+/// Returns the (caption, path) pairs, the chart first, and each model's
+/// first rollout.
+pub fn variant_figures(
+    dir: &Path,
+    models: &[(String, String, &CaVae)],
+    test: &DataSet,
+    (steps, trajectories): (usize, usize),
+    device: &Device,
+) -> Result<(Vec<(String, PathBuf)>, Vec<Rollout>)> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let spec = test.spec();
+    let (mut figs, mut curves, mut firsts) = (Vec::new(), Vec::new(), Vec::new());
+    for (tag, name, model) in models {
+        let mut rs = rollouts(model, test, steps, trajectories, device)?;
+        curves.push((name.clone(), horizon_mse(&rs)));
+        let p = dir.join(format!("predict_{tag}.png"));
+        prediction_strip(&p, spec, &rs[0])?;
+        figs.push((
+            format!(
+                "{steps}-step prediction, {name} (top: truth, bottom: prediction, every 4th frame)"
+            ),
+            p,
+        ));
+        if spec.kind == SystemKind::Acrobot {
+            let p = dir.join(format!("reconstruct_{tag}.png"));
+            reconstruction_strip(&p, model, test, 0, device)?;
+            figs.push((
+                format!(
+                    "reconstruction, {name} (top: truth, bottom: each frame encoded and decoded)"
+                ),
+                p,
+            ));
+        }
+        firsts.push(rs.swap_remove(0));
+    }
+    let p = dir.join("mse_horizon.png");
+    horizon_chart(&p, spec.name, &curves)?;
+    figs.insert(
+        0,
+        (
+            "per-pixel MSE against prediction horizon, every variant".into(),
+            p,
+        ),
+    );
+    let mut csv = String::from("variant,step,per_pixel_mse\n");
+    for (name, v) in &curves {
+        for (t, m) in v.iter().enumerate() {
+            csv.push_str(&format!("{name},{t},{m}\n"));
+        }
+    }
+    let p = dir.join("mse_horizon.csv");
+    crate::data::store::write_atomically(&p, |f| f.write_all(csv.as_bytes()))?;
+    Ok((figs, firsts))
 }
 
 /// True row over reconstructed row (each frame encoded and decoded alone)

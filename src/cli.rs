@@ -137,6 +137,14 @@ struct SweepArgs {
     /// Only write the report table from the finished trials.
     #[arg(long)]
     report: bool,
+    /// Also draw every variant's 60-step prediction strip and the per-pixel
+    /// MSE against horizon chart per system (`SWEEP_OUT/figures.md`), from
+    /// the finished trials; with --report, after the table.
+    #[arg(long)]
+    figures: bool,
+    /// Test trajectories the horizon curves of --figures average.
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    figure_trajectories: usize,
     /// Run trial I alone in this process (what the executors call).
     #[arg(long, value_name = "I")]
     trial: Option<usize>,
@@ -772,6 +780,9 @@ fn sweep(a: SweepArgs) -> Result<()> {
         })?;
         let (md, csv) = sweep::write_report(&sw)?;
         eprintln!("wrote {} and {}", md.display(), csv.display());
+        if a.figures {
+            sweep_figures(&sw, a.figure_trajectories)?;
+        }
         if !failed.is_empty() {
             anyhow::bail!(
                 "{} of {total} trials failed: {}",
@@ -787,6 +798,22 @@ fn sweep(a: SweepArgs) -> Result<()> {
     }
     let (md, csv) = sweep::write_report(&sw)?;
     eprintln!("wrote {} and {}", md.display(), csv.display());
+    if a.figures {
+        sweep_figures(&sw, a.figure_trajectories)?;
+    }
+    Ok(())
+}
+
+fn sweep_figures(sw: &lagvae::sweep::Sweep, trajectories: usize) -> Result<()> {
+    if trajectories == 0 {
+        anyhow::bail!(lagvae::Error::invalid(
+            "--figure-trajectories",
+            "must be at least 1"
+        ));
+    }
+    let device = lagvae::eval::eval_device();
+    let p = lagvae::sweep::figures::write_figures(sw, (60, trajectories), &device)?;
+    eprintln!("wrote {}", p.display());
     Ok(())
 }
 

@@ -426,45 +426,25 @@ fn system_figures(
         let (_, m, _) = crate::eval::load_model(&RunDir::new(&t.dir), device)?;
         models.push((t.variant.clone(), m));
     }
-    let mut curves = Vec::new();
-    let mut main_rollout = None;
-    for (file, m) in &models {
-        let name = if file == "main" {
-            format!("caVAE, main model ({})", main.root.display())
-        } else {
-            file.clone()
-        };
-        let mut rs = rollouts(m, &test, 60, budget.horizon_trajectories, device)?;
-        curves.push((name.clone(), horizon_mse(&rs)));
-        let p = dir.join(format!("predict_{file}.png"));
-        prediction_strip(&p, spec, &rs[0])?;
-        figs.push((
-            format!("60-step prediction, {name} (top: truth, bottom: prediction, every 4th frame)"),
-            p,
-        ));
-        if system == SystemKind::Acrobot {
-            let p = dir.join(format!("reconstruct_{file}.png"));
-            reconstruction_strip(&p, m, &test, 0, device)?;
-            figs.push((
-                format!(
-                    "reconstruction, {name} (top: truth, bottom: each frame encoded and decoded)"
-                ),
-                p,
-            ));
-        }
-        if main_rollout.is_none() {
-            main_rollout = Some(rs.swap_remove(0));
-        }
-    }
-    let p = dir.join("mse_horizon.png");
-    horizon_chart(&p, system.name(), &curves)?;
-    figs.insert(
-        0,
-        (
-            "per-pixel MSE against prediction horizon, every variant".into(),
-            p,
-        ),
-    );
+    let named: Vec<(String, String, &crate::model::CaVae)> = models
+        .iter()
+        .map(|(file, m)| {
+            let name = if file == "main" {
+                format!("caVAE, main model ({})", main.root.display())
+            } else {
+                file.clone()
+            };
+            (file.clone(), name, m)
+        })
+        .collect();
+    let (variant_figs, mut firsts) = variant_figures(
+        dir,
+        &named,
+        &test,
+        (60, budget.horizon_trajectories),
+        device,
+    )?;
+    figs.extend(variant_figs);
     let main_model = &models[0].1;
     let p = dir.join("coordinates.png");
     coordinates_chart(&p, main_model, fits, &test, device)?;
@@ -477,7 +457,7 @@ fn system_figures(
         figs.push(("learned V against the true potential".into(), p));
     }
     let p = dir.join("energy.png");
-    let r = main_rollout.expect("the main model comes first");
+    let r = firsts.swap_remove(0);
     if energy_chart(&p, main_model, spec, &r, 0)? {
         figs.push(("energy along a 60-step prediction".into(), p));
     }
@@ -491,19 +471,7 @@ fn system_figures(
             strip,
         ));
     }
-    write_curves(dir, &curves)?;
     Ok(figs)
-}
-
-/// The horizon curves as CSV next to the chart.
-fn write_curves(dir: &Path, curves: &[(String, Vec<f64>)]) -> Result<()> {
-    let mut csv = String::from("variant,step,per_pixel_mse\n");
-    for (name, v) in curves {
-        for (t, m) in v.iter().enumerate() {
-            let _ = writeln!(csv, "{name},{t},{m}");
-        }
-    }
-    write_text(&dir.join("mse_horizon.csv"), &csv)
 }
 
 /// A path relative to the report folder, for links.

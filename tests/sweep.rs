@@ -83,6 +83,53 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
     // Everything finished: a rerun runs nothing.
     let again = lagvae(&["sweep", f]);
     assert!(String::from_utf8_lossy(&again.stderr).contains("4 finished, running 0"));
+
+    // Figures: one strip per variant, from its seed-0 trial, and one
+    // horizon curve each; every linked file exists.
+    let figs = lagvae(&[
+        "sweep",
+        f,
+        "--report",
+        "--figures",
+        "--figure-trajectories",
+        "2",
+    ]);
+    assert!(
+        figs.status.success(),
+        "{}",
+        String::from_utf8_lossy(&figs.stderr)
+    );
+    let md = std::fs::read_to_string(out.join("figures.md")).unwrap();
+    let links: Vec<&str> = md
+        .split("](")
+        .skip(1)
+        .map(|s| &s[..s.find(')').unwrap()])
+        .collect();
+    assert_eq!(links.len(), 3, "{md}");
+    for l in &links {
+        assert!(out.join(l).is_file(), "{l} is linked but missing");
+    }
+    for name in ["pendulum-cavae_seed0", "pendulum-caae_seed0"] {
+        assert!(
+            links.contains(&format!("figures/pendulum/predict_{name}.png").as_str()),
+            "{md}"
+        );
+    }
+    let csv = std::fs::read_to_string(out.join("figures/pendulum/mse_horizon.csv")).unwrap();
+    let mut curves: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    curves.dedup();
+    assert_eq!(curves.len(), 2, "{csv}");
+    assert!(csv.lines().skip(1).all(|l| l
+        .rsplit(',')
+        .next()
+        .unwrap()
+        .parse::<f64>()
+        .unwrap()
+        .is_finite()));
 }
 
 #[test]

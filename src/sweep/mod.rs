@@ -9,6 +9,7 @@
 //! job array instead. A trial holds a lock on its folder while it runs, so no
 //! two executors ever write one folder. At the end the per-pixel MSE table
 //! (mean +- std over seeds) is written as Markdown and CSV in the sweep folder.
+pub mod figures;
 pub mod slurm;
 
 use crate::checkpoint;
