@@ -93,6 +93,9 @@ pub fn prediction_strip(path: &Path, spec: &SystemSpec, r: &Rollout) -> Result<(
     save_grid_png(path, &[pick(&r.truth), pick(&r.predicted)], spec.image, 2)
 }
 
+/// (caption, PNG path) pairs, in the order a report shows them.
+pub type Figures = Vec<(String, PathBuf)>;
+
 /// The per-variant figures of one system (the paper's Figures 3, 5, 6 and
 /// 7), into `dir`: for each `(tag, caption name, model)` a 60-step strip
 /// `predict_<tag>.png` and, for the acrobot, `reconstruct_<tag>.png`; then
@@ -105,7 +108,7 @@ pub fn variant_figures(
     test: &DataSet,
     (steps, trajectories): (usize, usize),
     device: &Device,
-) -> Result<(Vec<(String, PathBuf)>, Vec<Rollout>)> {
+) -> Result<(Figures, Vec<Rollout>)> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let spec = test.spec();
     let (mut figs, mut curves, mut firsts) = (Vec::new(), Vec::new(), Vec::new());
