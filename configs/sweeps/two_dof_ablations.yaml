@@ -1,15 +1,16 @@
 # The cartpole and acrobot columns of the ablation table on a budget: every
-# variant but PAIG, 3 seeds, 4 epochs each (36 steps of 1024 windows an epoch),
+# variant but PAIG, 3 seeds, 10 epochs each (64 steps of 1024 windows an epoch),
 # on the full data sets (lagvae generate --system cartpole|acrobot). The
-# full schedules (ablations.yaml) are 60+ epochs, about 100 minutes a trial
-# on 2 CPU cores, so 36 trials would take days here; this budget compares
-# the variants at one equal, early point of training. PAIG's U-Net is left
+# pretrained models took 73 (cartpole, 140 min) and 38 epochs (acrobot, 91
+# min) on 2 CPU cores, so 36 such trials would take days here; this budget
+# (about 25 core-minutes a trial) compares the variants at one equal, early
+# point of training. PAIG's U-Net is left
 # to ablations.yaml (results/pendulum_ablations.md gives its cost).
-#   lagvae sweep configs/sweeps/two_dof_ablations.yaml --jobs 2
+#   lagvae sweep configs/sweeps/two_dof_ablations.yaml --jobs 2 --figures
 systems: [cartpole, acrobot]
 variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae]
 grid:
   train.seed: [0, 1, 2]
 set:
-  - train.epochs=4
+  - train.epochs=10
   - train.threads=1
