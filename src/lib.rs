@@ -15,6 +15,7 @@ pub mod error;
 pub mod eval;
 pub mod figures;
 pub mod model;
+pub mod paper;
 pub mod physics;
 pub mod plots;
 pub mod predict;

@@ -9,6 +9,7 @@ use crate::control::{control_run, ControlRequest, ControlSummary};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
 use crate::eval::{evaluate, EvalReport};
+use crate::paper::{paper_mse, VARIANTS};
 use crate::sweep::Sweep;
 use crate::system::SystemKind;
 use crate::train::{load_split, RunDir};
@@ -95,38 +96,6 @@ impl Budget {
             }
         }
     }
-}
-
-/// The ablation variants, in the table's order, with the paper's names.
-pub const VARIANTS: [(&str, &str); 7] = [
-    ("cavae", "Lagrangian + caVAE"),
-    ("mlp_dynamics", "MLP dynamics + caVAE"),
-    ("caae", "Lagrangian + caAE"),
-    ("trad_encoder", "tradEncoder + caDecoder"),
-    ("trad_decoder", "caEncoder + tradDecoder"),
-    ("plain_vae", "Lagrangian + plain VAE"),
-    ("paig", "PAIG"),
-];
-
-/// The paper's train / test per-pixel MSE x 1e-3 (paper-facts section 5).
-fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
-    use SystemKind::*;
-    Some(match (variant, system) {
-        ("cavae", Pendulum) => "1.834 / 1.867",
-        ("cavae", Cartpole) => "3.478 / 3.593",
-        ("cavae", Acrobot) => "2.589 / 2.741",
-        ("mlp_dynamics", Pendulum) => "1.826 / 1.863",
-        ("mlp_dynamics", Cartpole) => "13.92 / 15.02",
-        ("mlp_dynamics", Acrobot) => "2.580 / 2.955",
-        ("caae", Pendulum) => "1.860 / 1.896",
-        ("caae", Cartpole) => "4.153 / 4.238",
-        ("caae", Acrobot) => "9.502 / 9.587",
-        ("trad_encoder", Cartpole) => "18.48 / 19.14",
-        ("trad_encoder", Acrobot) => "4.223 / 5.026",
-        ("plain_vae", Pendulum) => "2.404 / 2.520",
-        ("plain_vae", Cartpole) | ("plain_vae", Acrobot) => "diverged",
-        _ => return None,
-    })
 }
 
 /// One success-rate measurement of the report.
@@ -562,7 +531,7 @@ fn report_markdown(
     let _ = writeln!(md, "\n## Ablations (paper-facts section 5)\n");
     let _ = writeln!(
         md,
-        "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). The paper's numbers, train / test x 1e-3:\n",
+        "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). Per-pixel MSE x 1e-3, train / test:\n",
         rel(&opts.out, &sweep.path),
         sweep.trials.len(),
         sweep_s / 60.0,
@@ -570,25 +539,6 @@ fn report_markdown(
         rel(&opts.out, sweep_md),
         rel(&opts.out, sweep_md)
     );
-    let _ = writeln!(
-        md,
-        "| model | {} |",
-        opts.systems
-            .iter()
-            .map(|s| s.name())
-            .collect::<Vec<_>>()
-            .join(" | ")
-    );
-    let _ = writeln!(md, "|---|{}", "---|".repeat(opts.systems.len()));
-    for (v, name) in VARIANTS {
-        let cells: Vec<String> = opts
-            .systems
-            .iter()
-            .map(|&s| paper_mse(s, v).unwrap_or("-").to_string())
-            .collect();
-        let _ = writeln!(md, "| {name} (`{v}`) | {} |", cells.join(" | "));
-    }
-    let _ = writeln!(md, "\nOurs:\n");
     if let Ok(text) = std::fs::read_to_string(sweep_md) {
         // The table without its own title.
         for line in text.lines().skip_while(|l| !l.starts_with('|')) {

@@ -41,7 +41,7 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     // Every variant's prediction strip.
-    for v in lagvae::reproduce::VARIANTS {
+    for v in lagvae::paper::VARIANTS {
         assert!(
             out.join(format!("pendulum/predict_{}.png", v.0)).is_file(),
             "{}",

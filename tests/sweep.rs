@@ -70,7 +70,15 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
     assert!(
-        md.contains("| cavae |") && md.contains("| caae |") && md.contains("(n=2)"),
+        md.contains("| Lagrangian + caVAE (`cavae`) |")
+            && md.contains("| Lagrangian + caAE (`caae`) |")
+            && md.contains("(n=2)"),
+        "{md}"
+    );
+    // Next to ours, the paper's numbers for the same rows.
+    assert!(
+        md.contains("| Lagrangian + caVAE (`cavae`) | 1.834 / 1.867 |")
+            && md.contains("| Lagrangian + caAE (`caae`) | 1.860 / 1.896 |"),
         "{md}"
     );
     assert_eq!(csv.lines().count(), 3, "{csv}");

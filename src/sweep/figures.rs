@@ -20,7 +20,7 @@ pub fn write_figures(
     device: &Device,
 ) -> Result<PathBuf> {
     let mut md = format!(
-        "# Figures of sweep `{}`\n\nEach variant's first finished trial (lowest seed); {steps}-step RK4 predictions from the first two frames of test trajectories, zero control, against MuJoCo's truth; the horizon curves average the first {trajectories} test trajectories.\n",
+        "# Figures of sweep `{}`\n\nEach row of the table (variant and grid values but the seed) drawn from its first finished trial in the sweep's order (the lowest seed); {steps}-step RK4 predictions from the first two frames of test trajectories, zero control, against MuJoCo's truth; the horizon curves average the first {trajectories} test trajectories.\n",
         sweep.path.display()
     );
     let mut systems: Vec<&str> = Vec::new();
@@ -30,21 +30,12 @@ pub fn write_figures(
         }
     }
     for system in systems {
-        // One trial per row of the table: the grid point without the seed.
         let mut picked: Vec<(String, usize)> = Vec::new();
         for (i, t) in sweep.trials.iter().enumerate() {
             if t.system != system || sweep.status(i) != Status::Done {
                 continue;
             }
-            let row: Vec<String> = std::iter::once(t.variant.clone())
-                .chain(
-                    t.point
-                        .iter()
-                        .filter(|(k, _)| k != "train.seed")
-                        .map(|(k, v)| format!("{k}={v}")),
-                )
-                .collect();
-            let row = row.join(" ");
+            let row = t.row_label();
             if !picked.iter().any(|(r, _)| *r == row) {
                 picked.push((row, i));
             }

@@ -65,6 +65,23 @@ pub struct Trial {
     pub dir: PathBuf,
 }
 
+impl Trial {
+    /// Its row in the report: the variant and the grid values but the seed.
+    pub fn row_label(&self) -> String {
+        let rest: Vec<String> = self
+            .point
+            .iter()
+            .filter(|(k, _)| k != "train.seed")
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        if rest.is_empty() {
+            self.variant.clone()
+        } else {
+            format!("{} ({})", self.variant, rest.join(", "))
+        }
+    }
+}
+
 /// A parsed, checked sweep.
 #[derive(Debug, Clone)]
 pub struct Sweep {
@@ -424,17 +441,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         if !systems.contains(&t.system) {
             systems.push(t.system.clone());
         }
-        let rest: Vec<String> = t
-            .point
-            .iter()
-            .filter(|(k, _)| k != "train.seed")
-            .map(|(k, v)| format!("{k}={v}"))
-            .collect();
-        let label = if rest.is_empty() {
-            t.variant.clone()
-        } else {
-            format!("{} ({})", t.variant, rest.join(", "))
-        };
+        let label = t.row_label();
         let order = variants.iter().position(|v| **v == t.variant).unwrap_or(0);
         let entry = cells
             .entry((order, label))
@@ -463,8 +470,25 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str("\n|---|");
     md.push_str(&"---|".repeat(systems.len()));
     md.push('\n');
+    let mut paper_rows = String::new();
     for ((_, label), by_system) in &cells {
-        md.push_str(&format!("| {label} |"));
+        let named = crate::paper::VARIANTS.iter().find(|(v, _)| v == label);
+        match named {
+            Some((v, name)) => {
+                md.push_str(&format!("| {name} (`{v}`) |"));
+                paper_rows.push_str(&format!("| {name} (`{v}`) |"));
+                for s in &systems {
+                    let cell = s
+                        .parse::<SystemKind>()
+                        .ok()
+                        .and_then(|k| crate::paper::paper_mse(k, v))
+                        .unwrap_or("-");
+                    paper_rows.push_str(&format!(" {cell} |"));
+                }
+                paper_rows.push('\n');
+            }
+            None => md.push_str(&format!("| {label} |")),
+        }
         for s in &systems {
             match by_system.get(s) {
                 Some((tr, te)) if !tr.is_empty() => {
@@ -486,6 +510,16 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             "\nNot in the table (not finished or failed): {}.\n",
             missing.join(", ")
         ));
+    }
+    if !paper_rows.is_empty() {
+        md.push_str("\nThe paper's numbers for the same rows (paper-facts section 5; its training schedules, not this sweep's):\n\n| model |");
+        for s in &systems {
+            md.push_str(&format!(" {s} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(systems.len()));
+        md.push('\n');
+        md.push_str(&paper_rows);
     }
     (md, csv)
 }

@@ -1,0 +1,35 @@
+//! The paper's numbers and names that the harness reports against
+//! (paper-facts sections 4 and 5).
+use crate::system::SystemKind;
+
+/// The ablation variants, in the table's order, with the paper's names.
+pub const VARIANTS: [(&str, &str); 7] = [
+    ("cavae", "Lagrangian + caVAE"),
+    ("mlp_dynamics", "MLP dynamics + caVAE"),
+    ("caae", "Lagrangian + caAE"),
+    ("trad_encoder", "tradEncoder + caDecoder"),
+    ("trad_decoder", "caEncoder + tradDecoder"),
+    ("plain_vae", "Lagrangian + plain VAE"),
+    ("paig", "PAIG"),
+];
+
+/// The paper's train / test per-pixel MSE x 1e-3 (paper-facts section 5).
+pub fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
+    use SystemKind::*;
+    Some(match (variant, system) {
+        ("cavae", Pendulum) => "1.834 / 1.867",
+        ("cavae", Cartpole) => "3.478 / 3.593",
+        ("cavae", Acrobot) => "2.589 / 2.741",
+        ("mlp_dynamics", Pendulum) => "1.826 / 1.863",
+        ("mlp_dynamics", Cartpole) => "13.92 / 15.02",
+        ("mlp_dynamics", Acrobot) => "2.580 / 2.955",
+        ("caae", Pendulum) => "1.860 / 1.896",
+        ("caae", Cartpole) => "4.153 / 4.238",
+        ("caae", Acrobot) => "9.502 / 9.587",
+        ("trad_encoder", Cartpole) => "18.48 / 19.14",
+        ("trad_encoder", Acrobot) => "4.223 / 5.026",
+        ("plain_vae", Pendulum) => "2.404 / 2.520",
+        ("plain_vae", Cartpole) | ("plain_vae", Acrobot) => "diverged",
+        _ => return None,
+    })
+}
