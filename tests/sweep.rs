@@ -82,8 +82,19 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
         "{md}"
     );
     assert_eq!(csv.lines().count(), 3, "{csv}");
+    // The learned angle's error after the fit, per row, in both files.
+    let coords = &md[md
+        .find("Learned coordinates")
+        .expect("the coordinate table")..];
+    assert_eq!(
+        coords.lines().filter(|l| l.contains(" rad |")).count(),
+        2,
+        "{coords}"
+    );
     for line in csv.lines().skip(1) {
         let cols: Vec<&str> = line.split(',').collect();
+        let err: f64 = cols[7].strip_prefix("phi=").expect(line).parse().unwrap();
+        assert!(err.is_finite() && err >= 0.0, "{line}");
         assert_eq!(cols[2], "2", "{line}");
         let test_mean: f64 = cols[5].parse().unwrap();
         assert!(test_mean.is_finite() && test_mean > 0.0, "{line}");

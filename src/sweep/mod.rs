@@ -405,8 +405,10 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalRepor
     result
 }
 
-/// Train and test MSEs (x 1e-3) of the finished seeds of one table cell.
-type Cell = (Vec<f64>, Vec<f64>);
+/// Train and test MSEs (x 1e-3) of the finished seeds of one table cell, and
+/// their learned coordinates' median test errors (name, error, unit) after
+/// the fit.
+type Cell = (Vec<f64>, Vec<f64>, Vec<Vec<(String, f64, &'static str)>>);
 
 /// Mean and sample standard deviation.
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -455,49 +457,78 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             (Status::Done, Some(r)) => {
                 entry.0.push(r.train_mse * 1e3);
                 entry.1.push(r.test_mse * 1e3);
+                entry.2.push(
+                    r.coordinates
+                        .iter()
+                        .map(|c| {
+                            let unit = match c.kind {
+                                crate::system::CoordKind::Angle => "rad",
+                                crate::system::CoordKind::Position => "m",
+                            };
+                            (c.name.clone(), c.median_error, unit)
+                        })
+                        .collect(),
+                );
             }
-            (s, _) => missing.push(format!("{} ({})", t.name, format!("{s:?}").to_lowercase())),
+            (s, _) => missing.push((t.name.clone(), s)),
         }
     }
     let mut md = format!(
         "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n), RK4 over 5-frame windows (paper-facts section 5).\n\n| model |",
         sweep.path.display()
     );
-    let mut csv = String::from("variant,system,n,train_mean,train_std,test_mean,test_std\n");
+    let mut csv = String::from(
+        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors\n",
+    );
     for s in &systems {
         md.push_str(&format!(" {s} |"));
     }
     md.push_str("\n|---|");
     md.push_str(&"---|".repeat(systems.len()));
     md.push('\n');
-    let mut paper_rows = String::new();
+    let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
     for ((_, label), by_system) in &cells {
         let named = crate::paper::VARIANTS.iter().find(|(v, _)| v == label);
-        match named {
-            Some((v, name)) => {
-                md.push_str(&format!("| {name} (`{v}`) |"));
-                paper_rows.push_str(&format!("| {name} (`{v}`) |"));
-                for s in &systems {
-                    let cell = s
-                        .parse::<SystemKind>()
-                        .ok()
-                        .and_then(|k| crate::paper::paper_mse(k, v))
-                        .unwrap_or("-");
-                    paper_rows.push_str(&format!(" {cell} |"));
-                }
-                paper_rows.push('\n');
+        let shown = match named {
+            Some((v, name)) => format!("{name} (`{v}`)"),
+            None => label.clone(),
+        };
+        coord_rows.push_str(&format!("| {shown} |"));
+        for s in &systems {
+            let cell = by_system.get(s).map(|c| coordinate_cell(&c.2));
+            coord_rows.push_str(&format!(" {} |", cell.unwrap_or_else(|| "-".into())));
+        }
+        coord_rows.push('\n');
+        md.push_str(&format!("| {shown} |"));
+        if let Some((v, _)) = named {
+            paper_rows.push_str(&format!("| {shown} |"));
+            for s in &systems {
+                let cell = s
+                    .parse::<SystemKind>()
+                    .ok()
+                    .and_then(|k| crate::paper::paper_mse(k, v))
+                    .unwrap_or("-");
+                paper_rows.push_str(&format!(" {cell} |"));
             }
-            None => md.push_str(&format!("| {label} |")),
+            paper_rows.push('\n');
         }
         for s in &systems {
             match by_system.get(s) {
-                Some((tr, te)) if !tr.is_empty() => {
+                Some((tr, te, coords)) if !tr.is_empty() => {
                     let ((a, b), (c, d)) = (mean_std(tr), mean_std(te));
                     md.push_str(&format!(
                         " {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={}) |",
                         tr.len()
                     ));
-                    csv.push_str(&format!("{label},{s},{},{a},{b},{c},{d}\n", tr.len()));
+                    let errs: Vec<String> = coordinate_means(coords)
+                        .iter()
+                        .map(|(name, mean, _, _)| format!("{name}={mean}"))
+                        .collect();
+                    csv.push_str(&format!(
+                        "{label},{s},{},{a},{b},{c},{d},{}\n",
+                        tr.len(),
+                        errs.join(";")
+                    ));
                 }
                 Some(_) => md.push_str(" not finished |"),
                 None => md.push_str(" - |"),
@@ -506,9 +537,43 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         md.push('\n');
     }
     if !missing.is_empty() {
+        // Pending trials are only counted; the others are named, a failed
+        // one first, since it needs a look.
+        let named: Vec<String> = [
+            Status::Failed,
+            Status::Running,
+            Status::Partial,
+            Status::Done,
+        ]
+        .iter()
+        .flat_map(|want| {
+            missing
+                .iter()
+                .filter(move |(_, s)| s == want)
+                .map(|(n, s)| format!("{n} ({})", format!("{s:?}").to_lowercase()))
+        })
+        .collect();
+        let pending = missing
+            .iter()
+            .filter(|(_, s)| *s == Status::Pending)
+            .count();
         md.push_str(&format!(
-            "\nNot in the table (not finished or failed): {}.\n",
-            missing.join(", ")
+            "\nNot in the table: {} of {} trials{}{}.\n",
+            missing.len(),
+            sweep.trials.len(),
+            if named.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", named.join(", "))
+            },
+            if pending > 0 {
+                format!(
+                    "{}{pending} pending",
+                    if named.is_empty() { ", " } else { "; " }
+                )
+            } else {
+                String::new()
+            }
         ));
     }
     if !paper_rows.is_empty() {
@@ -521,7 +586,53 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         md.push('\n');
         md.push_str(&paper_rows);
     }
+    md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n| model |");
+    for s in &systems {
+        md.push_str(&format!(" {s} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(systems.len()));
+    md.push('\n');
+    md.push_str(&coord_rows);
     (md, csv)
+}
+
+/// Per coordinate (in the first seed's order): name, mean and worst median
+/// error over the seeds, unit.
+fn coordinate_means(
+    seeds: &[Vec<(String, f64, &'static str)>],
+) -> Vec<(String, f64, f64, &'static str)> {
+    let Some(first) = seeds.first() else {
+        return Vec::new();
+    };
+    first
+        .iter()
+        .map(|(name, _, unit)| {
+            let errs: Vec<f64> = seeds
+                .iter()
+                .filter_map(|s| s.iter().find(|c| c.0 == *name).map(|c| c.1))
+                .collect();
+            let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+            let worst = errs.iter().cloned().fold(f64::NAN, f64::max);
+            (name.clone(), mean, worst, *unit)
+        })
+        .collect()
+}
+
+/// One cell of the coordinate table.
+fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
+    if seeds.is_empty() {
+        return "not finished".into();
+    }
+    let means = coordinate_means(seeds);
+    if means.is_empty() {
+        return "Cartesian (no fit)".into();
+    }
+    means
+        .iter()
+        .map(|(name, mean, worst, unit)| format!("{name} {mean:.3} ({worst:.3}) {unit}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Writes `report.md` and `report.csv` in the sweep folder; returns their paths.
