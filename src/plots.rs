@@ -120,6 +120,43 @@ fn range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// The corner of the plot area with the fewest points in it (upper right on
+/// a tie), so the legend hides as little as it can. `y` is compared on the
+/// axis's own scale.
+fn legend_corner(
+    points: &[(f64, f64)],
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    log_y: bool,
+) -> SeriesLabelPosition {
+    let ys = |y: f64| if log_y { y.ln() } else { y };
+    let (ly0, ly1) = (ys(y0), ys(y1));
+    let norm = |p: &(f64, f64)| ((p.0 - x0) / (x1 - x0), (ys(p.1) - ly0) / (ly1 - ly0));
+    let corners = [
+        (SeriesLabelPosition::UpperRight, true, true),
+        (SeriesLabelPosition::UpperLeft, false, true),
+        (SeriesLabelPosition::LowerRight, true, false),
+        (SeriesLabelPosition::LowerLeft, false, false),
+    ];
+    let count = |right: bool, upper: bool| {
+        points
+            .iter()
+            .map(norm)
+            .filter(|&(x, y)| {
+                (if right { x > 0.55 } else { x < 0.45 }) && (if upper { y > 0.6 } else { y < 0.4 })
+            })
+            .count()
+    };
+    let mut best = (SeriesLabelPosition::UpperRight, usize::MAX);
+    for (pos, right, upper) in corners {
+        let n = count(right, upper);
+        if n < best.1 {
+            best = (pos, n);
+        }
+    }
+    best.0
+}
+
 /// Draws `chart` into an RGB buffer of `size` pixels.
 pub fn render(chart: &Chart, size: (u32, u32)) -> Result<Vec<u8>> {
     font()?;
@@ -142,6 +179,8 @@ pub fn render(chart: &Chart, size: (u32, u32)) -> Result<Vec<u8>> {
         } else {
             range(all().map(|p| p.1)).ok_or_else(|| fail("no finite points".into()))?
         };
+        let kept: Vec<(f64, f64)> = all().copied().collect();
+        let corner = legend_corner(&kept, (x0, x1), (y0, y1), chart.log_y);
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
         let mut builder = ChartBuilder::on(&root);
@@ -159,6 +198,21 @@ pub fn render(chart: &Chart, size: (u32, u32)) -> Result<Vec<u8>> {
                     .label_style(("sans-serif", 13))
                     .axis_desc_style(("sans-serif", 15))
                     .light_line_style(RGBColor(235, 235, 235))
+                    // Log-axis ticks fall on values like 0.009999...: two
+                    // significant digits keep them short.
+                    .y_label_formatter(&|v| {
+                        if chart.log_y {
+                            format!("{v:.1e}")
+                        } else {
+                            // plotters' own format for an f64 axis.
+                            plotters::data::float::FloatPrettyPrinter {
+                                allow_scientific: false,
+                                min_decimal: 1,
+                                max_decimal: 5,
+                            }
+                            .print(*v)
+                        }
+                    })
                     .draw()
                     .map_err(|e| fail(e.to_string()))?;
                 for (k, s) in chart.series.iter().enumerate() {
@@ -183,7 +237,7 @@ pub fn render(chart: &Chart, size: (u32, u32)) -> Result<Vec<u8>> {
                     .background_style(WHITE.mix(0.85))
                     .border_style(BLACK.mix(0.4))
                     .label_font(("sans-serif", 13))
-                    .position(SeriesLabelPosition::UpperRight)
+                    .position(corner.clone())
                     .draw()
                     .map_err(|e| fail(e.to_string()))?;
             }};
