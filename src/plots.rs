@@ -267,3 +267,20 @@ pub fn save_chart(path: &Path, chart: &Chart) -> Result<()> {
         .map_err(|e| Error::invalid("image", e.to_string()))?;
     crate::data::store::write_atomically(path, |f| f.write_all(&png))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_legend_avoids_the_data() {
+        // A curve rising to the upper right, as an error against horizon.
+        let rising: Vec<(f64, f64)> = (1..=60).map(|t| (t as f64, 1e-4 * t as f64)).collect();
+        let pos = legend_corner(&rising, (0.0, 61.0), (1e-4, 7e-3), true);
+        assert!(!matches!(pos, SeriesLabelPosition::UpperRight), "{pos:?}");
+        // Everything in the lower half: the legend stays at the top right.
+        let low: Vec<(f64, f64)> = (0..50).map(|i| (i as f64, 0.1)).collect();
+        let pos = legend_corner(&low, (0.0, 50.0), (0.0, 1.0), false);
+        assert!(matches!(pos, SeriesLabelPosition::UpperRight), "{pos:?}");
+    }
+}
