@@ -474,7 +474,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
     }
     let mut md = format!(
-        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n), RK4 over 5-frame windows (paper-facts section 5).\n\n| model |",
+        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (paper-facts section 5).\n\n| model |",
         sweep.path.display()
     );
     let mut csv = String::from(
@@ -516,10 +516,12 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             match by_system.get(s) {
                 Some((tr, te, coords)) if !tr.is_empty() => {
                     let ((a, b), (c, d)) = (mean_std(tr), mean_std(te));
-                    md.push_str(&format!(
-                        " {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={}) |",
-                        tr.len()
-                    ));
+                    // One seed has no spread to show.
+                    md.push_str(&if tr.len() > 1 {
+                        format!(" {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={}) |", tr.len())
+                    } else {
+                        format!(" {a:.3} / {c:.3} (n=1) |")
+                    });
                     let errs: Vec<String> = coordinate_means(coords)
                         .iter()
                         .map(|(name, mean, _, _)| format!("{name}={mean}"))
