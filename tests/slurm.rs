@@ -138,11 +138,14 @@ fn jobs(sub: &slurm::Submission) -> Vec<String> {
 }
 
 /// The table rows of a report (its title names the sweep file).
+/// The report's first table (the MSEs; the paper's numbers and the
+/// coordinates follow it).
 fn table(sweep: &Sweep) -> Vec<String> {
     std::fs::read_to_string(sweep.out.join("report.md"))
         .unwrap()
         .lines()
-        .filter(|l| l.starts_with('|'))
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
         .map(str::to_string)
         .collect()
 }
