@@ -778,11 +778,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
                 );
             }
         })?;
-        let (md, csv) = sweep::write_report(&sw)?;
-        eprintln!("wrote {} and {}", md.display(), csv.display());
-        if a.figures {
-            sweep_figures(&sw, a.figure_trajectories)?;
-        }
+        report_and_figures(&sw, &a)?;
         if !failed.is_empty() {
             anyhow::bail!(
                 "{} of {total} trials failed: {}",
@@ -796,15 +792,17 @@ fn sweep(a: SweepArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let (md, csv) = sweep::write_report(&sw)?;
-    eprintln!("wrote {} and {}", md.display(), csv.display());
-    if a.figures {
-        sweep_figures(&sw, a.figure_trajectories)?;
-    }
-    Ok(())
+    report_and_figures(&sw, &a)
 }
 
-fn sweep_figures(sw: &lagvae::sweep::Sweep, trajectories: usize) -> Result<()> {
+/// The sweep's report table, then its figures when `--figures` asks.
+fn report_and_figures(sw: &lagvae::sweep::Sweep, a: &SweepArgs) -> Result<()> {
+    let (md, csv) = lagvae::sweep::write_report(sw)?;
+    eprintln!("wrote {} and {}", md.display(), csv.display());
+    if !a.figures {
+        return Ok(());
+    }
+    let trajectories = a.figure_trajectories;
     if trajectories == 0 {
         anyhow::bail!(lagvae::Error::invalid(
             "--figure-trajectories",

@@ -474,18 +474,13 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
     }
     let mut md = format!(
-        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (paper-facts section 5).\n\n| model |",
+        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (paper-facts section 5).\n\n",
         sweep.path.display()
     );
     let mut csv = String::from(
         "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors\n",
     );
-    for s in &systems {
-        md.push_str(&format!(" {s} |"));
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(systems.len()));
-    md.push('\n');
+    md.push_str(&table_head(&systems));
     let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
     for ((_, label), by_system) in &cells {
         let named = crate::paper::VARIANTS.iter().find(|(v, _)| v == label);
@@ -579,24 +574,26 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         ));
     }
     if !paper_rows.is_empty() {
-        md.push_str("\nThe paper's numbers for the same rows (paper-facts section 5; its training schedules, not this sweep's):\n\n| model |");
-        for s in &systems {
-            md.push_str(&format!(" {s} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(systems.len()));
-        md.push('\n');
+        md.push_str("\nThe paper's numbers for the same rows (paper-facts section 5; its training schedules, not this sweep's):\n\n");
+        md.push_str(&table_head(&systems));
         md.push_str(&paper_rows);
     }
-    md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n| model |");
-    for s in &systems {
-        md.push_str(&format!(" {s} |"));
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(systems.len()));
-    md.push('\n');
+    md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n");
+    md.push_str(&table_head(&systems));
     md.push_str(&coord_rows);
     (md, csv)
+}
+
+/// The header and rule of a table with one column per system.
+fn table_head(systems: &[String]) -> String {
+    format!(
+        "| model |{}\n|---|{}\n",
+        systems
+            .iter()
+            .map(|s| format!(" {s} |"))
+            .collect::<String>(),
+        "---|".repeat(systems.len())
+    )
 }
 
 /// Per coordinate (in the first seed's order): name, mean and worst median
