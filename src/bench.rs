@@ -15,6 +15,8 @@ use std::time::Instant;
 pub struct StepTiming {
     /// System.
     pub system: String,
+    /// Variant (the config's file stem).
+    pub variant: String,
     /// Windows per batch.
     pub batch: usize,
     /// Compute threads.
@@ -29,15 +31,18 @@ pub struct StepTiming {
     pub max_ms: f64,
 }
 
-/// Times the training step of `system`'s caVAE config.
+/// Times the training step of `configs/<system>/<variant>.yaml`.
 pub fn train_step(
     system: SystemKind,
+    variant: &str,
     batch: usize,
     steps: usize,
     warmup: usize,
     threads: usize,
 ) -> Result<StepTiming> {
-    let path = Path::new("configs").join(system.name()).join("cavae.yaml");
+    let path = Path::new("configs")
+        .join(system.name())
+        .join(format!("{variant}.yaml"));
     let mut cfg = Config::load(&path, &[])?;
     cfg.train.batch = batch;
     if steps == 0 || batch == 0 {
@@ -86,6 +91,7 @@ pub fn train_step(
     times.sort_by(f64::total_cmp);
     Ok(StepTiming {
         system: system.name().to_string(),
+        variant: variant.to_string(),
         batch,
         threads,
         steps,

@@ -189,11 +189,14 @@ struct BenchArgs {
 
 #[derive(Debug, Subcommand)]
 enum BenchWhat {
-    /// Time the full training step (forward, backward, Adam) of the caVAE.
+    /// Time the full training step (forward, backward, Adam) of a variant.
     TrainStep {
-        /// pendulum, cartpole or acrobot (its configs/<system>/cavae.yaml).
+        /// pendulum, cartpole or acrobot.
         #[arg(long, default_value = "pendulum")]
         system: String,
+        /// The variant's config: configs/<system>/<variant>.yaml.
+        #[arg(long, default_value = "cavae")]
+        variant: String,
         /// Windows per batch.
         #[arg(long, default_value_t = 512)]
         batch: usize,
@@ -675,10 +678,16 @@ fn sweep(a: SweepArgs) -> Result<()> {
                 }
             }
         }
-        let r = sweep::run_trial(&sw, i, &a.rerun.parse()?)?;
+        let run = sweep::run_trial(&sw, i, &a.rerun.parse()?)?;
+        let r = run.report;
         println!(
-            "trial {i} {}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",
+            "trial {i} {}{}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",
             sw.trials[i].name,
+            if run.already_done {
+                " (already finished, not rerun)"
+            } else {
+                ""
+            },
             r.train_mse * 1e3,
             r.test_mse * 1e3
         );
@@ -930,6 +939,7 @@ fn bench(a: BenchArgs) -> Result<()> {
     match a.what {
         BenchWhat::TrainStep {
             system: s,
+            variant,
             batch,
             steps,
             warmup,
@@ -940,13 +950,13 @@ fn bench(a: BenchArgs) -> Result<()> {
             let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
             // Read by burn's thread pool when it first starts, which is below.
             std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
-            let t = lagvae::bench::train_step(kind, batch, steps, warmup, threads)?;
+            let t = lagvae::bench::train_step(kind, &variant, batch, steps, warmup, threads)?;
             if json {
                 println!("{}", serde_json::to_string(&t)?);
             } else {
                 println!(
-                    "{} train step, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
-                    t.system, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
+                    "{} {} train step, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
+                    t.system, t.variant, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
                 );
             }
             Ok(())

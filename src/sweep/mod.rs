@@ -360,9 +360,26 @@ fn trained_out(t: &Trial, run: &RunDir) -> bool {
     checkpoint::load_state(&run.latest()).is_ok_and(|s| s.epoch as usize >= cfg.train.epochs)
 }
 
-/// Trains (or resumes) and evaluates trial `i` in this process. A failure is
-/// written to the trial's `error.txt` and returned.
-pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalReport> {
+/// The evaluation a trial wrote, if it is there and parses.
+fn stored_report(dir: &Path) -> Option<EvalReport> {
+    let s = std::fs::read_to_string(dir.join("eval.json")).ok()?;
+    serde_json::from_str(&s).ok()
+}
+
+/// What [`run_trial`] did.
+#[derive(Debug, Clone)]
+pub struct TrialRun {
+    /// The trial's evaluation.
+    pub report: EvalReport,
+    /// True when the trial was already finished: nothing was trained or
+    /// evaluated, the report is the stored one.
+    pub already_done: bool,
+}
+
+/// Trains (or resumes) and evaluates trial `i` in this process; a finished
+/// trial is left as it is (delete its eval.json to evaluate it again). A
+/// failure is written to the trial's `error.txt` and returned.
+pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun> {
     let t = sweep.trials.get(i).ok_or_else(|| {
         Error::invalid(
             "--trial",
@@ -375,6 +392,14 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalRepor
     std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
     // Held until this function returns (or the process dies).
     let _lock = lock(&t.dir)?;
+    if trained_out(t, &RunDir::new(&t.dir)) {
+        if let Some(report) = stored_report(&t.dir) {
+            return Ok(TrialRun {
+                report,
+                already_done: true,
+            });
+        }
+    }
     let error_file = t.dir.join("error.txt");
     let _ = std::fs::remove_file(&error_file);
     let result = (|| {
@@ -402,7 +427,10 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<EvalRepor
     if let Err(e) = &result {
         let _ = std::fs::write(&error_file, format!("{e}\n"));
     }
-    result
+    result.map(|report| TrialRun {
+        report,
+        already_done: false,
+    })
 }
 
 /// Train and test MSEs (x 1e-3) of the finished seeds of one table cell, and
@@ -450,9 +478,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             .or_default()
             .entry(t.system.clone())
             .or_default();
-        let r = std::fs::read_to_string(t.dir.join("eval.json"))
-            .ok()
-            .and_then(|s| serde_json::from_str::<EvalReport>(&s).ok());
+        let r = stored_report(&t.dir);
         match (sweep.status(i), r) {
             (Status::Done, Some(r)) => {
                 entry.0.push(r.train_mse * 1e3);
