@@ -584,6 +584,9 @@ fn eval(a: EvalArgs) -> Result<()> {
         r.test_mse * 1e3
     );
     println!("| windows | {} | {} |", r.windows.0, r.windows.1);
+    if let Some(note) = r.diverged_note() {
+        println!("warning: {note}");
+    }
     if let Some(b) = &r.test_breakdown {
         let fmt = |v: &[f64]| {
             v.iter()
@@ -691,6 +694,9 @@ fn sweep(a: SweepArgs) -> Result<()> {
             r.train_mse * 1e3,
             r.test_mse * 1e3
         );
+        if let Some(note) = r.diverged_note() {
+            println!("warning: {note}");
+        }
         return Ok(());
     }
     if a.status {

@@ -28,12 +28,20 @@ pub struct EvalReport {
     pub integrator: Integrator,
     /// Frames per window (T_pred + 1).
     pub window: usize,
-    /// Per-pixel MSE over the training windows.
+    /// Per-pixel MSE over the training windows whose rollout stayed finite
+    /// (all of them unless `diverged` says otherwise; NaN if none did).
+    #[serde(deserialize_with = "nan_if_null")]
     pub train_mse: f64,
-    /// Per-pixel MSE over the test windows.
+    /// Per-pixel MSE over the test windows whose rollout stayed finite.
+    #[serde(deserialize_with = "nan_if_null")]
     pub test_mse: f64,
     /// Windows evaluated (train, test).
     pub windows: (usize, usize),
+    /// Of those, the windows whose rollout went NaN or infinite (train,
+    /// test): the learned dynamics diverged there, and the MSEs leave them
+    /// out. An earlier eval.json without it counted NaN into the MSEs.
+    #[serde(default)]
+    pub diverged: (usize, usize),
     /// Where the test error is: by frame of the window and by colour channel.
     #[serde(default)]
     pub test_breakdown: Option<MseBreakdown>,
@@ -56,6 +64,19 @@ pub struct EvalReport {
     /// control goal (None where `potential_corr` is).
     #[serde(default)]
     pub input_response: Option<InputResponse>,
+}
+
+impl EvalReport {
+    /// A line saying how many windows' rollouts diverged, if any did.
+    pub fn diverged_note(&self) -> Option<String> {
+        let ((dt, ds), (nt, ns)) = (self.diverged, self.windows);
+        (dt + ds > 0).then(|| {
+            format!(
+                "the {:?} rollout diverged (a non-finite error, or over 1 a pixel) on {dt} of {nt} train and {ds} of {ns} test windows, left out of the MSE",
+                self.integrator
+            )
+        })
+    }
 }
 
 /// How the configuration accelerates per unit of each input, M(q)^-1 g(q)
@@ -94,10 +115,50 @@ impl InputResponse {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MseBreakdown {
     /// Per-pixel MSE of each frame of the window (their mean is the total).
+    #[serde(deserialize_with = "nans_if_null")]
     pub by_frame: Vec<f64>,
     /// Each channel's share of the total per-pixel MSE (their sum is the
     /// total); with one object per channel, the error of each object.
+    #[serde(deserialize_with = "nans_if_null")]
     pub by_channel: Vec<f64>,
+}
+
+/// Squared errors of a batch of windows, [frame][window][channel] flattened
+/// (each summed over the `pixels` of a channel), added into `sums`
+/// [frame][channel], except for the windows whose rollout diverged: a
+/// non-finite error, or one above `pixels` in some frame and channel, more
+/// than any drawing with values in [0, 1] can miss a [0, 1] image by (an
+/// MLP decoder of a state that ran off to 1e10 draws such values). Returns
+/// how many windows were left out.
+pub fn add_windows_unless_diverged(
+    sq: &[f32],
+    frames: usize,
+    channels: usize,
+    pixels: usize,
+    sums: &mut [f64],
+) -> usize {
+    let windows = sq.len() / (frames * channels);
+    let at = |t: usize, w: usize, k: usize| sq[(t * windows + w) * channels + k];
+    let bound = pixels as f32;
+    let mut diverged = 0;
+    for w in 0..windows {
+        let held = (0..frames).all(|t| {
+            (0..channels).all(|k| {
+                let e = at(t, w, k);
+                e.is_finite() && e <= bound
+            })
+        });
+        if !held {
+            diverged += 1;
+            continue;
+        }
+        for t in 0..frames {
+            for k in 0..channels {
+                sums[t * channels + k] += at(t, w, k) as f64;
+            }
+        }
+    }
+    diverged
 }
 
 impl MseBreakdown {
@@ -105,6 +166,17 @@ impl MseBreakdown {
     pub fn total(&self) -> f64 {
         self.by_channel.iter().sum()
     }
+}
+
+/// JSON has no NaN (serde_json writes null): read null back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// The same for a list of numbers.
+fn nans_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Vec<f64>, D::Error> {
+    let v = <Vec<Option<f64>> as serde::Deserialize>::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
 }
 
 /// The fit of one true coordinate from its learned one (on train) and its
@@ -213,32 +285,33 @@ pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, Strin
     Ok((cfg, model, dir.display().to_string()))
 }
 
-/// Per-pixel MSE of the windows of `ds`: squared error summed over frames,
-/// channels and pixels, averaged over windows, divided by H * W * frames.
-pub fn per_pixel_mse(
-    model: &CaVae,
-    ds: &DataSet,
-    len: usize,
-    method: Integrator,
-    device: &Device,
-) -> (f64, usize) {
-    let (b, n) = mse_breakdown(model, ds, len, method, device);
-    (b.total(), n)
+/// The per-pixel MSE of a data set's windows, split by frame and channel.
+#[derive(Debug, Clone)]
+pub struct WindowMse {
+    /// The MSE over the windows that stayed finite, split.
+    pub breakdown: MseBreakdown,
+    /// Windows in the data set.
+    pub windows: usize,
+    /// Windows whose rollout went non-finite, left out of `breakdown`.
+    pub diverged: usize,
 }
 
-/// [`per_pixel_mse`] split by frame of the window and by channel.
+/// Per-pixel MSE of the windows of `ds`: squared error summed over frames,
+/// channels and pixels, averaged over windows, divided by H * W * frames;
+/// over the windows whose rollout stayed finite, the others counted apart.
 pub fn mse_breakdown(
     model: &CaVae,
     ds: &DataSet,
     len: usize,
     method: Integrator,
     device: &Device,
-) -> (MseBreakdown, usize) {
+) -> WindowMse {
     let windows = all_windows(ds, len);
     let img = ds.spec().image;
     let (c, hw) = (img.channels, img.height * img.width);
     // Squared error summed over windows and pixels, per (frame, channel).
     let mut sums = vec![0.0f64; len * c];
+    let mut diverged = 0;
     for chunk in windows.chunks(512) {
         let (x, u) = batch_tensors(ds, chunk, len, device);
         let [t1, b, px] = x.dims();
@@ -251,28 +324,26 @@ pub fn mse_breakdown(
             .powi_scalar(2)
             .reshape([t1, b, c, hw])
             .sum_dim(3)
-            .sum_dim(1)
             .try_into_vec_as::<f32>()
             .expect("float tensor");
-        for (acc, v) in sums.iter_mut().zip(sq) {
-            *acc += v as f64;
-        }
+        diverged += add_windows_unless_diverged(&sq, t1, c, hw, &mut sums);
     }
     let n = windows.len();
-    let per_pixel = (n * hw) as f64;
+    let per_pixel = ((n - diverged) * hw) as f64;
     let by_frame = (0..len)
         .map(|t| sums[t * c..(t + 1) * c].iter().sum::<f64>() / per_pixel)
         .collect();
     let by_channel = (0..c)
         .map(|k| (0..len).map(|t| sums[t * c + k]).sum::<f64>() / (per_pixel * len as f64))
         .collect();
-    (
-        MseBreakdown {
+    WindowMse {
+        breakdown: MseBreakdown {
             by_frame,
             by_channel,
         },
-        n,
-    )
+        windows: n,
+        diverged,
+    }
 }
 
 fn wrap(a: f64) -> f64 {
@@ -608,9 +679,8 @@ pub fn evaluate_with(
     let test = load_split_or_generate(&cfg, "test")?;
     let len = cfg.train.t_pred + 1;
     let method = cfg.eval.integrator;
-    let (train_mse, n_train) = per_pixel_mse(&model, &train, len, method, &device);
-    let (breakdown, n_test) = mse_breakdown(&model, &test, len, method, &device);
-    let test_mse = breakdown.total();
+    let on_train = mse_breakdown(&model, &train, len, method, &device);
+    let on_test = mse_breakdown(&model, &test, len, method, &device);
     let spec = train.spec();
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one, so they get no coordinate or V comparison.
@@ -650,14 +720,56 @@ pub fn evaluate_with(
         checkpoint: ckpt,
         integrator: method,
         window: len,
-        train_mse,
-        test_mse,
-        windows: (n_train, n_test),
-        test_breakdown: Some(breakdown),
+        train_mse: on_train.breakdown.total(),
+        test_mse: on_test.breakdown.total(),
+        windows: (on_train.windows, on_test.windows),
+        diverged: (on_train.diverged, on_test.diverged),
+        test_breakdown: Some(on_test.breakdown),
         coordinates,
         potential_corr: potential.map(|p| p.0),
         potential_scale: potential.map(|p| p.1),
         link_length_m,
         input_response,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_window_whose_rollout_diverged_is_left_out_and_counted() {
+        // 2 frames x 3 windows x 1 channel of 100 pixels; window 1 turns NaN
+        // in frame 1.
+        let sq = [1.0, 2.0, 3.0, 10.0, f32::NAN, 30.0];
+        let mut sums = vec![0.0; 2];
+        assert_eq!(add_windows_unless_diverged(&sq, 2, 1, 100, &mut sums), 1);
+        assert_eq!(sums, vec![4.0, 40.0]);
+        // Infinities count too; channels are kept apart.
+        let sq = [1.0, 2.0, f32::INFINITY, 4.0];
+        let mut sums = vec![0.0; 2];
+        assert_eq!(add_windows_unless_diverged(&sq, 1, 2, 100, &mut sums), 1);
+        assert_eq!(sums, vec![1.0, 2.0]);
+        // So does a finite error no [0, 1] drawing can make (over 1 a
+        // pixel); exactly 1 a pixel (white on black) is kept.
+        let sq = [100.0, 100.5, 3.0];
+        let mut sums = vec![0.0; 1];
+        assert_eq!(add_windows_unless_diverged(&sq, 1, 1, 100, &mut sums), 1);
+        assert_eq!(sums, vec![103.0]);
+    }
+
+    #[test]
+    fn an_eval_json_with_null_mses_reads_back_as_nan() {
+        let json = r#"{"system":"acrobot","checkpoint":"c","integrator":"rk4","window":5,
+            "train_mse":null,"test_mse":0.5,"windows":[4,4],
+            "test_breakdown":{"by_frame":[0.1,null],"by_channel":[null]},
+            "coordinates":[],"potential_corr":null,"link_length_m":null}"#;
+        let r: EvalReport = serde_json::from_str(json).unwrap();
+        assert!(r.train_mse.is_nan());
+        assert_eq!(r.test_mse, 0.5);
+        assert_eq!(r.diverged, (0, 0));
+        let b = r.test_breakdown.unwrap();
+        assert_eq!(b.by_frame[0], 0.1);
+        assert!(b.by_frame[1].is_nan() && b.by_channel[0].is_nan());
+    }
 }

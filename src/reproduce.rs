@@ -499,7 +499,7 @@ fn report_markdown(
     for r in results {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.3} / {:.3} | {} |",
+            "| {} | {} | {:.3} / {:.3}{} | {} |",
             r.system,
             if r.reused_pretrained {
                 format!("`{}` (pretrained)", r.main.root.display())
@@ -508,6 +508,10 @@ fn report_markdown(
             },
             r.eval.train_mse * 1e3,
             r.eval.test_mse * 1e3,
+            r.eval
+                .diverged_note()
+                .map(|n| format!(" ({n})"))
+                .unwrap_or_default(),
             paper_mse(r.system, "cavae").unwrap_or("-")
         );
     }

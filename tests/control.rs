@@ -374,6 +374,7 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
             train_mse: 1e-3,
             test_mse: 1e-3,
             windows: (1, 1),
+            diverged: (0, 0),
             test_breakdown: None,
             coordinates: Vec::new(),
             potential_corr: Some(1.0),

@@ -149,6 +149,36 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
         .parse::<f64>()
         .unwrap()
         .is_finite()));
+
+    // A trial whose RK4 rollouts diverged on some test windows (as a
+    // plain-decoder model's can): the cell says so, the CSV counts them.
+    let path = out.join("pendulum-caae_seed1").join("eval.json");
+    let mut r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let test_windows = r["windows"][1].as_u64().unwrap();
+    r["diverged"] = serde_json::json!([0, 3]);
+    std::fs::write(&path, r.to_string()).unwrap();
+    assert!(lagvae(&["sweep", f, "--report"]).status.success());
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let want = format!(
+        "(n=2; RK4 diverged on 3 of {} test windows, left out)",
+        2 * test_windows
+    );
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| Lagrangian + caAE (`caae`) |") && l.contains("+-"))
+        .expect(&md);
+    assert!(row.contains(&want), "{row}");
+    let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
+    let last = |variant: &str| {
+        let line = csv.lines().find(|l| l.starts_with(variant)).expect(&csv);
+        line.rsplit(',').next().unwrap().to_string()
+    };
+    assert_eq!(
+        (last("caae,"), last("cavae,")),
+        ("3".into(), "0".into()),
+        "{csv}"
+    );
 }
 
 #[test]

@@ -433,10 +433,20 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     })
 }
 
-/// Train and test MSEs (x 1e-3) of the finished seeds of one table cell, and
-/// their learned coordinates' median test errors (name, error, unit) after
-/// the fit.
-type Cell = (Vec<f64>, Vec<f64>, Vec<Vec<(String, f64, &'static str)>>);
+/// The finished seeds of one table cell.
+#[derive(Default)]
+struct Cell {
+    /// Train MSE x 1e-3 per seed.
+    train: Vec<f64>,
+    /// Test MSE x 1e-3 per seed.
+    test: Vec<f64>,
+    /// Per seed, the learned coordinates' median test errors (name, error,
+    /// unit) after the fit.
+    coords: Vec<Vec<(String, f64, &'static str)>>,
+    /// Test windows whose rollout diverged, and test windows, summed over
+    /// the seeds.
+    diverged: (usize, usize),
+}
 
 /// Mean and sample standard deviation.
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -481,9 +491,11 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         let r = stored_report(&t.dir);
         match (sweep.status(i), r) {
             (Status::Done, Some(r)) => {
-                entry.0.push(r.train_mse * 1e3);
-                entry.1.push(r.test_mse * 1e3);
-                entry.2.push(
+                entry.train.push(r.train_mse * 1e3);
+                entry.test.push(r.test_mse * 1e3);
+                entry.diverged.0 += r.diverged.1;
+                entry.diverged.1 += r.windows.1;
+                entry.coords.push(
                     r.coordinates
                         .iter()
                         .map(|c| {
@@ -504,7 +516,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         sweep.path.display()
     );
     let mut csv = String::from(
-        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors\n",
+        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors,test_windows_diverged\n",
     );
     md.push_str(&table_head(&systems));
     let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
@@ -516,7 +528,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         };
         coord_rows.push_str(&format!("| {shown} |"));
         for s in &systems {
-            let cell = by_system.get(s).map(|c| coordinate_cell(&c.2));
+            let cell = by_system.get(s).map(|c| coordinate_cell(&c.coords));
             coord_rows.push_str(&format!(" {} |", cell.unwrap_or_else(|| "-".into())));
         }
         coord_rows.push('\n');
@@ -535,22 +547,30 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
         for s in &systems {
             match by_system.get(s) {
-                Some((tr, te, coords)) if !tr.is_empty() => {
-                    let ((a, b), (c, d)) = (mean_std(tr), mean_std(te));
+                Some(cell) if !cell.train.is_empty() => {
+                    let n = cell.train.len();
+                    let ((a, b), (c, d)) = (mean_std(&cell.train), mean_std(&cell.test));
+                    // A diverged rollout is the paper's "diverged": said in
+                    // the cell, next to the MSE of the windows that stayed
+                    // finite.
+                    let diverged = match cell.diverged {
+                        (0, _) => String::new(),
+                        (k, of) => format!("; RK4 diverged on {k} of {of} test windows, left out"),
+                    };
                     // One seed has no spread to show.
-                    md.push_str(&if tr.len() > 1 {
-                        format!(" {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={}) |", tr.len())
+                    md.push_str(&if n > 1 {
+                        format!(" {a:.3} +- {b:.3} / {c:.3} +- {d:.3} (n={n}{diverged}) |")
                     } else {
-                        format!(" {a:.3} / {c:.3} (n=1) |")
+                        format!(" {a:.3} / {c:.3} (n=1{diverged}) |")
                     });
-                    let errs: Vec<String> = coordinate_means(coords)
+                    let errs: Vec<String> = coordinate_means(&cell.coords)
                         .iter()
                         .map(|(name, mean, _, _)| format!("{name}={mean}"))
                         .collect();
                     csv.push_str(&format!(
-                        "{label},{s},{},{a},{b},{c},{d},{}\n",
-                        tr.len(),
-                        errs.join(";")
+                        "{label},{s},{n},{a},{b},{c},{d},{},{}\n",
+                        errs.join(";"),
+                        cell.diverged.0
                     ));
                 }
                 Some(_) => md.push_str(" not finished |"),
