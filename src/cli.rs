@@ -702,7 +702,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
     if a.status {
         for st in sweep::slurm::status(&sw) {
             println!(
-                "{}\t{}\t{}\t{}",
+                "{}\t{}\t{}\t{}\t{}",
                 st.trial,
                 st.state,
                 st.name,
@@ -710,7 +710,10 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     (Some(j), Some(s)) => format!("slurm {j} {s}"),
                     (Some(j), None) => format!("slurm {j}"),
                     _ => String::new(),
-                }
+                },
+                sw.progress(st.trial)
+                    .map(|(done, of)| format!("epochs {done}/{of}"))
+                    .unwrap_or_default()
             );
         }
         return Ok(());

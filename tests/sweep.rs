@@ -51,6 +51,16 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
         "{}",
         String::from_utf8_lossy(&first.stderr)
     );
+    // --status: the finished trial's epochs, nothing for the others yet.
+    let status = lagvae(&["sweep", f, "--status"]);
+    let status = String::from_utf8_lossy(&status.stdout).to_string();
+    let rows: Vec<Vec<&str>> = status.lines().map(|l| l.split('\t').collect()).collect();
+    assert_eq!(rows.len(), 4, "{status}");
+    assert_eq!(
+        (rows[0][1], rows[0][4], rows[1][1], rows[1][4]),
+        ("done", "epochs 2/2", "pending", ""),
+        "{status}"
+    );
     let metrics = out.join("pendulum-cavae_seed0").join("metrics.jsonl");
     let before = (
         std::fs::read(&metrics).unwrap(),

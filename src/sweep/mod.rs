@@ -289,6 +289,17 @@ impl Sweep {
     }
 }
 
+impl Sweep {
+    /// Epochs trial `i` has trained and the epochs it is to train, from its
+    /// latest checkpoint (None before its first one).
+    pub fn progress(&self, i: usize) -> Option<(usize, usize)> {
+        let t = self.trials.get(i)?;
+        let cfg = Config::load(&t.config, &t.sets).ok()?;
+        let state = checkpoint::load_state(&RunDir::new(&t.dir).latest()).ok()?;
+        Some((state.epoch as usize, cfg.train.epochs))
+    }
+}
+
 /// The lock file a running trial holds (released by the OS when its
 /// process ends, however it ends: a killed job never leaves a stale lock).
 fn lock_path(dir: &Path) -> PathBuf {
