@@ -669,6 +669,17 @@ fn eval(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// The binary local child processes (sweep trials) start: on Linux the
+/// very file this process runs (`/proc/self/exe`), so rebuilding lagvae
+/// while a long sweep runs does not change what its later trials run.
+fn own_binary() -> Result<PathBuf> {
+    let running = Path::new("/proc/self/exe");
+    if running.exists() {
+        return Ok(running.to_path_buf());
+    }
+    std::env::current_exe().context("locating the lagvae binary")
+}
+
 fn sweep(a: SweepArgs) -> Result<()> {
     use lagvae::sweep::{self, Sweep};
     let sw = Sweep::load(&a.file)?;
@@ -770,7 +781,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if !a.report {
-        let exe = std::env::current_exe().context("locating the lagvae binary")?;
+        let exe = own_binary()?;
         let cores = lagvae::data::generate::default_workers();
         let threads = (cores / a.jobs.max(1)).max(1);
         let total = sw.trials.len();
@@ -861,7 +872,7 @@ fn reproduce(a: ReproduceArgs) -> Result<()> {
         systems,
         quick: a.quick,
         out: a.out,
-        exe: std::env::current_exe().context("the lagvae executable")?,
+        exe: own_binary()?,
         jobs: a.jobs,
         configs: PathBuf::from("configs"),
         work: PathBuf::from("."),

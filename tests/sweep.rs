@@ -321,3 +321,47 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
     assert_eq!(again.report.test_mse, 123.0);
     assert_eq!(std::fs::read_to_string(&path).unwrap(), stored.to_string());
 }
+
+#[test]
+fn a_local_sweep_runs_its_trials_with_its_own_binary_even_if_the_file_is_replaced() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
+    let file = dir.path().join("two.yaml");
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [0, 1]\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
+            configs_dir(),
+            dir.path().join("out").display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    let exe = dir.path().join("lagvae");
+    std::fs::copy(env!("CARGO_BIN_EXE_lagvae"), &exe).unwrap();
+    let mut sweep = Command::new(&exe)
+        .args([
+            "sweep",
+            file.to_str().unwrap(),
+            "--jobs",
+            "1",
+            "--rerun",
+            "off",
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // As `cargo build` does: a new file where the running binary was, here
+    // one that fails. The trials must still run the binary the sweep runs.
+    std::fs::remove_file(&exe).unwrap();
+    std::fs::write(&exe, "#!/bin/sh\nexit 7\n").unwrap();
+    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = sweep.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let sw = lagvae::sweep::Sweep::load(&file).unwrap();
+    for i in 0..2 {
+        assert_eq!(sw.status(i), lagvae::sweep::Status::Done, "{err}");
+    }
+}
