@@ -340,7 +340,7 @@ fn a_local_sweep_runs_its_trials_with_its_own_binary_even_if_the_file_is_replace
     .unwrap();
     let exe = dir.path().join("lagvae");
     std::fs::copy(env!("CARGO_BIN_EXE_lagvae"), &exe).unwrap();
-    let mut sweep = Command::new(&exe)
+    let sweep = Command::new(&exe)
         .args([
             "sweep",
             file.to_str().unwrap(),
