@@ -680,6 +680,15 @@ fn own_binary() -> Result<PathBuf> {
     std::env::current_exe().context("locating the lagvae binary")
 }
 
+/// Writes a listing to stdout; a reader that stopped early (`| head`) is
+/// no error.
+fn print_listing(text: &str) -> Result<()> {
+    match std::io::Write::write_all(&mut std::io::stdout().lock(), text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
+}
+
 fn sweep(a: SweepArgs) -> Result<()> {
     use lagvae::sweep::{self, Sweep};
     let sw = Sweep::load(&a.file)?;
@@ -711,9 +720,10 @@ fn sweep(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if a.status {
+        let mut out = String::new();
         for st in sweep::slurm::status(&sw) {
-            println!(
-                "{}\t{}\t{}\t{}\t{}",
+            out.push_str(&format!(
+                "{}\t{}\t{}\t{}\t{}\n",
                 st.trial,
                 st.state,
                 st.name,
@@ -725,9 +735,9 @@ fn sweep(a: SweepArgs) -> Result<()> {
                 sw.progress(st.trial)
                     .map(|(done, of)| format!("epochs {done}/{of}"))
                     .unwrap_or_default()
-            );
+            ));
         }
-        return Ok(());
+        return print_listing(&out);
     }
     match a.executor.as_str() {
         "local" => {}
@@ -765,9 +775,10 @@ fn sweep(a: SweepArgs) -> Result<()> {
         )),
     }
     if a.dry_run {
+        let mut out = String::new();
         for (i, t) in sw.trials.iter().enumerate() {
-            println!(
-                "{i}\t{:?}\t{}\t{} {}",
+            out.push_str(&format!(
+                "{i}\t{:?}\t{}\t{} {}\n",
                 sw.status(i),
                 t.dir.display(),
                 t.config.display(),
@@ -776,9 +787,9 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     .map(|s| format!("--set {s}"))
                     .collect::<Vec<_>>()
                     .join(" ")
-            );
+            ));
         }
-        return Ok(());
+        return print_listing(&out);
     }
     if !a.report {
         let exe = own_binary()?;

@@ -365,3 +365,23 @@ fn a_local_sweep_runs_its_trials_with_its_own_binary_even_if_the_file_is_replace
         assert_eq!(sw.status(i), lagvae::sweep::Status::Done, "{err}");
     }
 }
+
+#[test]
+fn a_listing_read_only_in_part_is_no_error() {
+    // As `lagvae sweep F --dry-run | head -1`: the reader is gone before the
+    // listing is written. That is a normal exit, not a panic.
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sweeps/smoke.yaml");
+    for flag in ["--dry-run", "--status"] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_lagvae"))
+            .args(["sweep", file.to_str().unwrap(), flag])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{flag}: {err}");
+        assert!(!err.contains("panicked"), "{flag}: {err}");
+    }
+}
