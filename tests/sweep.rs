@@ -385,3 +385,31 @@ fn a_listing_read_only_in_part_is_no_error() {
         assert!(!err.contains("panicked"), "{flag}: {err}");
     }
 }
+
+#[test]
+fn report_rows_keep_the_sweep_files_order_of_grid_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
+    let file = dir.path().join("lr.yaml");
+    let out = dir.path().join("out");
+    // As text "0.0001" sorts before "0.001"; the file lists 0.001 first.
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\ngrid:\n  train.lr: [1.0e-3, 1.0e-4]\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
+            configs_dir(),
+            out.display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    let run = lagvae(&["sweep", file.to_str().unwrap(), "--rerun", "off"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let at = |v: &str| md.find(&format!("(train.lr={v}) |")).expect(&md);
+    assert!(at("0.001") < at("0.0001"), "{md}");
+}

@@ -478,11 +478,14 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     // row label -> system -> (train, test) values
     let mut cells: BTreeMap<(usize, String), BTreeMap<String, Cell>> = BTreeMap::new();
     let mut missing = Vec::new();
-    let variants: Vec<&String> = {
-        let mut v: Vec<&String> = Vec::new();
+    // Rows in the sweep file's order: variants as listed, and within one
+    // variant its grid values as listed (not sorted as text).
+    let rows: Vec<String> = {
+        let mut v: Vec<String> = Vec::new();
         for t in &sweep.trials {
-            if !v.contains(&&t.variant) {
-                v.push(&t.variant);
+            let label = t.row_label();
+            if !v.contains(&label) {
+                v.push(label);
             }
         }
         v
@@ -493,7 +496,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             systems.push(t.system.clone());
         }
         let label = t.row_label();
-        let order = variants.iter().position(|v| **v == t.variant).unwrap_or(0);
+        let order = rows.iter().position(|r| *r == label).unwrap_or(0);
         let entry = cells
             .entry((order, label))
             .or_default()
