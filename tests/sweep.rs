@@ -21,6 +21,25 @@ fn configs_dir() -> String {
         .to_string()
 }
 
+/// A sweep of the caAE over a tiny pendulum data set in `dir`, one epoch of
+/// small networks a trial, `grid` the YAML of its grid (or empty). Returns
+/// the sweep file and its out folder.
+fn one_epoch_caae_sweep(dir: &Path, grid: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let data_dir = common::tiny_dataset(&dir.join("data"), SystemKind::Pendulum, 4, 6, 2);
+    let (file, out) = (dir.join("sweep.yaml"), dir.join("out"));
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\n{grid}set:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
+            configs_dir(),
+            out.display(),
+            data_dir.display()
+        ),
+    )
+    .unwrap();
+    (file, out)
+}
+
 #[test]
 fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
     let dir = tempfile::tempdir().unwrap();
@@ -266,18 +285,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
     use lagvae::rerun_log::RerunMode;
     use lagvae::sweep::{self, Status, Sweep};
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
-    let file = dir.path().join("one.yaml");
-    std::fs::write(
-        &file,
-        format!(
-            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
-            configs_dir(),
-            dir.path().join("out").display(),
-            data_dir.display()
-        ),
-    )
-    .unwrap();
+    let (file, _) = one_epoch_caae_sweep(dir.path(), "");
     let sw = Sweep::load(&file).unwrap();
     let trial = &sw.trials[0].dir;
     std::fs::create_dir_all(trial).unwrap();
@@ -326,18 +334,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
 fn a_local_sweep_runs_its_trials_with_its_own_binary_even_if_the_file_is_replaced() {
     use std::os::unix::fs::PermissionsExt;
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
-    let file = dir.path().join("two.yaml");
-    std::fs::write(
-        &file,
-        format!(
-            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [0, 1]\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
-            configs_dir(),
-            dir.path().join("out").display(),
-            data_dir.display()
-        ),
-    )
-    .unwrap();
+    let (file, _) = one_epoch_caae_sweep(dir.path(), "grid:\n  train.seed: [0, 1]\n");
     let exe = dir.path().join("lagvae");
     std::fs::copy(env!("CARGO_BIN_EXE_lagvae"), &exe).unwrap();
     let sweep = Command::new(&exe)
@@ -389,20 +386,8 @@ fn a_listing_read_only_in_part_is_no_error() {
 #[test]
 fn report_rows_keep_the_sweep_files_order_of_grid_values() {
     let dir = tempfile::tempdir().unwrap();
-    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 4, 6, 2);
-    let file = dir.path().join("lr.yaml");
-    let out = dir.path().join("out");
     // As text "0.0001" sorts before "0.001"; the file lists 0.001 first.
-    std::fs::write(
-        &file,
-        format!(
-            "systems: [pendulum]\nvariants: [caae]\nconfigs: {}\nout: {}\ngrid:\n  train.lr: [1.0e-3, 1.0e-4]\nset:\n  - data={}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
-            configs_dir(),
-            out.display(),
-            data_dir.display()
-        ),
-    )
-    .unwrap();
+    let (file, out) = one_epoch_caae_sweep(dir.path(), "grid:\n  train.lr: [1.0e-3, 1.0e-4]\n");
     let run = lagvae(&["sweep", file.to_str().unwrap(), "--rerun", "off"]);
     assert!(
         run.status.success(),
