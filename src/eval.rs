@@ -37,9 +37,10 @@ pub struct EvalReport {
     pub test_mse: f64,
     /// Windows evaluated (train, test).
     pub windows: (usize, usize),
-    /// Of those, the windows whose rollout went NaN or infinite (train,
-    /// test): the learned dynamics diverged there, and the MSEs leave them
-    /// out. An earlier eval.json without it counted NaN into the MSEs.
+    /// Of those, the windows whose rollout diverged (train, test): a
+    /// non-finite error, or more than 1 a pixel in some frame and channel
+    /// ([`add_windows_unless_diverged`]). The MSEs leave them out. An
+    /// eval.json from before this field counted every window in.
     #[serde(default)]
     pub diverged: (usize, usize),
     /// Where the test error is: by frame of the window and by colour channel.
@@ -72,8 +73,8 @@ impl EvalReport {
         let ((dt, ds), (nt, ns)) = (self.diverged, self.windows);
         (dt + ds > 0).then(|| {
             format!(
-                "the {:?} rollout diverged (a non-finite error, or over 1 a pixel) on {dt} of {nt} train and {ds} of {ns} test windows, left out of the MSE",
-                self.integrator
+                "the {} rollout diverged (a non-finite error, or over 1 a pixel) on {dt} of {nt} train and {ds} of {ns} test windows, left out of the MSE",
+                format!("{:?}", self.integrator).to_uppercase()
             )
         })
     }

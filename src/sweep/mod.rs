@@ -565,8 +565,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                     let n = cell.train.len();
                     let ((a, b), (c, d)) = (mean_std(&cell.train), mean_std(&cell.test));
                     // A diverged rollout is the paper's "diverged": said in
-                    // the cell, next to the MSE of the windows that stayed
-                    // finite.
+                    // the cell, next to the MSE of the windows that held.
                     let diverged = match cell.diverged {
                         (0, _) => String::new(),
                         (k, of) => format!("; RK4 diverged on {k} of {of} test windows, left out"),
