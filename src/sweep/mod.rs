@@ -277,7 +277,7 @@ impl Sweep {
         let run = RunDir::new(&t.dir);
         if is_locked(&t.dir) {
             Status::Running
-        } else if t.dir.join("eval.json").is_file() && trained_out(t, &run) {
+        } else if t.dir.join("eval.json").is_file() && trained_out(t) {
             Status::Done
         } else if t.dir.join("error.txt").is_file() {
             Status::Failed
@@ -287,16 +287,11 @@ impl Sweep {
             Status::Pending
         }
     }
-}
 
-impl Sweep {
     /// Epochs trial `i` has trained and the epochs it is to train, from its
     /// latest checkpoint (None before its first one).
     pub fn progress(&self, i: usize) -> Option<(usize, usize)> {
-        let t = self.trials.get(i)?;
-        let cfg = Config::load(&t.config, &t.sets).ok()?;
-        let state = checkpoint::load_state(&RunDir::new(&t.dir).latest()).ok()?;
-        Some((state.epoch as usize, cfg.train.epochs))
+        self.trials.get(i).and_then(epochs_of)
     }
 }
 
@@ -363,12 +358,17 @@ fn lock(dir: &Path) -> Result<std::fs::File> {
     }
 }
 
+/// The epochs the trial's latest checkpoint has and the epochs its config
+/// asks for (None without a checkpoint, or with a config that does not load).
+fn epochs_of(t: &Trial) -> Option<(usize, usize)> {
+    let cfg = Config::load(&t.config, &t.sets).ok()?;
+    let state = checkpoint::load_state(&RunDir::new(&t.dir).latest()).ok()?;
+    Some((state.epoch as usize, cfg.train.epochs))
+}
+
 /// Whether the trial's latest checkpoint has all its epochs.
-fn trained_out(t: &Trial, run: &RunDir) -> bool {
-    let Ok(cfg) = Config::load(&t.config, &t.sets) else {
-        return false;
-    };
-    checkpoint::load_state(&run.latest()).is_ok_and(|s| s.epoch as usize >= cfg.train.epochs)
+fn trained_out(t: &Trial) -> bool {
+    epochs_of(t).is_some_and(|(done, of)| done >= of)
 }
 
 /// The evaluation a trial wrote, if it is there and parses.
@@ -403,7 +403,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
     // Held until this function returns (or the process dies).
     let _lock = lock(&t.dir)?;
-    if trained_out(t, &RunDir::new(&t.dir)) {
+    if trained_out(t) {
         if let Some(report) = stored_report(&t.dir) {
             return Ok(TrialRun {
                 report,
@@ -417,7 +417,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
         let cfg = Config::load(&t.config, &t.sets)?;
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
-        if !trained_out(t, &run) {
+        if !trained_out(t) {
             let log = TrainingLog::open(rerun, &cfg, &t.dir)?;
             crate::train::train_observed(
                 &cfg,
