@@ -28,11 +28,11 @@ pub struct EvalReport {
     pub integrator: Integrator,
     /// Frames per window (T_pred + 1).
     pub window: usize,
-    /// Per-pixel MSE over the training windows whose rollout stayed finite
-    /// (all of them unless `diverged` says otherwise; NaN if none did).
+    /// Per-pixel MSE over the training windows whose rollout did not
+    /// diverge (all of them unless `diverged` says otherwise; NaN if none).
     #[serde(deserialize_with = "nan_if_null")]
     pub train_mse: f64,
-    /// Per-pixel MSE over the test windows whose rollout stayed finite.
+    /// Per-pixel MSE over the test windows whose rollout did not diverge.
     #[serde(deserialize_with = "nan_if_null")]
     pub test_mse: f64,
     /// Windows evaluated (train, test).
@@ -289,17 +289,18 @@ pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, Strin
 /// The per-pixel MSE of a data set's windows, split by frame and channel.
 #[derive(Debug, Clone)]
 pub struct WindowMse {
-    /// The MSE over the windows that stayed finite, split.
+    /// The MSE over the windows whose rollout did not diverge, split.
     pub breakdown: MseBreakdown,
     /// Windows in the data set.
     pub windows: usize,
-    /// Windows whose rollout went non-finite, left out of `breakdown`.
+    /// Windows whose rollout diverged ([`add_windows_unless_diverged`]),
+    /// left out of `breakdown`.
     pub diverged: usize,
 }
 
 /// Per-pixel MSE of the windows of `ds`: squared error summed over frames,
 /// channels and pixels, averaged over windows, divided by H * W * frames;
-/// over the windows whose rollout stayed finite, the others counted apart.
+/// over the windows whose rollout did not diverge, the others counted apart.
 pub fn mse_breakdown(
     model: &CaVae,
     ds: &DataSet,
