@@ -1,8 +1,8 @@
 # The pendulum column of the ablation table on a budget: every variant, 3
 # seeds, 20 epochs each (the caVAE reaches the paper's MSE within 10).
-# PAIG's U-Net dominates: about 4.5 s of one core per batch of 512
-# (`lagvae bench train-step --variant paig --threads 1`), so about 5 min an
-# epoch and 100 min a trial, against 2.5 min for the caVAE.
+# PAIG's U-Net dominates: about 6 s of CPU per batch of 512
+# (`lagvae bench train-step --variant paig --threads 1`), so about 6.5 min
+# an epoch and 2 hours a trial, against 2.5 min for the caVAE.
 #   lagvae sweep configs/sweeps/pendulum_ablations.yaml --jobs 1
 systems: [pendulum]
 variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, paig]
