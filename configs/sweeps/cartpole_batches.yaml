@@ -3,7 +3,7 @@
 # homogeneous-control batches, 3 seeds, 10 epochs each: the budget of
 # two_dof_ablations.yaml, whose `cavae` row is the same model with
 # homogeneous batches (the same trials, so they are not run again here).
-# About 14 min a trial on one core.
+# About 20 min a trial on one core.
 #   lagvae sweep configs/sweeps/cartpole_batches.yaml --jobs 2 --figures
 systems: [cartpole]
 variants: [cavae]
