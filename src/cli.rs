@@ -163,6 +163,13 @@ struct SweepArgs {
     /// Run trial I alone in this process (what the executors call).
     #[arg(long, value_name = "I")]
     trial: Option<usize>,
+    /// A records folder (e.g. results/sweeps/NAME, to commit): each trial
+    /// finished here writes its record there (a few kB: identity, resolved
+    /// config, budget, eval.json), and a trial recorded there counts as
+    /// finished, so sessions or machines without a shared disk make one
+    /// report.
+    #[arg(long, value_name = "DIR")]
+    records: Option<PathBuf>,
     /// rerun logging of every trial: off, save (TRIAL/run.rrd), spawn or
     /// connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -713,7 +720,8 @@ fn own_binary() -> Result<PathBuf> {
 
 fn sweep(a: SweepArgs) -> Result<()> {
     use lagvae::sweep::{self, Sweep};
-    let sw = Sweep::load(&a.file)?;
+    let mut sw = Sweep::load(&a.file)?;
+    sw.records = a.records.clone();
     if let Some(i) = a.trial {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             if let Some(t) = sw.trials.get(i) {
@@ -816,9 +824,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         let cores = lagvae::data::generate::default_workers();
         let threads = (cores / a.jobs.max(1)).max(1);
         let total = sw.trials.len();
-        let todo = (0..total)
-            .filter(|&i| !matches!(sw.status(i), sweep::Status::Done | sweep::Status::Running))
-            .count();
+        let todo = (0..total).filter(|&i| sw.status(i).needs_running()).count();
         eprintln!(
             "sweep {}: {total} trials, {} finished, running {todo} ({} at a time, {threads} threads each)",
             a.file.display(),

@@ -159,18 +159,30 @@ fn a_slurm_sweep_writes_the_local_executors_report() {
         "systems: [pendulum]\nvariants: [cavae, caae]\ngrid:\n  train.seed: [0, 1]\nset:\n  - data={}\n  - train.epochs=2\n  - train.batch=16\n",
         data.display()
     );
-    let on_slurm = sweep_file(dir.path(), "slurm", &body);
+    let mut on_slurm = sweep_file(dir.path(), "slurm", &body);
+    let records = dir.path().join("records");
+    on_slurm.records = Some(records.clone());
     let sub = slurm::submit(&on_slurm, &exe(), &opts(Some(2))).unwrap();
     assert_eq!(sub.trials, vec![0, 1, 2, 3]);
     assert!(sub.script.is_file(), "the batch script is kept");
     let script = std::fs::read_to_string(&sub.script).unwrap();
     assert!(
-        script.contains("#SBATCH --array=0-3%2") && script.contains("--trial"),
+        script.contains("#SBATCH --array=0-3%2")
+            && script.contains("--trial")
+            && script.contains(&format!("--records {}", records.display())),
         "{script}"
     );
     wait_gone(&jobs(&sub));
     let states = slurm::status(&on_slurm);
     assert!(states.iter().all(|s| s.state == "done"), "{states:?}");
+    // The jobs wrote the trials' records, as a local run would.
+    for t in &on_slurm.trials {
+        assert!(
+            lagvae::sweep::records::path(&records, t).is_file(),
+            "{}",
+            t.name
+        );
+    }
     let local = sweep_file(dir.path(), "local", &body);
     let failed = sweep::run_local(&local, &exe(), (2, 1), "off", &mut |_, _| {}).unwrap();
     assert!(failed.is_empty());

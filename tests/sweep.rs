@@ -425,3 +425,76 @@ fn report_rows_keep_the_sweep_files_order_of_grid_values() {
     let at = |v: &str| md.find(&format!("(train.lr={v}) |")).expect(&md);
     assert!(at("0.001") < at("0.0001"), "{md}");
 }
+
+#[test]
+fn trials_finished_elsewhere_count_through_their_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let (file, out) = one_epoch_caae_sweep(dir.path(), "grid:\n  train.seed: [0, 1]\n");
+    let (f, records) = (file.to_str().unwrap(), dir.path().join("records"));
+    let r = records.to_str().unwrap();
+    // Machine A runs trial 0 and keeps its record.
+    let first = lagvae(&["sweep", f, "--trial", "0", "--records", r]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let record_file = records.join("pendulum-caae_seed0.json");
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&record_file).unwrap()).unwrap();
+    let eval: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("pendulum-caae_seed0").join("eval.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(record["eval"]["test_mse"], eval["test_mse"]);
+    assert_eq!(record["epochs"], 1);
+    assert!(record["config"].as_str().unwrap().contains("seed: 0"));
+    // Machine B has the records but none of A's run folders.
+    std::fs::remove_dir_all(&out).unwrap();
+    let listed = lagvae(&["sweep", f, "--dry-run", "--records", r]);
+    let listing = String::from_utf8_lossy(&listed.stdout).to_string();
+    let states: Vec<&str> = listing
+        .lines()
+        .map(|l| l.split('\t').nth(1).unwrap())
+        .collect();
+    assert_eq!(states, ["Recorded", "Pending"], "{listing}");
+    let all = lagvae(&["sweep", f, "--records", r]);
+    let err = String::from_utf8_lossy(&all.stderr).to_string();
+    assert!(all.status.success(), "{err}");
+    assert!(err.contains("1 finished, running 1"), "{err}");
+    assert!(
+        !out.join("pendulum-caae_seed0").exists(),
+        "the recorded trial ran again"
+    );
+    assert!(records.join("pendulum-caae_seed1.json").is_file());
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("(n=2)") && md.contains("1 of the trials in the table"),
+        "{md}"
+    );
+    // Without the records only this machine's trial counts.
+    let alone = lagvae(&["sweep", f, "--report"]);
+    assert!(alone.status.success());
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("(n=1)") && md.contains("1 pending"), "{md}");
+    // A record of other settings stands for no trial of this sweep: left
+    // out, and said.
+    let text = std::fs::read_to_string(&record_file).unwrap();
+    std::fs::write(
+        &record_file,
+        text.replace("train.epochs=1", "train.epochs=9"),
+    )
+    .unwrap();
+    let mixed = lagvae(&["sweep", f, "--report", "--records", r]);
+    assert!(mixed.status.success());
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("(n=1)")
+            && md.contains("A record left out:")
+            && md.contains("pendulum-caae_seed0.json")
+            && md.contains(
+                "--set train.epochs=9, where the sweep now asks for --set train.epochs=1;"
+            ),
+        "{md}"
+    );
+}

@@ -10,6 +10,7 @@
 //! two executors ever write one folder. At the end the per-pixel MSE table
 //! (mean +- std over seeds) is written as Markdown and CSV in the sweep folder.
 pub mod figures;
+pub mod records;
 pub mod slurm;
 
 use crate::checkpoint;
@@ -91,6 +92,10 @@ pub struct Sweep {
     pub out: PathBuf,
     /// Trials in a fixed order (systems, variants, then the grid).
     pub trials: Vec<Trial>,
+    /// The records folder ([`records`]): a finished trial's record is
+    /// written there, and a trial recorded there counts as finished. None
+    /// (the default) reads and writes no records.
+    pub records: Option<PathBuf>,
 }
 
 /// Where a trial stands, from its run folder.
@@ -107,6 +112,17 @@ pub enum Status {
     Done,
     /// The last attempt failed (see its `error.txt`).
     Failed,
+    /// Not finished here, but finished elsewhere: its record is in the
+    /// sweep's records folder.
+    Recorded,
+}
+
+impl Status {
+    /// Whether an executor should (re)start the trial: not finished, here
+    /// or elsewhere, and not being written by a live process.
+    pub fn needs_running(self) -> bool {
+        matches!(self, Status::Pending | Status::Partial | Status::Failed)
+    }
 }
 
 fn bad(path: &Path, why: impl Into<String>) -> Error {
@@ -268,6 +284,7 @@ impl Sweep {
             path: path.to_path_buf(),
             out,
             trials,
+            records: None,
         })
     }
 
@@ -279,12 +296,30 @@ impl Sweep {
             Status::Running
         } else if t.dir.join("eval.json").is_file() && trained_out(t) {
             Status::Done
+        } else if self.record(i).is_some() {
+            Status::Recorded
         } else if t.dir.join("error.txt").is_file() {
             Status::Failed
         } else if checkpoint::exists(&run.latest()) {
             Status::Partial
         } else {
             Status::Pending
+        }
+    }
+
+    /// Trial `i`'s record, when the sweep has a records folder holding a
+    /// valid one ([`records::read`] says why another is not).
+    pub fn record(&self, i: usize) -> Option<records::Record> {
+        let dir = self.records.as_ref()?;
+        records::read(dir, self.trials.get(i)?).ok().flatten()
+    }
+
+    /// The arguments that pass this sweep's settings from the command line
+    /// (the records folder) on to the processes it starts.
+    pub fn child_args(&self) -> Vec<String> {
+        match &self.records {
+            Some(d) => vec!["--records".into(), d.display().to_string()],
+            None => Vec::new(),
         }
     }
 
@@ -418,6 +453,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     let _lock = lock(&t.dir)?;
     if trained_out(t) {
         if let Some(report) = stored_report(&t.dir) {
+            records::write(sweep, i, &report)?;
             return Ok(TrialRun {
                 report,
                 already_done: true,
@@ -446,6 +482,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
         crate::data::store::write_atomically(&t.dir.join("eval.json"), |f| {
             f.write_all(json.as_bytes())
         })?;
+        records::write(sweep, i, &report)?;
         Ok(report)
     })();
     if let Err(e) = &result {
@@ -510,6 +547,8 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     // Per system, its first finished trial (to read the reference from its
     // data when no eval.json has it).
     let mut first_done: BTreeMap<String, &Trial> = BTreeMap::new();
+    // Trials read from the records folder, and records that could not be.
+    let (mut recorded, mut ignored) = (0usize, Vec::new());
     for (i, t) in sweep.trials.iter().enumerate() {
         if !systems.contains(&t.system) {
             systems.push(t.system.clone());
@@ -521,9 +560,26 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             .or_default()
             .entry(t.system.clone())
             .or_default();
-        let r = stored_report(&t.dir);
-        match (sweep.status(i), r) {
-            (Status::Done, Some(r)) => {
+        let status = sweep.status(i);
+        let r = match status {
+            Status::Done => stored_report(&t.dir),
+            Status::Recorded => sweep.record(i).map(|r| {
+                recorded += 1;
+                r.eval
+            }),
+            _ => {
+                // A record that is there but cannot stand for the trial is
+                // said, not silently passed over.
+                if let Some(dir) = &sweep.records {
+                    if let Err(e) = records::read(dir, t) {
+                        ignored.push(e.to_string());
+                    }
+                }
+                None
+            }
+        };
+        match (status, r) {
+            (Status::Done | Status::Recorded, Some(r)) => {
                 first_done.entry(t.system.clone()).or_insert(t);
                 if let Some(f) = r.reference {
                     references.entry(t.system.clone()).or_insert(f);
@@ -682,6 +738,17 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             }
         ));
     }
+    if recorded > 0 {
+        if let Some(dir) = &sweep.records {
+            md.push_str(&format!(
+                "\nFinished elsewhere, read from their records in `{}`: {recorded} of the trials in the table.\n",
+                dir.display()
+            ));
+        }
+    }
+    for why in &ignored {
+        md.push_str(&format!("\nA record left out: {why}.\n"));
+    }
     if !paper_rows.is_empty() {
         md.push_str("\nThe paper's numbers for the same rows (paper-facts section 5; its training schedules, not this sweep's):\n\n");
         md.push_str(&table_head(&systems));
@@ -743,9 +810,20 @@ fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
         .join(", ")
 }
 
-/// Writes `report.md` and `report.csv` in the sweep folder; returns their paths.
+/// Writes `report.md` and `report.csv` in the sweep folder (and, with a
+/// records folder, the records of the trials finished here); returns the
+/// report's paths.
 pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
     std::fs::create_dir_all(&sweep.out).map_err(|e| Error::io(&sweep.out, e))?;
+    // Every trial finished here refreshes its record, so a records folder
+    // also gathers trials run by Slurm or before it was named.
+    for i in 0..sweep.trials.len() {
+        if sweep.status(i) == Status::Done {
+            if let Some(r) = stored_report(&sweep.trials[i].dir) {
+                records::write(sweep, i, &r)?;
+            }
+        }
+    }
     let (md, csv) = report(sweep);
     let (pm, pc) = (sweep.out.join("report.md"), sweep.out.join("report.csv"));
     crate::data::store::write_atomically(&pm, |f| f.write_all(md.as_bytes()))?;
@@ -766,7 +844,7 @@ pub fn run_local(
 ) -> Result<Vec<usize>> {
     // A trial another process is writing is left to it.
     let todo: Vec<usize> = (0..sweep.trials.len())
-        .filter(|&i| !matches!(sweep.status(i), Status::Done | Status::Running))
+        .filter(|&i| sweep.status(i).needs_running())
         .collect();
     let mut queue = todo.into_iter();
     let mut running: Vec<(usize, std::process::Child)> = Vec::new();
@@ -786,6 +864,7 @@ pub fn run_local(
                 .arg(i.to_string())
                 .arg("--rerun")
                 .arg(rerun)
+                .args(sweep.child_args())
                 .env("RAYON_NUM_THREADS", threads.max(1).to_string())
                 .stdout(out)
                 .stderr(err)

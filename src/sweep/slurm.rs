@@ -183,6 +183,7 @@ pub fn status(sweep: &Sweep) -> Vec<TrialState> {
             let slurm_state = job.as_ref().and_then(|j| states.get(j).cloned());
             let state = match (sweep.status(i), slurm_state.as_deref()) {
                 (Status::Done, _) => "done",
+                (Status::Recorded, _) => "recorded",
                 (Status::Running, _) | (_, Some("RUNNING")) | (_, Some("COMPLETING")) => "running",
                 (_, Some("PENDING")) | (_, Some("CONFIGURING")) => "queued",
                 (Status::Failed, _) => "failed",
@@ -251,6 +252,12 @@ fn write_and_submit(
         .map(|a| quote(a))
         .collect::<Vec<_>>()
         .join(" ");
+    // The sweep's command-line settings (its records folder) reach the jobs.
+    let passed: String = sweep
+        .child_args()
+        .iter()
+        .map(|a| format!(" {}", quote(a)))
+        .collect();
     let script = dir.join("trials.sbatch");
     let array_job = if trials.is_empty() {
         None
@@ -288,7 +295,7 @@ fn write_and_submit(
              cd {cwd}\n\
              TRIALS=({list})\n\
              export RAYON_NUM_THREADS=\"${{SLURM_CPUS_PER_TASK:-1}}\"\n\
-             exec {exe} sweep {file} --trial \"${{TRIALS[$SLURM_ARRAY_TASK_ID]}}\" --rerun off\n",
+             exec {exe} sweep {file} --trial \"${{TRIALS[$SLURM_ARRAY_TASK_ID]}}\" --rerun off{passed}\n",
             file = quote(&file.display().to_string()),
             extra_hint = if extra.is_empty() {
                 String::new()
@@ -315,7 +322,7 @@ fn write_and_submit(
          {common}\
          set -euo pipefail\n\
          cd {cwd}\n\
-         exec {exe} sweep {file} --report\n",
+         exec {exe} sweep {file} --report{passed}\n",
         file = quote(&file.display().to_string()),
         logs = logs.display(),
         cwd = quote(&cwd.display().to_string()),
@@ -364,7 +371,7 @@ pub fn submit(sweep: &Sweep, exe: &Path, opts: &SlurmOptions) -> Result<Submissi
     }
     let live: Vec<usize> = status(sweep)
         .into_iter()
-        .filter(|s| matches!(s.state.as_str(), "running" | "queued" | "done"))
+        .filter(|s| matches!(s.state.as_str(), "running" | "queued" | "done" | "recorded"))
         .map(|s| s.trial)
         .collect();
     let trials: Vec<usize> = (0..sweep.trials.len())
