@@ -448,6 +448,11 @@ fn trials_finished_elsewhere_count_through_their_records() {
     .unwrap();
     assert_eq!(record["eval"]["test_mse"], eval["test_mse"]);
     assert_eq!(record["epochs"], 1);
+    let built = record["lagvae"].as_str().unwrap();
+    assert!(
+        built.starts_with(env!("CARGO_PKG_VERSION")) && built.contains(" (git "),
+        "{built}"
+    );
     assert!(record["config"].as_str().unwrap().contains("seed: 0"));
     // Machine B has the records but none of A's run folders.
     std::fs::remove_dir_all(&out).unwrap();

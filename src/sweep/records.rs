@@ -33,7 +33,8 @@ pub struct Record {
     pub steps: u64,
     /// Training wall time, seconds (evaluation not included).
     pub train_wall_s: f64,
-    /// The lagvae version that wrote the record.
+    /// The lagvae that wrote the record: version and the git commit it was
+    /// built from (uncommitted changes, if any, are not seen).
     pub lagvae: String,
     /// The trial's evaluation (its eval.json).
     pub eval: EvalReport,
@@ -119,7 +120,11 @@ pub fn from_run(t: &Trial, eval: &EvalReport) -> Result<Record> {
         epochs: state.epoch,
         steps: state.step,
         train_wall_s: state.elapsed_s,
-        lagvae: env!("CARGO_PKG_VERSION").to_string(),
+        lagvae: format!(
+            "{} (git {})",
+            env!("CARGO_PKG_VERSION"),
+            env!("LAGVAE_GIT_COMMIT")
+        ),
         eval: eval.clone(),
     })
 }
