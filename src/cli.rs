@@ -25,7 +25,12 @@ macro_rules! say {
 
 /// Learn interpretable Lagrangian dynamics from images (Zhong & Leonard, 2020).
 #[derive(Debug, Parser)]
-#[command(name = "lagvae", version, about)]
+// The version names the commit, as trial records do.
+#[command(
+    name = "lagvae",
+    version = concat!(env!("CARGO_PKG_VERSION"), " (git ", env!("LAGVAE_GIT_COMMIT"), ")"),
+    about
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -300,3 +300,22 @@ fn bad_configs_are_one_line_and_exit_code_2() {
     fails_with(&["train", cfg, "--set", "lr"], "not key=value");
     fails_with(&["train", "/nonexistent/config.yaml"], "config.yaml");
 }
+
+#[test]
+fn the_version_names_the_commit_built_from() {
+    let out = lagvae(&["--version"]);
+    assert!(out.status.success());
+    let line = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    let head = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    assert_eq!(
+        line,
+        format!("lagvae {} (git {head})", env!("CARGO_PKG_VERSION"))
+    );
+}
