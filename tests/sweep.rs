@@ -454,6 +454,15 @@ fn trials_finished_elsewhere_count_through_their_records() {
         "{built}"
     );
     assert!(record["config"].as_str().unwrap().contains("seed: 0"));
+    // A later report leaves an existing record as it was written.
+    let stamp = std::fs::metadata(&record_file).unwrap().modified().unwrap();
+    assert!(lagvae(&["sweep", f, "--report", "--records", r])
+        .status
+        .success());
+    assert_eq!(
+        std::fs::metadata(&record_file).unwrap().modified().unwrap(),
+        stamp
+    );
     // Machine B has the records but none of A's run folders.
     std::fs::remove_dir_all(&out).unwrap();
     let listed = lagvae(&["sweep", f, "--dry-run", "--records", r]);

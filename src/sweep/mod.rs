@@ -453,7 +453,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     let _lock = lock(&t.dir)?;
     if trained_out(t) {
         if let Some(report) = stored_report(&t.dir) {
-            records::write(sweep, i, &report)?;
+            records::ensure(sweep, i, &report)?;
             return Ok(TrialRun {
                 report,
                 already_done: true,
@@ -815,12 +815,12 @@ fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
 /// report's paths.
 pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
     std::fs::create_dir_all(&sweep.out).map_err(|e| Error::io(&sweep.out, e))?;
-    // Every trial finished here refreshes its record, so a records folder
-    // also gathers trials run by Slurm or before it was named.
+    // Every trial finished here gets its record if it has none, so a
+    // records folder also gathers trials finished before it was named.
     for i in 0..sweep.trials.len() {
         if sweep.status(i) == Status::Done {
             if let Some(r) = stored_report(&sweep.trials[i].dir) {
-                records::write(sweep, i, &r)?;
+                records::ensure(sweep, i, &r)?;
             }
         }
     }

@@ -34,7 +34,9 @@ pub struct Record {
     /// Training wall time, seconds (evaluation not included).
     pub train_wall_s: f64,
     /// The lagvae that wrote the record: version and the git commit it was
-    /// built from (uncommitted changes, if any, are not seen).
+    /// built from (uncommitted changes, if any, are not seen). That is the
+    /// one that evaluated the trial, except for a trial finished before its
+    /// sweep had a records folder: then the one that first recorded it.
     pub lagvae: String,
     /// The trial's evaluation (its eval.json).
     pub eval: EvalReport,
@@ -142,4 +144,14 @@ pub fn write(sweep: &Sweep, i: usize, eval: &EvalReport) -> Result<Option<PathBu
     let json = serde_json::to_string_pretty(&record).expect("a record serialises");
     crate::data::store::write_atomically(&p, |f| f.write_all(format!("{json}\n").as_bytes()))?;
     Ok(Some(p))
+}
+
+/// Writes trial `i`'s record unless a valid one is there already: a record
+/// is not rewritten later by another build, so its commit stays the one
+/// that made the trial's numbers.
+pub fn ensure(sweep: &Sweep, i: usize, eval: &EvalReport) -> Result<Option<PathBuf>> {
+    match &sweep.records {
+        Some(dir) if matches!(read(dir, &sweep.trials[i]), Ok(Some(_))) => Ok(None),
+        _ => write(sweep, i, eval),
+    }
 }
