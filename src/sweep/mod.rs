@@ -290,21 +290,31 @@ impl Sweep {
 
     /// Where trial `i` stands.
     pub fn status(&self, i: usize) -> Status {
+        self.status_with_record(i).0
+    }
+
+    /// Where trial `i` stands, and, when that is [`Status::Recorded`], the
+    /// record it was read from (so a caller does not parse it again).
+    pub fn status_with_record(&self, i: usize) -> (Status, Option<records::Record>) {
         let t = &self.trials[i];
         let run = RunDir::new(&t.dir);
         if is_locked(&t.dir) {
-            Status::Running
-        } else if t.dir.join("eval.json").is_file() && trained_out(t) {
-            Status::Done
-        } else if self.record(i).is_some() {
-            Status::Recorded
-        } else if t.dir.join("error.txt").is_file() {
+            return (Status::Running, None);
+        }
+        if t.dir.join("eval.json").is_file() && trained_out(t) {
+            return (Status::Done, None);
+        }
+        if let Some(r) = self.record(i) {
+            return (Status::Recorded, Some(r));
+        }
+        let status = if t.dir.join("error.txt").is_file() {
             Status::Failed
         } else if checkpoint::exists(&run.latest()) {
             Status::Partial
         } else {
             Status::Pending
-        }
+        };
+        (status, None)
     }
 
     /// Trial `i`'s record, when the sweep has a records folder holding a
@@ -560,10 +570,10 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             .or_default()
             .entry(t.system.clone())
             .or_default();
-        let status = sweep.status(i);
+        let (status, record) = sweep.status_with_record(i);
         let r = match status {
             Status::Done => stored_report(&t.dir),
-            Status::Recorded => sweep.record(i).map(|r| {
+            Status::Recorded => record.map(|r| {
                 recorded += 1;
                 r.eval
             }),
