@@ -3,9 +3,10 @@
 # on the cartpole, 256 of 256 on the acrobot), on the full data sets (lagvae generate --system cartpole|acrobot). The
 # pretrained models took 73 (cartpole, 140 min) and 38 epochs (acrobot, 91
 # min) on 2 CPU cores, so 36 such trials would take days here; this budget
-# (about an hour on one shared core for a caVAE trial, 2.5-4 times that for the
-# plain MLP decoders; results/two_dof_ablations.md) compares the variants at one equal, early
-# point of training. PAIG's U-Net is left
+# (20-60 min of training on one shared core for a caVAE-sized trial, depending
+# on the machine, about twice that for the plain MLP decoders, then about 2 min
+# of evaluation; results/two_dof_ablations.md) compares the variants at one
+# equal, early point of training. PAIG's U-Net is left
 # to ablations.yaml (results/pendulum_ablations.md gives its cost).
 #   lagvae sweep configs/sweeps/two_dof_ablations.yaml --jobs 2 --figures \
 #       --records results/sweeps/two_dof_ablations
