@@ -4,7 +4,7 @@
 # pretrained models took 73 (cartpole, 140 min) and 38 epochs (acrobot, 91
 # min) on 2 CPU cores, so 36 such trials would take days here; this budget
 # (20-60 min of training on one shared core for a caVAE-sized trial, depending
-# on the machine, about twice that for the plain MLP decoders, then about 2 min
+# on the machine, about twice that for the plain MLP decoders, then 2-7 min
 # of evaluation; results/two_dof_ablations.md) compares the variants at one
 # equal, early point of training. PAIG's U-Net is left
 # to ablations.yaml (results/pendulum_ablations.md gives its cost).
