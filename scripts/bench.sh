@@ -16,6 +16,13 @@
 #     (PyTorch eager on CPU, the reference algorithm with double backward),
 #     both at batch 512 with all cores, median of STEPS (30) steps; prints both
 #     and the ratio and writes results/bench_train_step_SYSTEM.{json,md}.
+#
+#   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS]
+#     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps unless
+#     given) with the allocator settings of src/malloc.rs and, alternating in
+#     the same run, with glibc's defaults (LAGVAE_MALLOC=default), ROUNDS (2)
+#     times each; prints the medians, the kernel time and page faults of each
+#     process and the ratio, and writes results/bench_malloc_SYSTEM_VARIANT.{json,md}.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -24,11 +31,67 @@ what="${1:-}"
 case "$what" in
   generate) system="${2:-cartpole}" ;;
   train-step) system="${2:-pendulum}"; steps="${3:-30}" ;;
-  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS]" >&2; exit 2 ;;
+  malloc) ;;
+  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS] | malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS]" >&2; exit 2 ;;
 esac
 
 cargo build --release --locked --quiet
 bin="$root/target/release/lagvae"
+
+if [ "$what" = malloc ]; then
+  # Each run is its own process: the settings are made once, at start.
+  python3 - "$bin" "${2:-pendulum}" "${3:-paig}" "${4:-1}" "${5:-3}" "${6:-2}" <<'PY'
+import datetime, json, os, resource, statistics, subprocess, sys
+bin, system, variant, threads, steps, rounds = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6])
+cmd = [bin, "bench", "train-step", "--system", system, "--variant", variant, "--threads", str(threads),
+       "--steps", str(steps), "--warmup", "1", "--json"]
+runs = {"kept": [], "default": []}
+for _ in range(rounds):
+    for name in ("kept", "default"):
+        env = dict(os.environ)
+        env.pop("LAGVAE_MALLOC", None)
+        if name == "default":
+            env["LAGVAE_MALLOC"] = "default"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        r = json.loads(out)
+        r["process_user_s"] = round(after.ru_utime - before.ru_utime, 2)
+        r["process_sys_s"] = round(after.ru_stime - before.ru_stime, 2)
+        r["process_minor_faults"] = after.ru_minflt - before.ru_minflt
+        runs[name].append(r)
+        print(f"{name:8} median {r['median_ms']:.1f} ms/step, process sys {r['process_sys_s']} s, {r['process_minor_faults']} minor faults", flush=True)
+med = {k: statistics.median(x["median_ms"] for x in v) for k, v in runs.items()}
+ratio = med["default"] / med["kept"]
+cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+command = f"scripts/bench.sh malloc {system} {variant} {threads} {steps} {rounds}"
+res = {"command": command, "date": datetime.date.today().isoformat(), "machine": f"{os.cpu_count()} cores, {cpu}",
+       "runs": runs, "median_ms": med, "speedup_vs_glibc_defaults": round(ratio, 2)}
+print(f"{system} {variant}: {med['kept']:.1f} ms/step kept, {med['default']:.1f} with glibc's defaults: {ratio:.2f}x")
+stem = f"results/bench_malloc_{system}_{variant}"
+with open(stem + ".json", "w") as f:
+    json.dump(res, f, indent=2); f.write("\n")
+rows = "".join(
+    f"| {'src/malloc.rs (kept)' if k == 'kept' else 'glibc defaults (`LAGVAE_MALLOC=default`)'} | {r['median_ms']:.1f} | {r['process_sys_s']} | {r['process_minor_faults']} |\n"
+    for i in range(rounds) for k in ("kept", "default") for r in [runs[k][i]])
+with open(stem + ".md", "w") as f:
+    f.write(f"""# Allocator benchmark: {system} {variant}
+
+Command: `{command}` ({res['date']}, {res['machine']}).
+
+`lagvae bench train-step --system {system} --variant {variant} --threads {threads} --steps {steps}`, one
+process per row, the two settings alternating. Kernel time and minor page faults are the whole
+process's (start, data and warm-up included).
+
+| allocator | median ms/step | process sys s | minor faults |
+|---|---|---|---|
+{rows}
+Median of the medians: {med['kept']:.1f} ms with the settings, {med['default']:.1f} ms with glibc's
+defaults: {ratio:.2f}x.
+""")
+PY
+  exit 0
+fi
 venv="$root/third_party/bench-venv"
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
 need_py() { # module pip-spec
