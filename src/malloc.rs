@@ -4,10 +4,13 @@
 //! step. glibc's malloc serves each buffer above its mmap threshold (128 KiB,
 //! rising to at most 32 MiB) with a fresh mapping and unmaps it on free, so
 //! the next step faults every page in again: on one thread a PAIG step spent
-//! about 1.5 s of its 6-10 s in the kernel doing that
-//! (`results/bench_malloc.md`). Serving every request from the heap and never
-//! trimming it lets the pages be reused; the price is that resident memory
-//! stays at the run's peak, which a training run needs again next step anyway.
+//! about 1.5 s of its 7 s in the kernel doing that
+//! (`results/bench_malloc_pendulum_paig.md`). Serving every request from the
+//! heap and never trimming it lets the pages be reused; the price is that
+//! resident memory stays at the run's peak, which a training run needs again
+//! next step anyway. glibc still maps anew what a thread other than the main
+//! one asks for above 64 MiB (its arenas' heaps are that large); with 2
+//! threads the PAIG step's kernel time fell as far as with one.
 
 /// The environment variable that, set to `default`, leaves glibc's own
 /// settings in place (to measure against, or where memory must be returned).
