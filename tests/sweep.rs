@@ -512,3 +512,40 @@ fn trials_finished_elsewhere_count_through_their_records() {
         "{md}"
     );
 }
+
+#[test]
+fn a_run_folder_without_its_config_gets_no_guessed_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let (file, out) = one_epoch_caae_sweep(dir.path(), "grid:\n  train.seed: [0]\n");
+    let (f, records) = (file.to_str().unwrap(), dir.path().join("records"));
+    let first = lagvae(&["sweep", f]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let run = out.join("pendulum-caae_seed0");
+    std::fs::remove_file(run.join("config.yaml")).unwrap();
+    // The report names the missing file and still counts the trial from
+    // its run folder; no record stands in with a config it did not run.
+    let later = lagvae(&[
+        "sweep",
+        f,
+        "--report",
+        "--records",
+        records.to_str().unwrap(),
+    ]);
+    assert!(
+        later.status.success(),
+        "{}",
+        String::from_utf8_lossy(&later.stderr)
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("(n=1)")
+            && md.contains("No record written for trial 'pendulum-caae_seed0'")
+            && md.contains(&run.join("config.yaml").display().to_string()),
+        "{md}"
+    );
+    assert!(!records.join("pendulum-caae_seed0.json").exists());
+}

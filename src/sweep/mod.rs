@@ -293,19 +293,25 @@ impl Sweep {
         self.status_with_record(i).0
     }
 
-    /// Where trial `i` stands, and, when that is [`Status::Recorded`], the
-    /// record it was read from (so a caller does not parse it again).
-    pub fn status_with_record(&self, i: usize) -> (Status, Option<records::Record>) {
+    /// Where trial `i` stands, and what its records folder said where it
+    /// was read: the record, for [`Status::Recorded`]; why the record there
+    /// cannot stand for the trial, for a trial not finished here (so a
+    /// caller neither parses the file again nor passes over a bad one).
+    pub fn status_with_record(&self, i: usize) -> (Status, Result<Option<records::Record>>) {
         let t = &self.trials[i];
         let run = RunDir::new(&t.dir);
         if is_locked(&t.dir) {
-            return (Status::Running, None);
+            return (Status::Running, Ok(None));
         }
         if t.dir.join("eval.json").is_file() && trained_out(t) {
-            return (Status::Done, None);
+            return (Status::Done, Ok(None));
         }
-        if let Some(r) = self.record(i) {
-            return (Status::Recorded, Some(r));
+        let read = match &self.records {
+            Some(dir) => records::read(dir, t),
+            None => Ok(None),
+        };
+        if let Ok(Some(_)) = read {
+            return (Status::Recorded, read);
         }
         let status = if t.dir.join("error.txt").is_file() {
             Status::Failed
@@ -314,14 +320,7 @@ impl Sweep {
         } else {
             Status::Pending
         };
-        (status, None)
-    }
-
-    /// Trial `i`'s record, when the sweep has a records folder holding a
-    /// valid one ([`records::read`] says why another is not).
-    pub fn record(&self, i: usize) -> Option<records::Record> {
-        let dir = self.records.as_ref()?;
-        records::read(dir, self.trials.get(i)?).ok().flatten()
+        (status, read)
     }
 
     /// The arguments that pass this sweep's settings from the command line
@@ -571,22 +570,19 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             .entry(t.system.clone())
             .or_default();
         let (status, record) = sweep.status_with_record(i);
-        let r = match status {
-            Status::Done => stored_report(&t.dir),
-            Status::Recorded => record.map(|r| {
+        let r = match (status, record) {
+            (Status::Done, _) => stored_report(&t.dir),
+            (Status::Recorded, Ok(Some(r))) => {
                 recorded += 1;
-                r.eval
-            }),
-            _ => {
-                // A record that is there but cannot stand for the trial is
-                // said, not silently passed over.
-                if let Some(dir) = &sweep.records {
-                    if let Err(e) = records::read(dir, t) {
-                        ignored.push(e.to_string());
-                    }
-                }
+                Some(r.eval)
+            }
+            // A record that is there but cannot stand for the trial is
+            // said, not silently passed over.
+            (_, Err(e)) => {
+                ignored.push(e.to_string());
                 None
             }
+            _ => None,
         };
         match (status, r) {
             (Status::Done | Status::Recorded, Some(r)) => {
@@ -827,14 +823,23 @@ pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
     std::fs::create_dir_all(&sweep.out).map_err(|e| Error::io(&sweep.out, e))?;
     // Every trial finished here gets its record if it has none, so a
     // records folder also gathers trials finished before it was named.
+    // One that cannot be recorded is said in the report, which still counts
+    // it from its run folder.
+    let mut unrecorded = Vec::new();
     for i in 0..sweep.trials.len() {
         if sweep.status(i) == Status::Done {
             if let Some(r) = stored_report(&sweep.trials[i].dir) {
-                records::ensure(sweep, i, &r)?;
+                if let Err(e) = records::ensure(sweep, i, &r) {
+                    unrecorded.push(format!(
+                        "\nNo record written for trial '{}': {e}.\n",
+                        sweep.trials[i].name
+                    ));
+                }
             }
         }
     }
-    let (md, csv) = report(sweep);
+    let (mut md, csv) = report(sweep);
+    md.extend(unrecorded);
     let (pm, pc) = (sweep.out.join("report.md"), sweep.out.join("report.csv"));
     crate::data::store::write_atomically(&pm, |f| f.write_all(md.as_bytes()))?;
     crate::data::store::write_atomically(&pc, |f| f.write_all(csv.as_bytes()))?;

@@ -8,7 +8,6 @@
 //! and reports it beside the trials it has here.
 use super::{Sweep, Trial};
 use crate::checkpoint;
-use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
 use crate::train::RunDir;
@@ -106,13 +105,9 @@ pub fn read(dir: &Path, t: &Trial) -> Result<Option<Record>> {
 pub fn from_run(t: &Trial, eval: &EvalReport) -> Result<Record> {
     let run = RunDir::new(&t.dir);
     let state = checkpoint::load_state(&run.latest())?;
-    let config = match std::fs::read_to_string(run.config()) {
-        Ok(s) => s,
-        // Run folders from before config.yaml was saved: the config as the
-        // sweep resolves it now.
-        Err(_) => serde_yaml::to_string(&Config::load(&t.config, &t.sets)?)
-            .map_err(|e| Error::invalid(t.config.display().to_string(), e.to_string()))?,
-    };
+    // Training writes config.yaml before its first step, so a run folder
+    // without it was altered by hand; a record must not guess its config.
+    let config = std::fs::read_to_string(run.config()).map_err(|e| Error::io(run.config(), e))?;
     Ok(Record {
         name: t.name.clone(),
         system: t.system.clone(),
