@@ -36,6 +36,10 @@ case "$what" in
 esac
 
 cargo build --release --locked --quiet
+# Every result names the machine it was measured on the same way.
+cores="$(nproc)"
+BENCH_MACHINE="$cores cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^[[:space:]]*//')"
+export BENCH_MACHINE
 bin="$root/target/release/lagvae"
 
 if [ "$what" = malloc ]; then
@@ -63,9 +67,8 @@ for _ in range(rounds):
         print(f"{name:8} median {r['median_ms']:.1f} ms/step, process sys {r['process_sys_s']} s, {r['process_minor_faults']} minor faults", flush=True)
 med = {k: statistics.median(x["median_ms"] for x in v) for k, v in runs.items()}
 ratio = med["default"] / med["kept"]
-cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
 command = f"scripts/bench.sh malloc {system} {variant} {threads} {steps} {rounds}"
-res = {"command": command, "date": datetime.date.today().isoformat(), "machine": f"{os.cpu_count()} cores, {cpu}",
+res = {"command": command, "date": datetime.date.today().isoformat(), "machine": os.environ["BENCH_MACHINE"],
        "runs": runs, "median_ms": med, "speedup_vs_glibc_defaults": round(ratio, 2)}
 print(f"{system} {variant}: {med['kept']:.1f} ms/step kept, {med['default']:.1f} with glibc's defaults: {ratio:.2f}x")
 stem = f"results/bench_malloc_{system}_{variant}"
@@ -100,7 +103,6 @@ need_py() { # module pip-spec
     "$venv/bin/pip" install --quiet "$2"
   fi
 }
-cores="$(nproc)"
 
 if [ "$what" = train-step ]; then
   need_py torch torch
@@ -113,13 +115,12 @@ if [ "$what" = train-step ]; then
   theirs=$("$venv/bin/python" benches/torch_reference.py --system "$system" --threads "$cores" --steps "$steps")
   echo "$theirs"
   python3 - "$ours" "$theirs" "$cores" <<'PY'
-import json, subprocess, sys, datetime
+import datetime, json, os, sys
 ours, theirs, cores = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3])
-cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
 ratio = theirs["median_ms"] / ours["median_ms"]
 system = ours["system"]
 res = {"command": f"scripts/bench.sh train-step {system} {ours['steps']}", "date": datetime.date.today().isoformat(),
-       "machine": f"{cores} cores, {cpu}", "lagvae": ours, "pytorch": theirs, "speedup_vs_pytorch": round(ratio, 2)}
+       "machine": os.environ["BENCH_MACHINE"], "lagvae": ours, "pytorch": theirs, "speedup_vs_pytorch": round(ratio, 2)}
 print(f"{system}: lagvae {ours['median_ms']:.1f} ms/step, PyTorch {theirs['median_ms']:.1f} ms/step: {ratio:.2f}x")
 with open(f"results/bench_train_step_{system}.json", "w") as f:
     json.dump(res, f, indent=2); f.write("\n")
@@ -179,14 +180,13 @@ for s in pendulum cartpole acrobot; do
 done
 
 python3 - "$system" "$frames" "$cores" "$t_all" "$t_one" "$t_py" "$t_three" <<'PY'
-import json, platform, subprocess, sys, datetime
+import datetime, json, os, sys
 system, frames, cores = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 t_all, t_one, t_py, t_three = (int(x) / 1e9 for x in sys.argv[4:8])
-cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
 res = {
     "command": f"scripts/bench.sh generate {system}",
     "date": datetime.date.today().isoformat(),
-    "machine": f"{cores} cores, {cpu}",
+    "machine": os.environ["BENCH_MACHINE"],
     "system": system,
     "frames": frames,
     "lagvae_all_cores_s": round(t_all, 2),
