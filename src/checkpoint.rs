@@ -20,6 +20,11 @@ pub struct TrainState {
     pub best_epoch: Option<u64>,
     /// Training wall time so far, seconds.
     pub elapsed_s: f64,
+    /// The machines that trained it ([`crate::host::describe`]), in order:
+    /// one, unless it was resumed elsewhere. Empty in checkpoints from
+    /// before it was kept.
+    #[serde(default)]
+    pub machines: Vec<String>,
 }
 
 impl Default for TrainState {
@@ -30,6 +35,7 @@ impl Default for TrainState {
             best_loss: f64::INFINITY,
             best_epoch: None,
             elapsed_s: 0.0,
+            machines: Vec::new(),
         }
     }
 }

@@ -14,6 +14,7 @@ pub mod data;
 pub mod error;
 pub mod eval;
 pub mod figures;
+pub mod host;
 pub mod malloc;
 pub mod model;
 pub mod paper;

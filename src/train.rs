@@ -262,6 +262,12 @@ pub fn train_observed(
     let len = t.t_pred + 1;
     let start = Instant::now();
     let base_elapsed = state.elapsed_s;
+    if state.epoch < t.epochs as u64 {
+        let here = crate::host::describe();
+        if state.machines.last() != Some(&here) {
+            state.machines.push(here);
+        }
+    }
     while state.epoch < t.epochs as u64 {
         let epoch = state.epoch;
         let batches = epoch_batches(&data, len, t.batch, t.homogeneous_controls, t.seed, epoch);

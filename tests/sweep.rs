@@ -454,6 +454,10 @@ fn trials_finished_elsewhere_count_through_their_records() {
         "{built}"
     );
     assert!(record["config"].as_str().unwrap().contains("seed: 0"));
+    assert_eq!(
+        record["machines"],
+        serde_json::json!([lagvae::host::describe()])
+    );
     // A later report leaves an existing record as it was written.
     let stamp = std::fs::metadata(&record_file).unwrap().modified().unwrap();
     assert!(lagvae(&["sweep", f, "--report", "--records", r])
@@ -483,7 +487,27 @@ fn trials_finished_elsewhere_count_through_their_records() {
     assert!(records.join("pendulum-caae_seed1.json").is_file());
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        md.contains("(n=2)") && md.contains("1 of the trials in the table"),
+        md.contains("(n=2)")
+            && md.contains("1 of the trials in the table")
+            && md.contains(&format!("Trained on: {}.", lagvae::host::describe())),
+        "{md}"
+    );
+    // A record from before machines were kept: the table says it mixes.
+    let mut old: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&record_file).unwrap()).unwrap();
+    old.as_object_mut().unwrap().remove("machines");
+    std::fs::write(&record_file, serde_json::to_string_pretty(&old).unwrap()).unwrap();
+    assert!(lagvae(&["sweep", f, "--report", "--records", r])
+        .status
+        .success());
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("(n=2)")
+            && md.contains(&format!(
+                "Trained on (the same trial repeats bit for bit on one CPU model, not across them): {}: 1 trial; not recorded",
+                lagvae::host::describe()
+            ))
+            && md.contains("not recorded (trained before machines were kept): 1 trial"),
         "{md}"
     );
     // Without the records only this machine's trial counts.

@@ -558,6 +558,8 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     let mut first_done: BTreeMap<String, &Trial> = BTreeMap::new();
     // Trials read from the records folder, and records that could not be.
     let (mut recorded, mut ignored) = (0usize, Vec::new());
+    // Per finished trial, the machines that trained it.
+    let mut trained_on: Vec<Vec<String>> = Vec::new();
     for (i, t) in sweep.trials.iter().enumerate() {
         if !systems.contains(&t.system) {
             systems.push(t.system.clone());
@@ -571,9 +573,14 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             .or_default();
         let (status, record) = sweep.status_with_record(i);
         let r = match (status, record) {
-            (Status::Done, _) => stored_report(&t.dir),
+            (Status::Done, _) => {
+                let state = checkpoint::load_state(&RunDir::new(&t.dir).latest());
+                trained_on.push(state.map(|s| s.machines).unwrap_or_default());
+                stored_report(&t.dir)
+            }
             (Status::Recorded, Ok(Some(r))) => {
                 recorded += 1;
+                trained_on.push(r.machines);
                 Some(r.eval)
             }
             // A record that is there but cannot stand for the trial is
@@ -752,6 +759,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             ));
         }
     }
+    md.push_str(&machines_note(&trained_on));
     for why in &ignored {
         md.push_str(&format!("\nA record left out: {why}.\n"));
     }
@@ -814,6 +822,39 @@ fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
         .map(|(name, mean, worst, unit)| format!("{name} {mean:.3} ({worst:.3}) {unit}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Which machines trained the table's trials, when it is more than one or
+/// any is unknown: training repeats bit for bit on one CPU model only, so a
+/// reader should know when a table mixes them.
+fn machines_note(trained_on: &[Vec<String>]) -> String {
+    const UNKNOWN: &str = "not recorded (trained before machines were kept)";
+    let mut count: Vec<(String, usize)> = Vec::new();
+    for m in trained_on {
+        let name = if m.is_empty() {
+            UNKNOWN.to_string()
+        } else {
+            m.join(", then ")
+        };
+        match count.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, k)) => *k += 1,
+            None => count.push((name, 1)),
+        }
+    }
+    // The most used machine first, the unknown last.
+    count.sort_by_key(|(n, k)| (n == UNKNOWN, std::cmp::Reverse(*k)));
+    match count.as_slice() {
+        [] => String::new(),
+        [(one, _)] if !trained_on[0].is_empty() => format!("\nTrained on: {one}.\n"),
+        _ => format!(
+            "\nTrained on (the same trial repeats bit for bit on one CPU model, not across them): {}.\n",
+            count
+                .iter()
+                .map(|(n, k)| format!("{n}: {k} {}", if *k == 1 { "trial" } else { "trials" }))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    }
 }
 
 /// Writes `report.md` and `report.csv` in the sweep folder (and, with a

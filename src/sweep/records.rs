@@ -32,6 +32,11 @@ pub struct Record {
     pub steps: u64,
     /// Training wall time, seconds (evaluation not included).
     pub train_wall_s: f64,
+    /// The machines that trained it, in order (one unless it was resumed
+    /// elsewhere; training repeats bit for bit only on one CPU model).
+    /// Empty in records from before it was kept.
+    #[serde(default)]
+    pub machines: Vec<String>,
     /// The lagvae that wrote the record: version and the git commit it was
     /// built from (uncommitted changes, if any, are not seen). That is the
     /// one that evaluated the trial, except for a trial finished before its
@@ -117,6 +122,7 @@ pub fn from_run(t: &Trial, eval: &EvalReport) -> Result<Record> {
         epochs: state.epoch,
         steps: state.step,
         train_wall_s: state.elapsed_s,
+        machines: state.machines,
         lagvae: format!(
             "{} (git {})",
             env!("CARGO_PKG_VERSION"),
