@@ -81,7 +81,9 @@ fn short_trainings_learn_and_resume_exactly() {
         train(&config(&data_dir, 3, 2), &split, false, &mut |_| {}).is_err(),
         "a second fresh start must be refused"
     );
-    train(&config(&data_dir, 3, 2), &split, true, &mut |_| {}).unwrap();
+    let resumed = train(&config(&data_dir, 3, 2), &split, true, &mut |_| {}).unwrap();
+    // Resumed on the machine that started it: named once.
+    assert_eq!(resumed.machines, [lagvae::host::describe()]);
     let (a, b) = (read_log(&straight), read_log(&split));
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
