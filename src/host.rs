@@ -1,10 +1,11 @@
 //! The machine a run trains on, named the way `scripts/bench.sh` names it,
-//! plus what decides its float rounding. Training repeats bit for bit on
-//! one machine but not across CPUs: `gemm` splits a matrix product's summed
-//! dimension into blocks sized from the L1 data cache (blocks of 512 on a
-//! 32 KiB 8-way L1d, 1024 on a 48 KiB 12-way one), and burn's reductions
-//! pick their SIMD width at run time. Checkpoints and trial records keep
-//! this string (`results/pendulum_ablations.md` has what it changed).
+//! plus the two things that decide its float rounding (measured:
+//! `results/pendulum_ablations.md`). `gemm` splits a matrix product's
+//! summed dimension into blocks sized from the L1 data cache (blocks of 512
+//! on a 32 KiB 8-way L1d, 1024 on a 48 KiB 12-way one), and burn's
+//! element-wise and reduction kernels use AVX-512 where the CPU has it.
+//! Where both match, training repeats bit for bit; checkpoints and trial
+//! records keep this string.
 
 use std::path::Path;
 
@@ -25,7 +26,9 @@ pub fn describe() -> String {
         .filter(|m| !m.is_empty())
         .unwrap_or_else(|| "unknown CPU".into());
     let mut parts = vec![format!("{cores} cores"), model];
-    parts.extend(l1_data_cache(Path::new("/sys/devices/system/cpu/cpu0/cache")));
+    parts.extend(l1_data_cache(Path::new(
+        "/sys/devices/system/cpu/cpu0/cache",
+    )));
     parts.extend(field("flags").and_then(|f| simd_level(&f)));
     parts.join(", ")
 }
@@ -107,6 +110,10 @@ mod tests {
         );
         assert_eq!(simd_level("fpu sse4_1 avx2 fma").as_deref(), Some("avx2"));
         assert_eq!(simd_level("fpu").as_deref(), None);
-        assert_eq!(simd_level("avx512fp16").as_deref(), None, "whole flags only");
+        assert_eq!(
+            simd_level("avx512fp16").as_deref(),
+            None,
+            "whole flags only"
+        );
     }
 }

@@ -504,7 +504,7 @@ fn trials_finished_elsewhere_count_through_their_records() {
     assert!(
         md.contains("(n=2)")
             && md.contains(&format!(
-                "Trained on (the same trial repeats bit for bit on one CPU model, not across them): {}: 1 trial; not recorded",
+                "Trained on (a trial repeats bit for bit where the L1 data cache and SIMD level are the same, not elsewhere): {}: 1 trial; not recorded",
                 lagvae::host::describe()
             ))
             && md.contains("not recorded (trained before machines were kept): 1 trial"),

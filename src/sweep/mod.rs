@@ -848,7 +848,7 @@ fn machines_note(trained_on: &[Vec<String>]) -> String {
         [] => String::new(),
         [(one, _)] if !trained_on[0].is_empty() => format!("\nTrained on: {one}.\n"),
         _ => format!(
-            "\nTrained on (the same trial repeats bit for bit on one CPU model, not across them): {}.\n",
+            "\nTrained on (a trial repeats bit for bit where the L1 data cache and SIMD level are the same, not elsewhere): {}.\n",
             count
                 .iter()
                 .map(|(n, k)| format!("{n}: {k} {}", if *k == 1 { "trial" } else { "trials" }))

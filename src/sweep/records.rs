@@ -33,7 +33,7 @@ pub struct Record {
     /// Training wall time, seconds (evaluation not included).
     pub train_wall_s: f64,
     /// The machines that trained it, in order (one unless it was resumed
-    /// elsewhere; training repeats bit for bit only on one CPU model).
+    /// elsewhere; training repeats bit for bit only on the same CPU).
     /// Empty in records from before it was kept.
     #[serde(default)]
     pub machines: Vec<String>,
