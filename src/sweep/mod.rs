@@ -826,8 +826,8 @@ fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
 
 /// The report's line on the machines that trained its trials (a count per
 /// machine when they differ or one is unknown): training repeats bit for
-/// bit on one CPU model only, so a reader should know when a table mixes
-/// them.
+/// bit only where the L1 data cache and SIMD level match
+/// ([`crate::host`]), so a reader should know when a table mixes machines.
 fn machines_note(trained_on: &[Vec<String>]) -> String {
     const UNKNOWN: &str = "not recorded (trained before machines were kept)";
     let mut count: Vec<(String, usize)> = Vec::new();
