@@ -484,6 +484,15 @@ fn trials_finished_elsewhere_count_through_their_records() {
         !out.join("pendulum-caae_seed0").exists(),
         "the recorded trial ran again"
     );
+    // Asked for by number, a recorded trial is not trained again either.
+    let one = lagvae(&["sweep", f, "--trial", "0", "--records", r]);
+    let said =
+        String::from_utf8_lossy(&one.stdout).to_string() + &String::from_utf8_lossy(&one.stderr);
+    assert!(
+        one.status.success() && said.contains("already finished, not rerun"),
+        "{said}"
+    );
+    assert!(!out.join("pendulum-caae_seed0").exists(), "{said}");
     assert!(records.join("pendulum-caae_seed1.json").is_file());
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(

@@ -445,8 +445,10 @@ pub struct TrialRun {
 }
 
 /// Trains (or resumes) and evaluates trial `i` in this process; a finished
-/// trial is left as it is (delete its eval.json to evaluate it again). A
-/// failure is written to the trial's `error.txt` and returned.
+/// trial is left as it is (delete its eval.json to evaluate it again), and
+/// so is one the records folder holds, as the executors count it (delete
+/// its record, or leave out `--records`, to train it again). A failure is
+/// written to the trial's `error.txt` and returned.
 pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun> {
     let t = sweep.trials.get(i).ok_or_else(|| {
         Error::invalid(
@@ -457,6 +459,14 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
             ),
         )
     })?;
+    if !trained_out(t) {
+        if let Some(Ok(Some(r))) = sweep.records.as_ref().map(|dir| records::read(dir, t)) {
+            return Ok(TrialRun {
+                report: r.eval,
+                already_done: true,
+            });
+        }
+    }
     std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
     // Held until this function returns (or the process dies).
     let _lock = lock(&t.dir)?;
