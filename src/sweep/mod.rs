@@ -459,13 +459,11 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
             ),
         )
     })?;
-    if !trained_out(t) {
-        if let Some(Ok(Some(r))) = sweep.records.as_ref().map(|dir| records::read(dir, t)) {
-            return Ok(TrialRun {
-                report: r.eval,
-                already_done: true,
-            });
-        }
+    if let (Status::Recorded, Ok(Some(r))) = sweep.status_with_record(i) {
+        return Ok(TrialRun {
+            report: r.eval,
+            already_done: true,
+        });
     }
     std::fs::create_dir_all(&t.dir).map_err(|e| Error::io(&t.dir, e))?;
     // Held until this function returns (or the process dies).
