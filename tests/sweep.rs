@@ -318,6 +318,43 @@ fn the_committed_sweeps_load() {
 }
 
 #[test]
+fn every_committed_sweep_resolves_every_trial_config() {
+    use lagvae::config::Config;
+    use lagvae::sweep::Sweep;
+    let mut files: Vec<_> = std::fs::read_dir("configs/sweeps")
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
+        .collect();
+    files.sort();
+    // The two named above, the two budget tables, PAIG's two-DOF trials.
+    for name in [
+        "ablations",
+        "smoke",
+        "pendulum_ablations",
+        "two_dof_ablations",
+        "two_dof_paig",
+    ] {
+        assert!(
+            files.iter().any(|f| f.file_stem().unwrap() == name),
+            "configs/sweeps/{name}.yaml missing from {files:?}"
+        );
+    }
+    for f in &files {
+        let sw = Sweep::load(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(!sw.trials.is_empty(), "{}", f.display());
+        for t in &sw.trials {
+            let cfg = Config::load(&t.config, &t.sets)
+                .unwrap_or_else(|e| panic!("{} trial {}: {e}", f.display(), t.name));
+            assert_eq!(cfg.system, t.system, "{} trial {}", f.display(), t.name);
+        }
+    }
+    let paig = Sweep::load(Path::new("configs/sweeps/two_dof_paig.yaml")).unwrap();
+    assert_eq!(paig.trials.len(), 2 * 3);
+    assert!(paig.trials.iter().all(|t| t.variant == "paig"));
+}
+
+#[test]
 fn a_trial_held_by_a_live_process_is_not_started_twice() {
     use lagvae::rerun_log::RerunMode;
     use lagvae::sweep::{self, Status, Sweep};

@@ -1,7 +1,7 @@
 # The paper's ablation table (paper-facts section 5) with 3 seeds: every
 # variant on every system with the variant configs' full schedules. Long:
-# 11-90 hours a cartpole/acrobot trial on one CPU core, 600-1000 for PAIG;
-# about 127 days in all on 2 cores (results/reproduce_full_estimate.md).
+# 11-90 hours a cartpole/acrobot trial on one CPU core, 490-1000 for PAIG;
+# about 110-127 days in all on 2 cores (results/reproduce_full_estimate.md).
 #   lagvae sweep configs/sweeps/ablations.yaml --jobs 2
 systems: [pendulum, cartpole, acrobot]
 variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, paig]
