@@ -15,6 +15,7 @@ pub struct TrainState {
     /// Optimiser steps done.
     pub step: u64,
     /// Best epoch-mean training loss so far (the paper's monitor).
+    #[serde(with = "exact_f64")]
     pub best_loss: f64,
     /// Epoch that reached it.
     pub best_epoch: Option<u64>,
@@ -25,6 +26,44 @@ pub struct TrainState {
     /// before it was kept.
     #[serde(default)]
     pub machines: Vec<String>,
+    /// Batches of `epoch` already done: 0 at an epoch's end, more in a
+    /// checkpoint written inside an epoch (`train.checkpoint_minutes`).
+    #[serde(default)]
+    pub batch: u64,
+    /// The sum of those batches' losses, so that the epoch's mean (the best
+    /// checkpoint's monitor) comes out as without the interruption.
+    #[serde(default, with = "exact_f64")]
+    pub epoch_loss_sum: f64,
+}
+
+/// An f64 kept exactly: written as Rust's shortest round-trip text (which
+/// also has `inf`, where JSON has no number), read back with Rust's
+/// correctly rounded parser, because serde_json's default float parsing can
+/// be one unit in the last place off and a resumed run must retrace an
+/// uninterrupted one bit for bit. Plain JSON numbers (older checkpoints)
+/// still read.
+mod exact_f64 {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&format!("{v:?}"))
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Either {
+        Number(f64),
+        Text(String),
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        match Either::deserialize(d)? {
+            Either::Number(v) => Ok(v),
+            Either::Text(t) => t
+                .parse()
+                .map_err(|_| serde::de::Error::custom(format!("'{t}' is not a number"))),
+        }
+    }
 }
 
 impl Default for TrainState {
@@ -36,6 +75,8 @@ impl Default for TrainState {
             best_epoch: None,
             elapsed_s: 0.0,
             machines: Vec::new(),
+            batch: 0,
+            epoch_loss_sum: 0.0,
         }
     }
 }
@@ -147,4 +188,49 @@ pub fn load(
         None => None,
     };
     Ok((model, optim, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainState;
+
+    #[test]
+    fn training_state_round_trips_bit_for_bit_and_old_files_still_read() {
+        // Values spread over the whole f64 range, where serde_json's default
+        // parser is not always correctly rounded; and infinity, which JSON
+        // numbers cannot hold (a checkpoint before the first epoch's end).
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for i in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = f64::from_bits(x);
+            if !v.is_finite() {
+                continue;
+            }
+            let s = TrainState {
+                best_loss: if i == 0 { f64::INFINITY } else { v.abs() },
+                epoch_loss_sum: v,
+                batch: 3,
+                ..TrainState::default()
+            };
+            let back: TrainState =
+                serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+            assert_eq!(back.best_loss.to_bits(), s.best_loss.to_bits(), "{v:e}");
+            assert_eq!(back.epoch_loss_sum.to_bits(), v.to_bits(), "{v:e}");
+        }
+        let old =
+            r#"{"epoch": 4, "step": 40, "best_loss": 12.5, "best_epoch": 3, "elapsed_s": 1.0}"#;
+        let s: TrainState = serde_json::from_str(old).unwrap();
+        assert_eq!(
+            (s.epoch, s.batch, s.best_loss, s.epoch_loss_sum),
+            (4, 0, 12.5, 0.0)
+        );
+        let bad =
+            r#"{"epoch": 4, "step": 40, "best_loss": "twelve", "best_epoch": 3, "elapsed_s": 1.0}"#;
+        let e = serde_json::from_str::<TrainState>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("'twelve' is not a number"), "{e}");
+    }
 }

@@ -114,6 +114,17 @@ pub struct TrainConfig {
     /// taken from the working directory, like `data`.
     #[serde(default)]
     pub init_from: Option<PathBuf>,
+    /// Also checkpoint inside an epoch once this many minutes have passed
+    /// since the last checkpoint (0: after every batch; null: at epoch ends
+    /// only), so a killed or preempted run loses at most this much. It does
+    /// not change what is trained: a run resumed mid-epoch retraces an
+    /// uninterrupted one.
+    #[serde(default = "default_checkpoint_minutes")]
+    pub checkpoint_minutes: Option<f64>,
+}
+
+fn default_checkpoint_minutes() -> Option<f64> {
+    Some(10.0)
 }
 
 /// Evaluation settings.
@@ -192,6 +203,12 @@ impl Config {
                 t.lambda >= 0.0 && t.lambda.is_finite(),
                 "train.lambda",
                 "must be >= 0",
+            ),
+            (
+                t.checkpoint_minutes
+                    .is_none_or(|m| m >= 0.0 && m.is_finite()),
+                "train.checkpoint_minutes",
+                "must be >= 0 minutes, or null for epoch ends only",
             ),
             (
                 self.model.encoder_hidden >= 1,

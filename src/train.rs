@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// One optimiser step, as logged to metrics.jsonl.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -194,30 +194,38 @@ pub fn train_observed(
         ));
     }
     let resumed_from = if resume && checkpoint::exists(&run.latest()) {
-        Some(checkpoint::load_state(&run.latest())?.epoch)
+        let s = checkpoint::load_state(&run.latest())?;
+        Some((s.epoch, s.batch))
     } else {
         None
     };
-    if let Some(done) = resumed_from {
+    if let Some((done, started)) = resumed_from {
         // What was trained must not change: only the epoch budget, the
         // learning rates of epochs not yet run, the thread count (an
-        // execution detail: sums may then differ in the last bits) and the
-        // controller settings (not used in training) may differ.
+        // execution detail: sums may then differ in the last bits), how
+        // often checkpoints are written and the controller settings (not
+        // used in training) may differ.
         let saved = run.load_config()?;
-        let past = |c: &Config| (0..done).map(|e| c.lr_at(e).to_bits()).collect::<Vec<_>>();
+        // An epoch stopped inside has run some of its batches already.
+        let past = |c: &Config| {
+            (0..done + u64::from(started > 0))
+                .map(|e| c.lr_at(e).to_bits())
+                .collect::<Vec<_>>()
+        };
         let (mut a, mut b) = (saved.clone(), cfg.clone());
         for c in [&mut a, &mut b] {
             c.train.epochs = 0;
             c.train.lr_steps.clear();
             c.train.lr = 0.0;
             c.train.threads = 0;
+            c.train.checkpoint_minutes = None;
             c.control = None;
         }
         if a != b || past(&saved) != past(cfg) {
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs, train.threads, control and the learning rates of epochs from {done} on may change)",
+                    "the config differs from the one saved in {} (only train.epochs, train.threads, train.checkpoint_minutes, control and the learning rates of epochs not yet begun may change)",
                     run.config().display()
                 ),
             ));
@@ -268,12 +276,19 @@ pub fn train_observed(
             state.machines.push(here);
         }
     }
+    let every = t
+        .checkpoint_minutes
+        .map(|m| Duration::from_secs_f64(m * 60.0));
+    let mut last_save = Instant::now();
     while state.epoch < t.epochs as u64 {
         let epoch = state.epoch;
         let batches = epoch_batches(&data, len, t.batch, t.homogeneous_controls, t.seed, epoch);
         let lambda = cfg.lambda_at(epoch);
-        let mut sum = 0.0;
-        for (bi, windows) in batches.iter().enumerate() {
+        // A checkpoint from inside this epoch: its batches are the same
+        // (the order is a function of seed and epoch), so skip those done.
+        let skip = std::mem::take(&mut state.batch) as usize;
+        let mut sum = std::mem::take(&mut state.epoch_loss_sum);
+        for (bi, windows) in batches.iter().enumerate().skip(skip) {
             let (x, u) = batch_tensors(&data, windows, len, &device);
             let mut rng = step_rng(t.seed, state.step);
             let out = model.forward(x, u, t.integrator, &mut rng);
@@ -325,9 +340,21 @@ pub fn train_observed(
                 serde_json::to_string(&entry).expect("log serialises")
             )
             .map_err(|e| Error::io(run.metrics(), e))?;
-            on_step(&entry);
             sum += total;
             state.step += 1;
+            // Not after the last batch: the epoch's end saves it next.
+            if every.is_some_and(|d| last_save.elapsed() >= d) && bi + 1 < batches.len() {
+                log.flush().map_err(|e| Error::io(run.metrics(), e))?;
+                let mid = TrainState {
+                    batch: bi as u64 + 1,
+                    epoch_loss_sum: sum,
+                    elapsed_s: base_elapsed + start.elapsed().as_secs_f64(),
+                    ..state.clone()
+                };
+                checkpoint::save(&run.latest(), &model, Some(&optim), &mid)?;
+                last_save = Instant::now();
+            }
+            on_step(&entry);
         }
         let mean = sum / batches.len().max(1) as f64;
         state.epoch += 1;
@@ -339,6 +366,7 @@ pub fn train_observed(
         }
         log.flush().map_err(|e| Error::io(run.metrics(), e))?;
         checkpoint::save(&run.latest(), &model, Some(&optim), &state)?;
+        last_save = Instant::now();
         on_epoch(state.epoch, &model);
     }
     Ok(state)

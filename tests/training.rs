@@ -1,10 +1,13 @@
 //! Short trainings on a small generated pendulum data set: the loss falls and
 //! the learned angle moves toward the truth for several seeds, and a resumed
-//! run retraces an uninterrupted one, and a fine-tuned run starts from its
+//! run (from an epoch's end or from inside one) retraces an uninterrupted
+//! one, and a fine-tuned run starts from its
 //! source's weights. One test function, so that no other
 //! training in this binary draws from burn's seeded generator meanwhile.
 mod common;
 
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::Tensor;
 use lagvae::config::Config;
 use lagvae::eval::{eval_device, fit_angles, learned_and_true};
 use lagvae::system::SystemKind;
@@ -34,6 +37,16 @@ fn read_log(run: &RunDir) -> Vec<StepLog> {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect()
+}
+
+/// Every float parameter's bits, in visiting order.
+struct Weights(Vec<u32>);
+
+impl ModuleVisitor for Weights {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let v = param.val().into_data().try_to_vec::<f32>().unwrap();
+        self.0.extend(v.iter().map(|x| x.to_bits()));
+    }
 }
 
 #[test]
@@ -74,7 +87,7 @@ fn short_trainings_learn_and_resume_exactly() {
 
     // Resume: 2 epochs straight vs 1 epoch, stop, then resume to 2.
     let straight = RunDir::new(dir.path().join("straight"));
-    train(&config(&data_dir, 3, 2), &straight, false, &mut |_| {}).unwrap();
+    let straight_state = train(&config(&data_dir, 3, 2), &straight, false, &mut |_| {}).unwrap();
     let split = RunDir::new(dir.path().join("split"));
     train(&config(&data_dir, 3, 1), &split, false, &mut |_| {}).unwrap();
     assert!(
@@ -93,6 +106,56 @@ fn short_trainings_learn_and_resume_exactly() {
             "resumed run diverged"
         );
     }
+    // Killed inside an epoch: with a checkpoint after every batch, a run
+    // stopped halfway through its second epoch resumes at the next batch and
+    // retraces the straight run: the same losses, best epoch and weights.
+    let per_epoch = a.len() / 2;
+    assert!(per_epoch >= 2, "{per_epoch} batches an epoch");
+    let mut often = config(&data_dir, 3, 2);
+    often.train.checkpoint_minutes = Some(0.0);
+    let mid = RunDir::new(dir.path().join("mid"));
+    let kill_after = (per_epoch + per_epoch / 2) as u64;
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train(&often, &mid, false, &mut |s| {
+            if s.step == kill_after {
+                panic!("killed after step {kill_after}")
+            }
+        })
+    }));
+    assert!(killed.is_err());
+    let at = lagvae::checkpoint::load_state(&mid.latest()).unwrap();
+    assert_eq!(
+        (at.epoch, at.batch, at.step),
+        (1, (per_epoch / 2 + 1) as u64, kill_after + 1)
+    );
+    let done = train(&often, &mid, true, &mut |_| {}).unwrap();
+    assert_eq!(
+        (done.epoch, done.batch, done.step, done.best_epoch),
+        (2, 0, straight_state.step, straight_state.best_epoch)
+    );
+    assert_eq!(done.best_loss.to_bits(), straight_state.best_loss.to_bits());
+    let c = read_log(&mid);
+    assert_eq!(c.len(), a.len());
+    for (x, y) in a.iter().zip(&c) {
+        assert_eq!(
+            (x.step, x.loss, x.recon, x.kl),
+            (y.step, y.loss, y.recon, y.kl),
+            "run resumed mid-epoch diverged"
+        );
+    }
+    // The files hold random parameter ids, so the weights are compared.
+    for which in [RunDir::latest, RunDir::best] {
+        let weights = |r: &RunDir| {
+            let fresh = new_model(&often, &eval_device()).unwrap();
+            let (m, _, _) = lagvae::checkpoint::load(&which(r), fresh, None).unwrap();
+            let mut all = Weights(Vec::new());
+            m.visit(&mut all);
+            all.0
+        };
+        let (w, v) = (weights(&straight), weights(&mid));
+        assert!(!w.is_empty() && w == v, "weights differ");
+    }
+
     // Learning rates of epochs not yet run may change on resume; those of
     // epochs already run may not.
     let mut later = config(&data_dir, 3, 3);

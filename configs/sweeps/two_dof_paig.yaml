@@ -4,8 +4,9 @@
 # its 64x64 masked-image heads make a step far dearer than a caVAE's: on a
 # 2026-12-18 Xeon core, 54-59 s for a cartpole batch of 1024 and 12 s for an
 # acrobot batch of 256 (results/reproduce_full_estimate.md), so about 9.8
-# and 8.5 hours a trial. Every epoch is checkpointed, so the sweep
-# can be stopped and rerun; finished trials are not rerun.
+# and 8.5 hours a trial. A trial is checkpointed every 10 minutes
+# (train.checkpoint_minutes), inside epochs too, so the sweep can be stopped
+# and rerun losing at most that; finished trials are not rerun.
 #   lagvae sweep configs/sweeps/two_dof_paig.yaml --jobs 2 \
 #       --records results/sweeps/two_dof_paig
 systems: [cartpole, acrobot]
