@@ -321,12 +321,7 @@ fn the_committed_sweeps_load() {
 fn every_committed_sweep_resolves_every_trial_config() {
     use lagvae::config::Config;
     use lagvae::sweep::Sweep;
-    let mut files: Vec<_> = std::fs::read_dir("configs/sweeps")
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
-        .collect();
-    files.sort();
+    let files = common::yaml_files(std::path::Path::new("configs/sweeps"));
     // The two named above, the two budget tables, PAIG's two-DOF trials.
     for name in [
         "ablations",

@@ -8,22 +8,11 @@ use lagvae::system::SystemKind;
 use lagvae::train::{train, RunDir};
 use std::path::{Path, PathBuf};
 
-fn yaml_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            yaml_files(&p, out);
-        } else if p.extension().is_some_and(|x| x == "yaml") {
-            out.push(p);
-        }
-    }
-}
-
 fn system_configs() -> Vec<PathBuf> {
-    let mut files = Vec::new();
-    for kind in SystemKind::ALL {
-        yaml_files(&Path::new("configs").join(kind.name()), &mut files);
-    }
+    let mut files: Vec<PathBuf> = SystemKind::ALL
+        .iter()
+        .flat_map(|kind| common::yaml_files(&Path::new("configs").join(kind.name())))
+        .collect();
     files.sort();
     files
 }
