@@ -39,6 +39,18 @@ fn read_log(run: &RunDir) -> Vec<StepLog> {
         .collect()
 }
 
+/// Two training logs step for step, to the last bit.
+fn assert_same_losses(a: &[StepLog], b: &[StepLog], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: steps");
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(
+            (x.step, x.loss, x.recon, x.kl),
+            (y.step, y.loss, y.recon, y.kl),
+            "{what} diverged"
+        );
+    }
+}
+
 /// Every float parameter's bits, in visiting order.
 struct Weights(Vec<u32>);
 
@@ -97,15 +109,8 @@ fn short_trainings_learn_and_resume_exactly() {
     let resumed = train(&config(&data_dir, 3, 2), &split, true, &mut |_| {}).unwrap();
     // Resumed on the machine that started it: named once.
     assert_eq!(resumed.machines, [lagvae::host::describe()]);
-    let (a, b) = (read_log(&straight), read_log(&split));
-    assert_eq!(a.len(), b.len());
-    for (x, y) in a.iter().zip(&b) {
-        assert_eq!(
-            (x.step, x.loss, x.recon, x.kl),
-            (y.step, y.loss, y.recon, y.kl),
-            "resumed run diverged"
-        );
-    }
+    let a = read_log(&straight);
+    assert_same_losses(&a, &read_log(&split), "resumed run");
     // Killed inside an epoch: with a checkpoint after every batch, a run
     // stopped halfway through its second epoch resumes at the next batch and
     // retraces the straight run: the same losses, best epoch and weights.
@@ -134,15 +139,7 @@ fn short_trainings_learn_and_resume_exactly() {
         (2, 0, straight_state.step, straight_state.best_epoch)
     );
     assert_eq!(done.best_loss.to_bits(), straight_state.best_loss.to_bits());
-    let c = read_log(&mid);
-    assert_eq!(c.len(), a.len());
-    for (x, y) in a.iter().zip(&c) {
-        assert_eq!(
-            (x.step, x.loss, x.recon, x.kl),
-            (y.step, y.loss, y.recon, y.kl),
-            "run resumed mid-epoch diverged"
-        );
-    }
+    assert_same_losses(&a, &read_log(&mid), "run resumed mid-epoch");
     // The files hold random parameter ids, so the weights are compared.
     for which in [RunDir::latest, RunDir::best] {
         let weights = |r: &RunDir| {
