@@ -17,12 +17,14 @@
 #     both at batch 512 with all cores, median of STEPS (30) steps; prints both
 #     and the ratio and writes results/bench_train_step_SYSTEM.{json,md}.
 #
-#   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS]
-#     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps unless
-#     given) with the allocator settings of src/malloc.rs and, alternating in
-#     the same run, with glibc's defaults (LAGVAE_MALLOC=default), ROUNDS (2)
-#     times each; prints the medians, the kernel time and page faults of each
-#     process and the ratio, and writes results/bench_malloc_SYSTEM_VARIANT.{json,md}.
+#   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]
+#     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps, batch
+#     512 unless given) with the allocator settings of src/malloc.rs and,
+#     alternating in the same run, with them and one arena for every thread
+#     (LAGVAE_MALLOC=one-arena) and with glibc's defaults (LAGVAE_MALLOC=default),
+#     ROUNDS (2) times each; prints the medians, the CPU and kernel time and
+#     page faults of each process and the ratios, and writes
+#     results/bench_malloc_SYSTEM_VARIANT.{json,md}.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -44,18 +46,25 @@ bin="$root/target/release/lagvae"
 
 if [ "$what" = malloc ]; then
   # Each run is its own process: the settings are made once, at start.
-  python3 - "$bin" "${2:-pendulum}" "${3:-paig}" "${4:-1}" "${5:-3}" "${6:-2}" <<'PY'
+  python3 - "$bin" "${2:-pendulum}" "${3:-paig}" "${4:-1}" "${5:-3}" "${6:-2}" "${7:-512}" <<'PY'
 import datetime, json, os, resource, statistics, subprocess, sys
-bin, system, variant, threads, steps, rounds = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6])
+bin, system, variant = sys.argv[1], sys.argv[2], sys.argv[3]
+threads, steps, rounds, batch = (int(x) for x in sys.argv[4:8])
 cmd = [bin, "bench", "train-step", "--system", system, "--variant", variant, "--threads", str(threads),
-       "--steps", str(steps), "--warmup", "1", "--json"]
-runs = {"kept": [], "default": []}
+       "--batch", str(batch), "--steps", str(steps), "--warmup", "1", "--json"]
+# name -> (LAGVAE_MALLOC value, table label)
+modes = {
+    "kept": (None, "src/malloc.rs (kept)"),
+    "one-arena": ("one-arena", "kept, and one arena (`LAGVAE_MALLOC=one-arena`)"),
+    "default": ("default", "glibc defaults (`LAGVAE_MALLOC=default`)"),
+}
+runs = {k: [] for k in modes}
 for _ in range(rounds):
-    for name in ("kept", "default"):
+    for name, (value, _) in modes.items():
         env = dict(os.environ)
         env.pop("LAGVAE_MALLOC", None)
-        if name == "default":
-            env["LAGVAE_MALLOC"] = "default"
+        if value:
+            env["LAGVAE_MALLOC"] = value
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -64,33 +73,35 @@ for _ in range(rounds):
         r["process_sys_s"] = round(after.ru_stime - before.ru_stime, 2)
         r["process_minor_faults"] = after.ru_minflt - before.ru_minflt
         runs[name].append(r)
-        print(f"{name:8} median {r['median_ms']:.1f} ms/step, process sys {r['process_sys_s']} s, {r['process_minor_faults']} minor faults", flush=True)
+        print(f"{name:8} median {r['median_ms']:.1f} ms/step, process user {r['process_user_s']} s, sys {r['process_sys_s']} s, {r['process_minor_faults']} minor faults", flush=True)
 med = {k: statistics.median(x["median_ms"] for x in v) for k, v in runs.items()}
-ratio = med["default"] / med["kept"]
-command = f"scripts/bench.sh malloc {system} {variant} {threads} {steps} {rounds}"
+ratios = {k: round(med[k] / med["kept"], 2) for k in ("one-arena", "default")}
+command = f"scripts/bench.sh malloc {system} {variant} {threads} {steps} {rounds} {batch}"
 res = {"command": command, "date": datetime.date.today().isoformat(), "machine": os.environ["BENCH_MACHINE"],
-       "runs": runs, "median_ms": med, "speedup_vs_glibc_defaults": round(ratio, 2)}
-print(f"{system} {variant}: {med['kept']:.1f} ms/step kept, {med['default']:.1f} with glibc's defaults: {ratio:.2f}x")
+       "batch": batch, "runs": runs, "median_ms": med,
+       "one_arena_time_ratio": ratios["one-arena"], "speedup_vs_glibc_defaults": ratios["default"]}
+print(f"{system} {variant}: {med['kept']:.1f} ms/step kept, {med['one-arena']:.1f} with one arena ({ratios['one-arena']:.2f} of it), {med['default']:.1f} with glibc's defaults ({ratios['default']:.2f}x)")
 stem = f"results/bench_malloc_{system}_{variant}"
 with open(stem + ".json", "w") as f:
     json.dump(res, f, indent=2); f.write("\n")
 rows = "".join(
-    f"| {'src/malloc.rs (kept)' if k == 'kept' else 'glibc defaults (`LAGVAE_MALLOC=default`)'} | {r['median_ms']:.1f} | {r['process_sys_s']} | {r['process_minor_faults']} |\n"
-    for i in range(rounds) for k in ("kept", "default") for r in [runs[k][i]])
+    f"| {modes[k][1]} | {r['median_ms']:.1f} | {r['process_user_s']} | {r['process_sys_s']} | {r['process_minor_faults']} |\n"
+    for i in range(rounds) for k in modes for r in [runs[k][i]])
 with open(stem + ".md", "w") as f:
     f.write(f"""# Allocator benchmark: {system} {variant}
 
 Command: `{command}` ({res['date']}, {res['machine']}).
 
-`lagvae bench train-step --system {system} --variant {variant} --threads {threads} --steps {steps}`, one
-process per row, the two settings alternating. Kernel time and minor page faults are the whole
-process's (start, data and warm-up included).
+`lagvae bench train-step --system {system} --variant {variant} --threads {threads} --batch {batch} --steps {steps}`, one
+process per row, the three settings alternating. CPU time, kernel time and minor page faults are the
+whole process's (start, data and warm-up included); on cores shared with other work they are
+steadier than the wall-clock medians.
 
-| allocator | median ms/step | process sys s | minor faults |
-|---|---|---|---|
+| allocator | median ms/step | process user s | process sys s | minor faults |
+|---|---|---|---|---|
 {rows}
-Median of the medians: {med['kept']:.1f} ms with the settings, {med['default']:.1f} ms with glibc's
-defaults: {ratio:.2f}x.
+Median of the medians: {med['kept']:.1f} ms with the settings, {med['one-arena']:.1f} ms with one arena
+as well ({ratios['one-arena']:.2f} of the kept time), {med['default']:.1f} ms with glibc's defaults ({ratios['default']:.2f}x).
 """)
 PY
   exit 0
