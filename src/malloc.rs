@@ -13,13 +13,14 @@
 //! glibc also gives each thread an arena of its own, whose heaps hold at most
 //! 64 MiB: a larger buffer asked for by a rayon worker (where burn's kernels
 //! run, even with one thread) is mapped anew whatever the settings above. A
-//! cartpole PAIG step at batch 1024 has many such buffers (14 % of a trial's
-//! samples were the kernel clearing fresh pages); `LAGVAE_MALLOC=one-arena`
-//! also puts every thread on the main arena, which grows without that limit.
-//! It is not the default: at batch 1024 it cut a process's kernel time from
-//! 47 s to 19 s, but at batch 64 it raised it from 7-12 s to 19-31 s with
-//! the same page faults, measured on cores shared with two trainings
-//! (`results/bench_malloc_cartpole_paig.md`).
+//! cartpole PAIG step at batch 1024 has many such buffers (`perf record` of
+//! a running trial: 14 % of its samples were the kernel clearing fresh
+//! pages); `LAGVAE_MALLOC=one-arena` also puts every thread on the main
+//! arena, which grows without that limit. It is not the default: at batch
+//! 1024 it cut a process's kernel time from 62 s to 24 s
+//! (`results/bench_malloc_cartpole_paig.md`), but in two 32-step trainings
+//! at batch 64 it raised it from 7-12 s to 19-31 s with the same page
+//! faults (the README's paragraph on it names the commands).
 
 /// The environment variable that, set to `default`, leaves glibc's own
 /// settings in place (to measure against, or where memory must be returned),
