@@ -200,6 +200,19 @@ pub fn train_observed(
         None
     };
     if let Some((done, started)) = resumed_from {
+        // Weights from inside an epoch hold part of it: a budget that ends
+        // before that epoch would call them trained without saying so.
+        if started > 0 && (cfg.train.epochs as u64) <= done {
+            return Err(Error::invalid(
+                "train.epochs",
+                format!(
+                    "{} is below {}: the checkpoint in {} has finished {done} epoch(s) and {started} batch(es) of the next",
+                    cfg.train.epochs,
+                    done + 1,
+                    run.latest().display(),
+                ),
+            ));
+        }
         // What was trained must not change: only the epoch budget, the
         // learning rates of epochs not yet run, the thread count (an
         // execution detail: sums may then differ in the last bits), how

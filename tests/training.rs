@@ -133,6 +133,21 @@ fn short_trainings_learn_and_resume_exactly() {
         (at.epoch, at.batch, at.step),
         (1, (per_epoch / 2 + 1) as u64, kill_after + 1)
     );
+    // A budget that ends before the stopped epoch is refused, not taken as
+    // met, and the checkpoint is left as it was.
+    let mut short = often.clone();
+    short.train.epochs = 1;
+    let err = train(&short, &mid, true, &mut |_| {})
+        .expect_err("a budget below the checkpoint's epoch")
+        .to_string();
+    assert!(
+        err.contains("train.epochs") && err.contains("finished 1 epoch(s) and"),
+        "{err}"
+    );
+    assert_eq!(
+        lagvae::checkpoint::load_state(&mid.latest()).unwrap().step,
+        at.step
+    );
     let done = train(&often, &mid, true, &mut |_| {}).unwrap();
     assert_eq!(
         (done.epoch, done.batch, done.step, done.best_epoch),

@@ -335,7 +335,8 @@ impl Sweep {
     /// Epochs trial `i` has trained and the epochs it is to train, from its
     /// latest checkpoint (None before its first one).
     pub fn progress(&self, i: usize) -> Option<(usize, usize)> {
-        self.trials.get(i).and_then(epochs_of)
+        let (state, of) = self.trials.get(i).and_then(checkpoint_of)?;
+        Some((state.epoch as usize, of))
     }
 }
 
@@ -402,17 +403,18 @@ fn lock(dir: &Path) -> Result<std::fs::File> {
     }
 }
 
-/// The epochs the trial's latest checkpoint has and the epochs its config
-/// asks for (None without a checkpoint, or with a config that does not load).
-fn epochs_of(t: &Trial) -> Option<(usize, usize)> {
+/// The trial's latest training state and the epochs its config asks for
+/// (None without a checkpoint, or with a config that does not load).
+fn checkpoint_of(t: &Trial) -> Option<(checkpoint::TrainState, usize)> {
     let cfg = Config::load(&t.config, &t.sets).ok()?;
     let state = checkpoint::load_state(&RunDir::new(&t.dir).latest()).ok()?;
-    Some((state.epoch as usize, cfg.train.epochs))
+    Some((state, cfg.train.epochs))
 }
 
-/// Whether the trial's latest checkpoint has all its epochs.
+/// Whether the trial's latest checkpoint has all its epochs. One from inside
+/// an epoch never has: training then says why a budget below it is refused.
 fn trained_out(t: &Trial) -> bool {
-    epochs_of(t).is_some_and(|(done, of)| done >= of)
+    checkpoint_of(t).is_some_and(|(s, of)| s.epoch >= of as u64 && s.batch == 0)
 }
 
 /// The evaluation a trial wrote, if it is there and parses.
@@ -958,4 +960,43 @@ pub fn run_local(
     }
     failed.sort_unstable();
     Ok(failed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_checkpoint_from_inside_an_epoch_is_never_trained_out() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pendulum/cavae.yaml");
+        let trial = Trial {
+            name: "t".into(),
+            system: "pendulum".into(),
+            variant: "cavae".into(),
+            config,
+            sets: vec!["train.epochs=2".into()],
+            point: Vec::new(),
+            dir: dir.path().to_path_buf(),
+        };
+        let latest = RunDir::new(dir.path()).latest();
+        std::fs::create_dir_all(&latest).unwrap();
+        let with = |epoch: u64, batch: u64| {
+            let state = checkpoint::TrainState {
+                epoch,
+                batch,
+                ..Default::default()
+            };
+            std::fs::write(
+                latest.join("state.json"),
+                serde_json::to_vec(&state).unwrap(),
+            )
+            .unwrap();
+            trained_out(&trial)
+        };
+        assert!(!with(1, 0));
+        assert!(with(2, 0));
+        assert!(with(3, 0));
+        assert!(!with(2, 5), "inside the third epoch of a 2-epoch budget");
+    }
 }
