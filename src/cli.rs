@@ -767,7 +767,10 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     _ => String::new(),
                 },
                 sw.progress(st.trial)
-                    .map(|(done, of)| format!("epochs {done}/{of}"))
+                    .map(|(done, batch, of)| match batch {
+                        0 => format!("epochs {done}/{of}"),
+                        b => format!("epochs {done}/{of} + {b} batches"),
+                    })
                     .unwrap_or_default()
             );
         }

@@ -332,11 +332,12 @@ impl Sweep {
         }
     }
 
-    /// Epochs trial `i` has trained and the epochs it is to train, from its
-    /// latest checkpoint (None before its first one).
-    pub fn progress(&self, i: usize) -> Option<(usize, usize)> {
+    /// Epochs trial `i` has trained, the batches of the next one, and the
+    /// epochs it is to train, from its latest checkpoint (None before its
+    /// first one).
+    pub fn progress(&self, i: usize) -> Option<(usize, usize, usize)> {
         let (state, of) = self.trials.get(i).and_then(checkpoint_of)?;
-        Some((state.epoch as usize, of))
+        Some((state.epoch as usize, state.batch as usize, of))
     }
 }
 
