@@ -34,7 +34,7 @@ case "$what" in
   generate) system="${2:-cartpole}" ;;
   train-step) system="${2:-pendulum}"; steps="${3:-30}" ;;
   malloc) ;;
-  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS] | malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS]" >&2; exit 2 ;;
+  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS] | malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]" >&2; exit 2 ;;
 esac
 
 cargo build --release --locked --quiet

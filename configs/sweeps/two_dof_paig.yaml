@@ -6,9 +6,11 @@
 # acrobot batch of 256 (results/reproduce_full_estimate.md), so about 9.8
 # and 8.5 hours a trial. A trial is checkpointed every 10 minutes
 # (train.checkpoint_minutes), inside epochs too, so the sweep can be stopped
-# and rerun losing at most that; finished trials are not rerun.
-#   lagvae sweep configs/sweeps/two_dof_paig.yaml --jobs 2 \
-#       --records results/sweeps/two_dof_paig
+# and rerun losing at most that; finished trials are not rerun. One malloc
+# arena saves most of these steps' kernel time (README, the
+# allocator paragraph; results/bench_malloc_{cartpole,acrobot}_paig.md):
+#   LAGVAE_MALLOC=one-arena lagvae sweep configs/sweeps/two_dof_paig.yaml \
+#       --jobs 2 --records results/sweeps/two_dof_paig
 systems: [cartpole, acrobot]
 variants: [paig]
 grid:
