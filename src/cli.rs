@@ -767,9 +767,15 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     _ => String::new(),
                 },
                 sw.progress(st.trial)
-                    .map(|(done, batch, of)| match batch {
-                        0 => format!("epochs {done}/{of}"),
-                        b => format!("epochs {done}/{of} + {b} batches"),
+                    .map(|(done, batch, of)| {
+                        let at = match batch {
+                            0 => format!("epochs {done}/{of}"),
+                            b => format!("epochs {done}/{of} + {b} batches"),
+                        };
+                        match sw.time_left(st.trial) {
+                            Some(s) if done < of => format!("{at}, {}", about_left(s)),
+                            _ => at,
+                        }
                     })
                     .unwrap_or_default()
             );
@@ -867,6 +873,15 @@ fn sweep(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     report_and_figures(&sw, &a)
+}
+
+/// A trial's remaining training time for `--status`, in words.
+fn about_left(seconds: f64) -> String {
+    if seconds >= 3600.0 {
+        format!("about {:.1} h left", seconds / 3600.0)
+    } else {
+        format!("about {:.0} min left", (seconds / 60.0).ceil())
+    }
 }
 
 /// The sweep's report table, then its figures when `--figures` asks.

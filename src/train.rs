@@ -397,3 +397,68 @@ fn truncate_metrics(path: &Path, keep_steps: u64) -> Result<()> {
         .collect();
     crate::data::store::write_atomically(path, |f| f.write_all(kept.as_bytes()))
 }
+
+/// Steps whose pace [`time_left`] takes: about the last few minutes of a
+/// PAIG run and under a minute of a caVAE's, so a resume on a faster or
+/// slower machine shows soon.
+const PACE_STEPS: usize = 50;
+
+/// Seconds of training a run needs to reach `epochs` at the pace of its
+/// last logged steps (None with fewer than two steps logged, or when the
+/// log already reaches `epochs`). Epochs are taken to have as many batches
+/// as the last logged one.
+pub fn time_left(run: &RunDir, epochs: usize) -> Option<f64> {
+    let text = std::fs::read_to_string(run.metrics()).ok()?;
+    let logs: Vec<StepLog> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let last = logs.last()?;
+    let first = &logs[logs.len().saturating_sub(PACE_STEPS + 1)];
+    let (steps, wall) = (
+        last.step.checked_sub(first.step)?,
+        last.wall_s - first.wall_s,
+    );
+    let total = (epochs * last.batches) as u64;
+    let left = total.checked_sub(last.step + 1).filter(|&n| n > 0)?;
+    (steps > 0 && wall >= 0.0).then(|| wall / steps as f64 * left as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_left_is_the_recent_pace_times_the_steps_to_go() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::new(dir.path());
+        assert_eq!(time_left(&run, 3), None, "no log");
+        let line = |step: u64, wall_s: f64| {
+            let s = StepLog {
+                step,
+                epoch: step / 10,
+                batch: (step % 10) as usize,
+                batches: 10,
+                loss: 1.0,
+                recon: 1.0,
+                kl: 0.0,
+                norm_penalty: 0.0,
+                lambda: 0.0,
+                lr: 1e-3,
+                wall_s,
+            };
+            serde_json::to_string(&s).unwrap() + "\n"
+        };
+        // 60 slow steps, then 50 at 2 s a step: only the recent pace counts.
+        let log: String = (0..60)
+            .map(|i| line(i, 100.0 * i as f64))
+            .chain((60..110).map(|i| line(i, 5900.0 + 2.0 * (i - 59) as f64)))
+            .collect();
+        std::fs::write(run.metrics(), log).unwrap();
+        // Step 109 done; 20 epochs of 10 batches end at step 199: 90 to go.
+        assert_eq!(time_left(&run, 20), Some(180.0));
+        assert_eq!(time_left(&run, 11), None, "done");
+        std::fs::write(run.metrics(), line(0, 1.0)).unwrap();
+        assert_eq!(time_left(&run, 20), None, "one step gives no pace");
+    }
+}

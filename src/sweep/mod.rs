@@ -339,6 +339,14 @@ impl Sweep {
         let (state, of) = self.trials.get(i).and_then(checkpoint_of)?;
         Some((state.epoch as usize, state.batch as usize, of))
     }
+
+    /// Seconds trial `i` still needs at the pace of its last steps (see
+    /// [`crate::train::time_left`]; None when it has none to go or no pace).
+    pub fn time_left(&self, i: usize) -> Option<f64> {
+        let t = self.trials.get(i)?;
+        let (_, of) = checkpoint_of(t)?;
+        crate::train::time_left(&RunDir::new(&t.dir), of)
+    }
 }
 
 /// The lock file a running trial holds (released by the OS when its
