@@ -547,14 +547,17 @@ fn train(a: TrainArgs) -> Result<()> {
         PathBuf::from("runs").join(format!("{system}-{stem}"))
     });
     let run = lagvae::train::RunDir::new(&out);
-    let bar = indicatif::ProgressBar::new(cfg.train.epochs as u64);
+    // Counted in steps, not epochs: a PAIG epoch is an hour here, and the
+    // ETA should move within it. The length is known at the first step.
+    let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "epoch {pos}/{len} [{bar:25}] {msg} {elapsed_precise} ETA {eta}",
+            "step {pos}/{len} [{bar:25}] {msg} {elapsed_precise} ETA {eta}",
         )
         .expect("valid template")
         .progress_chars("=> "),
     );
+    let epochs = cfg.train.epochs as u64;
     let mode: RerunMode = a.rerun.parse()?;
     let log = TrainingLog::open(&mode, &cfg, &out)?;
     let state = lagvae::train::train_observed(
@@ -563,10 +566,16 @@ fn train(a: TrainArgs) -> Result<()> {
         a.resume,
         &mut |s| {
             log.step(s);
-            bar.set_position(s.epoch);
+            let first = bar.length() == Some(0);
+            bar.set_length(epochs * s.batches as u64);
+            bar.set_position(s.step + 1);
+            if first {
+                // A resumed run starts part-way: its pace starts here.
+                bar.reset_eta();
+            }
             bar.set_message(format!(
-                "step {} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
-                s.step,
+                "epoch {}/{epochs} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
+                s.epoch + 1,
                 s.batch + 1,
                 s.batches,
                 s.loss,
