@@ -398,23 +398,26 @@ fn truncate_metrics(path: &Path, keep_steps: u64) -> Result<()> {
     crate::data::store::write_atomically(path, |f| f.write_all(kept.as_bytes()))
 }
 
-/// Steps whose pace [`time_left`] takes: about the last few minutes of a
-/// PAIG run and under a minute of a caVAE's, so a resume on a faster or
-/// slower machine shows soon.
-const PACE_STEPS: usize = 50;
+/// Training seconds whose pace [`time_left`] takes: about a dozen steps of
+/// a cartpole PAIG run and thousands of a caVAE's, so a resume on a faster
+/// or slower machine shows within minutes.
+const PACE_S: f64 = 600.0;
 
 /// Seconds of training a run needs to reach `epochs` at the pace of its
-/// last logged steps (None with fewer than two steps logged, or when the
-/// log already reaches `epochs`). Epochs are taken to have as many batches
-/// as the last logged one.
+/// last [`PACE_S`] of logged training (at least its last step; None with
+/// fewer than two steps logged, or when the log already reaches `epochs`).
+/// Epochs are taken to have as many batches as the last logged one.
 pub fn time_left(run: &RunDir, epochs: usize) -> Option<f64> {
     let text = std::fs::read_to_string(run.metrics()).ok()?;
     let logs: Vec<StepLog> = text
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
-    let last = logs.last()?;
-    let first = &logs[logs.len().saturating_sub(PACE_STEPS + 1)];
+    let (last, before) = logs.split_last()?;
+    let first = before
+        .iter()
+        .find(|s| last.wall_s - s.wall_s <= PACE_S)
+        .or(before.last())?;
     let (steps, wall) = (
         last.step.checked_sub(first.step)?,
         last.wall_s - first.wall_s,
@@ -449,15 +452,19 @@ mod tests {
             };
             serde_json::to_string(&s).unwrap() + "\n"
         };
-        // 60 slow steps, then 50 at 2 s a step: only the recent pace counts.
+        // 60 steps of 1000 s, then 50 of 2 s: only the last 600 s count.
         let log: String = (0..60)
-            .map(|i| line(i, 100.0 * i as f64))
-            .chain((60..110).map(|i| line(i, 5900.0 + 2.0 * (i - 59) as f64)))
+            .map(|i| line(i, 1000.0 * i as f64))
+            .chain((60..110).map(|i| line(i, 59000.0 + 2.0 * (i - 59) as f64)))
             .collect();
-        std::fs::write(run.metrics(), log).unwrap();
+        std::fs::write(run.metrics(), &log).unwrap();
         // Step 109 done; 20 epochs of 10 batches end at step 199: 90 to go.
         assert_eq!(time_left(&run, 20), Some(180.0));
         assert_eq!(time_left(&run, 11), None, "done");
+        // Steps slower than the window: the last one sets the pace.
+        let slow: String = (0..60).map(|i| line(i, 1000.0 * i as f64)).collect();
+        std::fs::write(run.metrics(), slow).unwrap();
+        assert_eq!(time_left(&run, 7), Some(10_000.0));
         std::fs::write(run.metrics(), line(0, 1.0)).unwrap();
         assert_eq!(time_left(&run, 20), None, "one step gives no pace");
     }
