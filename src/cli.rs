@@ -776,14 +776,14 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     _ => String::new(),
                 },
                 sw.progress(st.trial)
-                    .map(|(done, batch, of)| {
-                        let at = match batch {
-                            0 => format!("epochs {done}/{of}"),
-                            b => format!("epochs {done}/{of} + {b} batches"),
+                    .map(|p| {
+                        let at = match p.batches {
+                            0 => format!("epochs {}/{}", p.done, p.epochs),
+                            b => format!("epochs {}/{} + {b} batches", p.done, p.epochs),
                         };
-                        match sw.time_left(st.trial) {
-                            Some(s) if done < of => format!("{at}, {}", about_left(s)),
-                            _ => at,
+                        match p.seconds_left {
+                            Some(s) => format!("{at}, {}", about_left(s)),
+                            None => at,
                         }
                     })
                     .unwrap_or_default()

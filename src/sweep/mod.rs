@@ -83,6 +83,20 @@ impl Trial {
     }
 }
 
+/// Where a trial stands, for `--status`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// Epochs its latest checkpoint has finished.
+    pub done: usize,
+    /// Batches of the next epoch in that checkpoint (0 at an epoch's end).
+    pub batches: usize,
+    /// Epochs its config asks for.
+    pub epochs: usize,
+    /// Training seconds still to go at its recent pace (see
+    /// [`crate::train::time_left`]); None when trained out or without a pace.
+    pub seconds_left: Option<f64>,
+}
+
 /// A parsed, checked sweep.
 #[derive(Debug, Clone)]
 pub struct Sweep {
@@ -332,20 +346,20 @@ impl Sweep {
         }
     }
 
-    /// Epochs trial `i` has trained, the batches of the next one, and the
-    /// epochs it is to train, from its latest checkpoint (None before its
-    /// first one).
-    pub fn progress(&self, i: usize) -> Option<(usize, usize, usize)> {
-        let (state, of) = self.trials.get(i).and_then(checkpoint_of)?;
-        Some((state.epoch as usize, state.batch as usize, of))
-    }
-
-    /// Seconds trial `i` still needs at the pace of its last steps (see
-    /// [`crate::train::time_left`]; None when it has none to go or no pace).
-    pub fn time_left(&self, i: usize) -> Option<f64> {
+    /// Where trial `i` stands, from its latest checkpoint and its log (None
+    /// before its first checkpoint).
+    pub fn progress(&self, i: usize) -> Option<Progress> {
         let t = self.trials.get(i)?;
-        let (_, of) = checkpoint_of(t)?;
-        crate::train::time_left(&RunDir::new(&t.dir), of)
+        let (state, epochs) = checkpoint_of(t)?;
+        let done = state.epoch as usize;
+        Some(Progress {
+            done,
+            batches: state.batch as usize,
+            epochs,
+            seconds_left: (done < epochs)
+                .then(|| crate::train::time_left(&RunDir::new(&t.dir), epochs))
+                .flatten(),
+        })
     }
 }
 
