@@ -6,7 +6,15 @@ use clap::Parser;
 
 fn main() {
     // Before the first large buffer exists (see the module's note).
-    lagvae::malloc::keep_freed_memory();
+    match lagvae::malloc::Mode::from_env() {
+        Ok(mode) => {
+            lagvae::malloc::apply(mode);
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    }
     // Mesa's llvmpipe spawns its own raster threads per context; our workers
     // already use every core, and measured single-context speed is best with
     // none (notes/mujoco-egl.md). Set before any thread or EGL context exists.

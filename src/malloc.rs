@@ -22,21 +22,66 @@
 //! at batch 64 it raised it from 7-12 s to 19-31 s with the same page
 //! faults (the README's paragraph on it names the commands).
 
-/// The environment variable that, set to `default`, leaves glibc's own
-/// settings in place (to measure against, or where memory must be returned),
-/// and set to `one-arena` also serves every thread from the main arena.
+use crate::error::{Error, Result};
+
+/// The environment variable that picks a [`Mode`]: unset (or `keep`) keeps
+/// freed memory, `one-arena` also serves every thread from the main arena,
+/// and `default` leaves glibc's own settings in place (to measure against, or
+/// where memory must be returned).
 pub const ENV: &str = "LAGVAE_MALLOC";
 
-/// Applies the settings unless [`ENV`] is `default`; true when they took
-/// effect (false off glibc, where there is nothing to set). Call it before
-/// any other thread exists: glibc fixes its arena limit at a second thread's
-/// first allocation.
-pub fn keep_freed_memory() -> bool {
-    match std::env::var(ENV).as_deref() {
-        Ok("default") => false,
-        Ok("one-arena") => imp::keep_freed_memory(true),
-        _ => imp::keep_freed_memory(false),
+/// The allocator settings a process runs with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Serve every request from the heap and never trim it.
+    Keep,
+    /// [`Mode::Keep`], with every thread on the main arena.
+    OneArena,
+    /// glibc's own settings.
+    Default,
+}
+
+impl Mode {
+    /// The mode [`ENV`] asks for. A value that is not one of the three is
+    /// refused rather than read as `keep`: a misspelt `one_arena` used to
+    /// run a long trial with settings its records did not say.
+    pub fn from_env() -> Result<Mode> {
+        match std::env::var(ENV) {
+            Ok(value) => Mode::parse(&value),
+            Err(std::env::VarError::NotPresent) => Ok(Mode::Keep),
+            Err(std::env::VarError::NotUnicode(value)) => Mode::parse(&value.to_string_lossy()),
+        }
     }
+
+    /// The mode a value of [`ENV`] names; empty is the same as unset.
+    pub fn parse(value: &str) -> Result<Mode> {
+        match value {
+            "" | "keep" => Ok(Mode::Keep),
+            "one-arena" => Ok(Mode::OneArena),
+            "default" => Ok(Mode::Default),
+            other => Err(Error::invalid(
+                ENV,
+                format!("'{other}' is not one of keep, one-arena, default (unset means keep)"),
+            )),
+        }
+    }
+}
+
+/// Applies `mode`; true when settings took effect (never for
+/// [`Mode::Default`], nor off glibc, where there is nothing to set). Call it
+/// before any other thread exists: glibc fixes its arena limit at a second
+/// thread's first allocation.
+pub fn apply(mode: Mode) -> bool {
+    match mode {
+        Mode::Default => false,
+        Mode::Keep => imp::keep_freed_memory(false),
+        Mode::OneArena => imp::keep_freed_memory(true),
+    }
+}
+
+/// Applies [`Mode::Keep`], whatever [`ENV`] says; true when it took effect.
+pub fn keep_freed_memory() -> bool {
+    apply(Mode::Keep)
 }
 
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -57,5 +102,25 @@ mod imp {
 mod imp {
     pub fn keep_freed_memory(_one_arena: bool) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_named_mode_parses_and_anything_else_is_refused_by_name() {
+        assert_eq!(Mode::parse("").unwrap(), Mode::Keep);
+        assert_eq!(Mode::parse("keep").unwrap(), Mode::Keep);
+        assert_eq!(Mode::parse("one-arena").unwrap(), Mode::OneArena);
+        assert_eq!(Mode::parse("default").unwrap(), Mode::Default);
+        for bad in ["one_arena", "One-Arena", "kept", " default"] {
+            let err = Mode::parse(bad).unwrap_err().to_string();
+            assert!(
+                err.starts_with("invalid LAGVAE_MALLOC: '") && err.contains(bad),
+                "{bad:?}: {err}"
+            );
+        }
     }
 }

@@ -7,8 +7,14 @@ use std::process::{Command, Output};
 mod common;
 
 fn lagvae(args: &[&str]) -> Output {
+    lagvae_with(args, &[])
+}
+
+/// `lagvae` with extra environment variables.
+fn lagvae_with(args: &[&str], env: &[(&str, &str)]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_lagvae"))
         .args(args)
+        .envs(env.iter().copied())
         .output()
         .expect("run lagvae")
 }
@@ -16,7 +22,12 @@ fn lagvae(args: &[&str]) -> Output {
 /// Asserts a clean failure: exit 2, one line starting with `error:` that
 /// contains `needle`, no panic.
 fn fails_with(args: &[&str], needle: &str) {
-    let out = lagvae(args);
+    fails_with_env(args, &[], needle);
+}
+
+/// [`fails_with`] with extra environment variables.
+fn fails_with_env(args: &[&str], env: &[(&str, &str)], needle: &str) {
+    let out = lagvae_with(args, env);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{args:?}: stderr {err}");
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
@@ -299,6 +310,20 @@ fn bad_configs_are_one_line_and_exit_code_2() {
     fails_with(&["train", cfg, "--set", "train.lr=fast"], "train.lr");
     fails_with(&["train", cfg, "--set", "lr"], "not key=value");
     fails_with(&["train", "/nonexistent/config.yaml"], "config.yaml");
+}
+
+#[test]
+fn an_unknown_allocator_setting_is_refused_before_anything_runs() {
+    // A misspelt value used to run with the kept heap, silently.
+    fails_with_env(
+        &["--version"],
+        &[("LAGVAE_MALLOC", "one_arena")],
+        "invalid LAGVAE_MALLOC: 'one_arena' is not one of keep, one-arena, default",
+    );
+    for good in ["", "keep", "one-arena", "default"] {
+        let out = lagvae_with(&["--version"], &[("LAGVAE_MALLOC", good)]);
+        assert!(out.status.success(), "LAGVAE_MALLOC={good:?}: {out:?}");
+    }
 }
 
 #[test]
