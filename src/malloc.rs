@@ -44,7 +44,7 @@ pub enum Mode {
 impl Mode {
     /// The mode [`ENV`] asks for. A value that is not one of the three is
     /// refused rather than read as `keep`: a misspelt `one_arena` used to
-    /// run a long trial with settings its records did not say.
+    /// run a long trial with settings other than those asked for.
     pub fn from_env() -> Result<Mode> {
         match std::env::var(ENV) {
             Ok(value) => Mode::parse(&value),
