@@ -10,10 +10,7 @@ fn main() {
         Ok(mode) => {
             lagvae::malloc::apply(mode);
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::exit(2);
-        }
+        Err(e) => fail(e),
     }
     // Mesa's llvmpipe spawns its own raster threads per context; our workers
     // already use every core, and measured single-context speed is best with
@@ -23,8 +20,14 @@ fn main() {
     }
     let cli = cli::Cli::parse();
     if let Err(e) = cli.run() {
-        let msg = format!("{e:#}").replace('\n', " ");
-        eprintln!("error: {msg}");
-        std::process::exit(2);
+        fail(e);
     }
+}
+
+/// Prints `e` (with its causes) as one `error:` line on stderr and exits
+/// with code 2.
+fn fail(e: impl std::fmt::Display) -> ! {
+    let msg = format!("{e:#}").replace('\n', " ");
+    eprintln!("error: {msg}");
+    std::process::exit(2);
 }

@@ -79,11 +79,6 @@ pub fn apply(mode: Mode) -> bool {
     }
 }
 
-/// Applies [`Mode::Keep`], whatever [`ENV`] says; true when it took effect.
-pub fn keep_freed_memory() -> bool {
-    apply(Mode::Keep)
-}
-
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 mod imp {
     pub fn keep_freed_memory(one_arena: bool) -> bool {
