@@ -4,8 +4,8 @@
 # its 64x64 masked-image heads make a step far dearer than a caVAE's: on a
 # 2026-12-18 Xeon core, 54-59 s for a cartpole batch of 1024 and 12 s for an
 # acrobot batch of 256 (results/reproduce_full_estimate.md), so about 9.8
-# and 8.5 hours a trial (about 27 on 2026-12-18's second, slower Xeon:
-# 38 s an acrobot step). A trial is checkpointed every 10 minutes
+# and 8.5 hours a trial (about 25 on 2026-12-18's second, slower Xeon:
+# 35 s an acrobot step). A trial is checkpointed every 10 minutes
 # (train.checkpoint_minutes), inside epochs too, so the sweep can be stopped
 # and rerun losing at most that, on the same machine (a checkpoint with
 # Adam's state is 94 MB, not one for git); finished trials are not rerun.
