@@ -1,11 +1,15 @@
 //! `lagvae bench train-step`: the full training step (forward, backward,
-//! Adam) of the configured model on batches of the real shape, timed.
+//! Adam) of the configured model on batches of the real shape, timed, with
+//! its counted FLOPs ([`crate::model::flops`]) against the machine's f32
+//! matmul peak measured in the same run on the same threads.
 use crate::config::Config;
 use crate::error::{Error, Result};
+use crate::model::flops::{Counting, Flops};
+use crate::model::gemm::{matmul, View};
 use crate::system::SystemKind;
 use crate::train::{new_model, step_rng, training_device};
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 use std::time::Instant;
@@ -29,12 +33,55 @@ pub struct StepTiming {
     pub min_ms: f64,
     /// Slowest step.
     pub max_ms: f64,
+    /// The `--set` overrides the config was loaded with.
+    pub sets: Vec<String>,
+    /// FLOPs of one step's products, forward + backward.
+    pub flops: u64,
+    /// Of which forward.
+    pub forward_flops: u64,
+    /// `flops` over the median step time, in GFLOP/s.
+    pub gflops: f64,
+    /// The f32 matmul peak of these threads, GFLOP/s, measured in this run.
+    pub peak_gflops: f64,
+    /// `gflops / peak_gflops`.
+    pub fraction_of_peak: f64,
 }
 
-/// Times the training step of `configs/<system>/<variant>.yaml`.
+/// Side of the square product that measures the peak.
+const PEAK_SIZE: usize = 1024;
+
+/// The f32 matmul rate (GFLOP/s) of a square `PEAK_SIZE` product through
+/// `gemm` on rayon's current threads: the best of `reps` after one warm-up.
+pub fn matmul_peak_gflops(reps: usize) -> f64 {
+    let n = PEAK_SIZE;
+    let a: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.25 - 0.5).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| (i % 5) as f32 * 0.25 - 0.5).collect();
+    let mut c = vec![0f32; n * n];
+    let mut best = f64::INFINITY;
+    for i in 0..reps + 1 {
+        let t0 = Instant::now();
+        matmul(
+            &mut c,
+            View::rows(&a, n, n),
+            View::rows(&b, n, n),
+            false,
+            true,
+        );
+        let dt = t0.elapsed().as_secs_f64();
+        if i > 0 {
+            best = best.min(dt);
+        }
+    }
+    std::hint::black_box(&c);
+    2.0 * (n * n * n) as f64 / best / 1e9
+}
+
+/// Times the training step of `configs/<system>/<variant>.yaml` (with the
+/// `sets` overrides), counts its FLOPs and measures the matmul peak.
 pub fn train_step(
     system: SystemKind,
     variant: &str,
+    sets: &[String],
     batch: usize,
     steps: usize,
     warmup: usize,
@@ -43,7 +90,7 @@ pub fn train_step(
     let path = Path::new("configs")
         .join(system.name())
         .join(format!("{variant}.yaml"));
-    let mut cfg = Config::load(&path, &[])?;
+    let mut cfg = Config::load(&path, sets)?;
     cfg.train.batch = batch;
     if steps == 0 || batch == 0 {
         return Err(Error::invalid(
@@ -74,10 +121,17 @@ pub fn train_step(
         &device,
     );
     let mut times = Vec::with_capacity(steps);
+    let mut flops = Flops::default();
     for i in 0..warmup + steps {
         let t0 = Instant::now();
         let mut r = step_rng(0, i as u64);
+        // Every step does the same work; the first one is counted (outside
+        // the timing of the warm-up, if there is one).
+        let counting = (i == 0).then(Counting::start);
         let out = model.forward(x.clone(), u.clone(), cfg.train.integrator, &mut r);
+        if let Some(c) = counting {
+            flops = c.finish();
+        }
         let loss = out.recon + out.kl + out.norm_penalty.mul_scalar(cfg.train.lambda);
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optim.step(cfg.train.lr, model, grads);
@@ -89,14 +143,166 @@ pub fn train_step(
         }
     }
     times.sort_by(f64::total_cmp);
+    let median_ms = times[times.len() / 2];
+    let gflops = flops.total() as f64 / (median_ms * 1e-3) / 1e9;
+    let peak_gflops = matmul_peak_gflops(5);
     Ok(StepTiming {
+        sets: sets.to_vec(),
+        flops: flops.total(),
+        forward_flops: flops.forward,
+        gflops,
+        peak_gflops,
+        fraction_of_peak: gflops / peak_gflops,
         system: system.name().to_string(),
         variant: variant.to_string(),
         batch,
         threads,
         steps,
-        median_ms: times[times.len() / 2],
+        median_ms,
         min_ms: times[0],
         max_ms: times[times.len() - 1],
     })
+}
+
+/// Which passes of a convolution [`conv`] times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    Forward,
+    InputGrad,
+    WeightGrad,
+}
+
+/// One convolution of the PAIG U-Net timed both ways.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ConvTiming {
+    /// Layer name in the U-Net.
+    pub layer: String,
+    /// [n, c_in, c_out, h, w, k].
+    pub shape: [usize; 6],
+    /// Multiply-adds of one pass (each of the three passes does as many).
+    pub macs: u64,
+    /// Median ms of ours: forward, input gradient, weight gradient.
+    pub ours_ms: [f64; 3],
+    /// The same for burn-flex's conv2d under burn's autodiff.
+    pub burn_ms: [f64; 3],
+    /// GFLOP/s of ours, per pass.
+    pub ours_gflops: [f64; 3],
+    /// GFLOP/s of burn's, per pass.
+    pub burn_gflops: [f64; 3],
+}
+
+/// The U-Net's convolutions on `frames` images of `system`'s frame size
+/// with the widths of its PAIG config: (layer, dims).
+pub fn unet_convs(
+    system: SystemKind,
+    frames: usize,
+) -> Result<Vec<(String, crate::model::conv_fused::ConvDims)>> {
+    use crate::model::conv_fused::ConvDims;
+    let path = Path::new("configs").join(system.name()).join("paig.yaml");
+    let cfg = Config::load(&path, &[])?;
+    let spec = system.spec();
+    let (c, h, w) = (spec.image.channels, spec.image.height, spec.image.width);
+    let [w0, w1, w2] = cfg.model.unet;
+    let masks = spec.objects.len() + 1;
+    let d = |c_in, c_out, s: usize, k| ConvDims {
+        n: frames,
+        c_in,
+        c_out,
+        h: h / s,
+        w: w / s,
+        k,
+    };
+    Ok(vec![
+        ("down0.a".into(), d(c, w0, 1, 3)),
+        ("down0.b".into(), d(w0, w0, 1, 3)),
+        ("down1.a".into(), d(w0, w1, 2, 3)),
+        ("down1.b".into(), d(w1, w1, 2, 3)),
+        ("bottom.a".into(), d(w1, w2, 4, 3)),
+        ("bottom.b".into(), d(w2, w2, 4, 3)),
+        ("up1.a".into(), d(w2 + w1, w1, 2, 3)),
+        ("up1.b".into(), d(w1, w1, 2, 3)),
+        ("up0.a".into(), d(w1 + w0, w0, 1, 3)),
+        ("up0.b".into(), d(w0, w0, 1, 3)),
+        ("head".into(), d(w0, masks, 1, 1)),
+    ])
+}
+
+/// Median milliseconds of one pass of one implementation over `reps` runs
+/// (after one untimed run).
+fn time_pass(d: &crate::model::conv_fused::ConvDims, pass: Pass, fused: bool, reps: usize) -> f64 {
+    use crate::model::conv_fused::conv_same;
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let device = Device::flex().autodiff();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let mut random = |len: usize, shape: [usize; 4]| {
+        let v: Vec<f32> = (0..len).map(|_| rng.random_range(-1.0..1.0)).collect();
+        Tensor::<4>::from_data(TensorData::new(v, shape), &device)
+    };
+    let x = random(d.n * d.c_in * d.h * d.w, [d.n, d.c_in, d.h, d.w]);
+    let w = random(d.c_out * d.c_in * d.k * d.k, [d.c_out, d.c_in, d.k, d.k]);
+    let b = Tensor::<1>::zeros([d.c_out], &device);
+    let (x, w, b) = match pass {
+        Pass::Forward => (x, w, b),
+        Pass::InputGrad => (x.require_grad(), w, b),
+        Pass::WeightGrad => (x, w.require_grad(), b.require_grad()),
+    };
+    let p = d.k / 2;
+    let mut times = Vec::with_capacity(reps);
+    for i in 0..reps + 1 {
+        let t0 = Instant::now();
+        let y = if fused {
+            conv_same(x.clone(), w.clone(), b.clone(), false)
+        } else {
+            conv2d(
+                x.clone(),
+                w.clone(),
+                Some(b.clone()),
+                ConvOptions::new([1, 1], [p, p], [1, 1], 1),
+            )
+        };
+        let loss = y.sum();
+        let mut dt = t0.elapsed().as_secs_f64();
+        if pass != Pass::Forward {
+            let t1 = Instant::now();
+            std::hint::black_box(loss.backward());
+            dt = t1.elapsed().as_secs_f64();
+        } else {
+            std::hint::black_box(loss.into_scalar::<f32>());
+        }
+        if i > 0 {
+            times.push(dt * 1e3);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// Times every convolution of `system`'s PAIG U-Net on the two frames of
+/// `batch` windows: forward, input and weight gradient, ours and burn's.
+pub fn conv(system: SystemKind, batch: usize, reps: usize) -> Result<Vec<ConvTiming>> {
+    if batch == 0 || reps == 0 {
+        return Err(Error::invalid(
+            "--batch",
+            "batch and reps must be at least 1",
+        ));
+    }
+    let passes = [Pass::Forward, Pass::InputGrad, Pass::WeightGrad];
+    let mut rows = Vec::new();
+    for (layer, d) in unet_convs(system, 2 * batch)? {
+        let ours_ms = passes.map(|p| time_pass(&d, p, true, reps));
+        let burn_ms = passes.map(|p| time_pass(&d, p, false, reps));
+        let macs = d.macs();
+        let rate = |ms: f64| 2.0 * macs as f64 / (ms * 1e-3) / 1e9;
+        rows.push(ConvTiming {
+            layer,
+            shape: [d.n, d.c_in, d.c_out, d.h, d.w, d.k],
+            macs,
+            ours_ms,
+            burn_ms,
+            ours_gflops: ours_ms.map(rate),
+            burn_gflops: burn_ms.map(rate),
+        });
+    }
+    Ok(rows)
 }

@@ -151,6 +151,12 @@ struct SweepArgs {
     /// Trials run at once (each a child process with cores / jobs threads).
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// The trials' run folders (checkpoints) and the report go here instead
+    /// of the sweep file's `out:` (default runs/sweeps/<sweep name>): put
+    /// long sweeps outside the work tree. Give the same --out to resume,
+    /// --status or --report them.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// List the trials and their state; run nothing.
     #[arg(long)]
     dry_run: bool,
@@ -233,6 +239,29 @@ enum BenchWhat {
         /// Untimed steps first.
         #[arg(long, default_value_t = 5)]
         warmup: usize,
+        /// Compute threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override a config value, KEY=VALUE (repeatable), e.g.
+        /// --set model.conv=burn.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time the PAIG U-Net's convolutions (forward, input and weight
+    /// gradient), ours against burn-flex's, on the two frames of a batch.
+    Conv {
+        /// pendulum, cartpole or acrobot (its frame size and PAIG widths).
+        #[arg(long, default_value = "acrobot")]
+        system: String,
+        /// Windows per batch (the U-Net sees two frames of each).
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Timed runs of each pass (the median is kept).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
         /// Compute threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -736,6 +765,9 @@ fn sweep(a: SweepArgs) -> Result<()> {
     use lagvae::sweep::{self, Sweep};
     let mut sw = Sweep::load(&a.file)?;
     sw.records = a.records.clone();
+    if let Some(out) = &a.out {
+        sw.set_out(out);
+    }
     if let Some(i) = a.trial {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             if let Some(t) = sw.trials.get(i) {
@@ -1033,13 +1065,15 @@ fn bench(a: BenchArgs) -> Result<()> {
             steps,
             warmup,
             threads,
+            sets,
             json,
         } => {
             let kind = system(&s)?;
             let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
             // Read by burn's thread pool when it first starts, which is below.
             std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
-            let t = lagvae::bench::train_step(kind, &variant, batch, steps, warmup, threads)?;
+            let t =
+                lagvae::bench::train_step(kind, &variant, &sets, batch, steps, warmup, threads)?;
             if json {
                 say!("{}", serde_json::to_string(&t)?);
             } else {
@@ -1047,6 +1081,49 @@ fn bench(a: BenchArgs) -> Result<()> {
                     "{} {} train step, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
                     t.system, t.variant, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
                 );
+                say!(
+                    "{:.2} GFLOP a step (products, forward + backward): {:.1} GFLOP/s, {:.1} % of the {:.1} GFLOP/s f32 matmul peak of these threads",
+                    t.flops as f64 / 1e9,
+                    t.gflops,
+                    100.0 * t.fraction_of_peak,
+                    t.peak_gflops
+                );
+            }
+            Ok(())
+        }
+        BenchWhat::Conv {
+            system: s,
+            batch,
+            reps,
+            threads,
+            json,
+        } => {
+            let kind = system(&s)?;
+            let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
+            std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+            let rows = lagvae::bench::conv(kind, batch, reps)?;
+            let peak = lagvae::bench::matmul_peak_gflops(5);
+            if json {
+                say!(
+                    "{}",
+                    serde_json::json!({
+                        "system": kind.name(), "batch": batch, "threads": threads,
+                        "reps": reps, "peak_gflops": peak, "layers": rows,
+                    })
+                );
+            } else {
+                say!("layer\t[n, c_in, c_out, h, w, k]\tGFLOP/s ours (fwd, dx, dW)\tburn's (fwd, dx, dW)");
+                for r in &rows {
+                    let g = |v: [f64; 3]| format!("{:.1}, {:.1}, {:.1}", v[0], v[1], v[2]);
+                    say!(
+                        "{}\t{:?}\t{}\t{}",
+                        r.layer,
+                        r.shape,
+                        g(r.ours_gflops),
+                        g(r.burn_gflops)
+                    );
+                }
+                say!("f32 matmul peak of these threads: {peak:.1} GFLOP/s");
             }
             Ok(())
         }

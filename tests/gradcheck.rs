@@ -452,3 +452,225 @@ fn the_windowed_first_layer_equals_window_then_dense_layer() {
     assert_close("dW", &a.2, &b_.2, 1e-10);
     assert_close("db", &a.3, &b_.3, 1e-10);
 }
+
+/// burn's own conv2d (stride 1, padding k / 2) on the same inputs.
+fn burn_conv(x: Tensor<4>, w: Tensor<4>, b: Tensor<1>, relu: bool) -> Tensor<4> {
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let k = w.dims()[2];
+    let p = k / 2;
+    let y = conv2d(x, w, Some(b), ConvOptions::new([1, 1], [p, p], [1, 1], 1));
+    if relu {
+        burn::tensor::activation::relu(y)
+    } else {
+        y
+    }
+}
+
+fn tensor4(v: &[f64], shape: [usize; 4], dev: &Device) -> Tensor<4> {
+    Tensor::<4>::from_data(TensorData::new(v.to_vec(), shape), dev)
+}
+
+#[test]
+fn fused_convolutions_equal_burns_and_finite_differences() {
+    use lagvae::model::conv_fused::conv_same;
+    let ad = device().autodiff();
+    let mut rng = common::rng(41);
+    // Odd sizes, batch 1 (one image, gemm's own threads) and batch 9 (images
+    // in parallel), 3x3 and 1x1 kernels, with and without the ReLU, and a
+    // data input (no input gradient) as the U-Net's first layer has.
+    let cases = [
+        (1, 3, 5, 7, 5, 3, true, true),
+        (9, 4, 2, 5, 6, 3, false, true),
+        (2, 3, 4, 3, 1, 3, true, false),
+        (9, 6, 3, 4, 4, 1, false, true),
+        (1, 2, 3, 1, 1, 3, true, true),
+    ];
+    for (n, ci, co, h, w, k, relu, track_x) in cases {
+        let x: Vec<f64> = (0..n * ci * h * w)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let wt: Vec<f64> = (0..co * ci * k * k)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let b: Vec<f64> = (0..co).map(|_| rng.random_range(-0.5..0.5)).collect();
+        let weights: Vec<f64> = (0..n * co * h * w)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let loss_of = |x: Tensor<4>, wv: Tensor<4>, bv: Tensor<1>, fused: bool, dev: &Device| {
+            let y = if fused {
+                conv_same(x, wv, bv, relu)
+            } else {
+                burn_conv(x, wv, bv, relu)
+            };
+            (
+                y.clone(),
+                y.mul(tensor4(&weights, [n, co, h, w], dev)).sum(),
+            )
+        };
+        let run = |fused: bool| {
+            let mut xv = tensor4(&x, [n, ci, h, w], &ad);
+            if track_x {
+                xv = xv.require_grad();
+            }
+            let wv = tensor4(&wt, [co, ci, k, k], &ad).require_grad();
+            let bv = Tensor::<1>::from_data(TensorData::new(b.clone(), [co]), &ad).require_grad();
+            let (y, loss) = loss_of(xv.clone(), wv.clone(), bv.clone(), fused, &ad);
+            let grads = loss.backward();
+            (
+                host(y),
+                xv.grad(&grads).map(host),
+                host(wv.grad(&grads).unwrap()),
+                host(bv.grad(&grads).unwrap()),
+            )
+        };
+        let what = format!("n {n} c {ci}->{co} {h}x{w} k {k} relu {relu}");
+        let (f, r) = (run(true), run(false));
+        assert_close(&format!("{what}: y"), &f.0, &r.0, 1e-12);
+        assert_eq!(f.1.is_some(), track_x, "{what}: dx only when x is tracked");
+        if let (Some(a), Some(b_)) = (&f.1, &r.1) {
+            assert_close(&format!("{what}: dx"), a, b_, 1e-12);
+        }
+        assert_close(&format!("{what}: dW"), &f.2, &r.2, 1e-12);
+        assert_close(&format!("{what}: db"), &f.3, &r.3, 1e-12);
+        // Finite differences of the fused op itself (plain f64 device).
+        let dev = device();
+        let loss_at = |xs: &[f64], ws: &[f64], bs: &[f64]| {
+            let (_, l) = loss_of(
+                tensor4(xs, [n, ci, h, w], &dev),
+                tensor4(ws, [co, ci, k, k], &dev),
+                Tensor::<1>::from_data(TensorData::new(bs.to_vec(), [co]), &dev),
+                true,
+                &dev,
+            );
+            host(l)[0]
+        };
+        let step = 1e-6;
+        assert_close(
+            &format!("{what}: dW vs fd"),
+            &f.2,
+            &fd(&|v| loss_at(&x, v, &b), &wt, step),
+            1e-6,
+        );
+        assert_close(
+            &format!("{what}: db vs fd"),
+            &f.3,
+            &fd(&|v| loss_at(&x, &wt, v), &b, step),
+            1e-6,
+        );
+        if let Some(dx) = &f.1 {
+            assert_close(
+                &format!("{what}: dx vs fd"),
+                dx,
+                &fd(&|v| loss_at(v, &wt, &b), &x, step),
+                1e-6,
+            );
+        }
+    }
+}
+
+#[test]
+fn fused_convolution_falls_back_to_burns_for_shapes_it_does_not_handle() {
+    use burn::nn::conv::Conv2dConfig;
+    use burn::nn::PaddingConfig2d;
+    use lagvae::model::conv_fused::handles;
+    let dev = device();
+    let same = |k: usize| {
+        Conv2dConfig::new([2, 3], [k, k])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&dev)
+    };
+    assert!(handles(&same(3)));
+    assert!(handles(&same(1)));
+    assert!(handles(&same(5)));
+    assert!(!handles(&same(2)), "even kernels pad asymmetrically");
+    assert!(!handles(
+        &Conv2dConfig::new([2, 3], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .with_stride([2, 2])
+            .init(&dev)
+    ));
+    assert!(!handles(&Conv2dConfig::new([2, 3], [3, 3]).init(&dev)));
+    assert!(!handles(
+        &Conv2dConfig::new([2, 3], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .with_bias(false)
+            .init(&dev)
+    ));
+    assert!(!handles(
+        &Conv2dConfig::new([2, 4], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .with_groups(2)
+            .init(&dev)
+    ));
+}
+
+#[test]
+fn the_masked_head_layer_equals_mask_times_frame_then_dense_layer() {
+    use lagvae::model::linear_fused::masked_linear;
+    let ad = device().autodiff();
+    let mut rng = common::rng(42);
+    let (n, c, hw, hidden) = (11, 3, 13, 6);
+    let x: Vec<f64> = (0..n * c * hw)
+        .map(|_| match rng.random_range(0..8) {
+            0 => 1.0,
+            1 => rng.random_range(0.0..1.0),
+            _ => 0.0,
+        })
+        .collect();
+    let m: Vec<f64> = (0..n * hw).map(|_| rng.random_range(0.0..1.0)).collect();
+    let w: Vec<f64> = (0..c * hw * hidden)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let b: Vec<f64> = (0..hidden).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let weights: Vec<f64> = (0..n * hidden)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let run = |fused: bool, dev: &Device, ms: &[f64]| {
+        let track = |t: Tensor<2>| {
+            if dev.is_autodiff() {
+                t.require_grad()
+            } else {
+                t
+            }
+        };
+        let xt = tensor2(&x, [n, c * hw], dev);
+        let mt = track(tensor2(ms, [n, hw], dev));
+        let wt = track(tensor2(&w, [c * hw, hidden], dev));
+        let bt = Tensor::<1>::from_data(TensorData::new(b.clone(), [hidden]), dev);
+        let bt = if dev.is_autodiff() {
+            bt.require_grad()
+        } else {
+            bt
+        };
+        let y = if fused {
+            masked_linear(xt, mt.clone(), wt.clone(), bt.clone())
+        } else {
+            xt.reshape([n, c, hw])
+                .mul(mt.clone().reshape([n, 1, hw]))
+                .reshape([n, c * hw])
+                .matmul(wt.clone())
+                .add(bt.clone().unsqueeze::<2>())
+        };
+        let loss = y.clone().mul(tensor2(&weights, [n, hidden], dev)).sum();
+        (y, loss, mt, wt, bt)
+    };
+    let grads_of = |fused: bool| {
+        let (y, loss, mt, wt, bt) = run(fused, &ad, &m);
+        let g = loss.backward();
+        (
+            host(y),
+            host(mt.grad(&g).unwrap()),
+            host(wt.grad(&g).unwrap()),
+            host(bt.grad(&g).unwrap()),
+        )
+    };
+    let (f, d) = (grads_of(true), grads_of(false));
+    assert_close("y", &f.0, &d.0, 1e-12);
+    assert_close("dm", &f.1, &d.1, 1e-12);
+    assert_close("dW", &f.2, &d.2, 1e-12);
+    assert_close("db", &f.3, &d.3, 1e-12);
+    let plain = device();
+    let loss_at = |ms: &[f64]| host(run(true, &plain, ms).1)[0];
+    assert_close("dm vs fd", &f.1, &fd(&loss_at, &m, 1e-6), 1e-6);
+}

@@ -394,3 +394,92 @@ fn the_error_profile_shows_a_range_the_fit_gets_wrong() {
     let exact = fit_positions((&truth, &truth), (&truth, &truth));
     assert!(exact.by_range.iter().all(|b| b.median_error < 1e-9));
 }
+
+#[test]
+fn flop_counts_of_a_small_network_match_a_hand_count() {
+    use lagvae::model::flops::Counting;
+    use lagvae::model::nets::{Act, Init, Mlp};
+    let dev = device().autodiff();
+    // 4 -> 3 -> 2 on 5 rows: 5*4*3 + 5*3*2 = 90 multiply-adds forward.
+    let net = Mlp::new(&[4, 3, 2], Act::Tanh, false, Init::Default, &dev);
+    let x = Tensor::<2>::ones([5, 4], &dev);
+    let c = Counting::start();
+    let _ = net.forward(x.clone());
+    let f = c.finish();
+    assert_eq!(
+        (f.forward, f.backward),
+        (180, 360),
+        "hidden input: dX and dW"
+    );
+    let c = Counting::start();
+    let _ = net.forward_const(x.clone());
+    let f = c.finish();
+    // The first layer's input gradient (60 multiply-adds) is not taken.
+    assert_eq!((f.forward, f.backward), (180, 240));
+    // Tangents: 2 directions add 2 * 5 rows to every product.
+    let c = Counting::start();
+    let _ = net.forward_jvp(x.clone(), Tensor::<3>::ones([2, 5, 4], &dev));
+    let f = c.finish();
+    assert_eq!((f.forward, f.backward), (180 * 3, 360 * 3));
+    // A data frame with 7 non-zeros through the sparse first layer: 7*3
+    // multiply-adds forward and for dW, then the dense 3 -> 2 layer.
+    let mut v = vec![0f32; 20];
+    for i in [0, 3, 4, 9, 12, 17, 19] {
+        v[i] = 0.5;
+    }
+    let frames = Tensor::<2>::from_data(TensorData::new(v, [5, 4]), &dev);
+    let c = Counting::start();
+    let _ = net.forward_data(frames);
+    let f = c.finish();
+    assert_eq!((f.forward, f.backward), (2 * (21 + 30), 2 * (21 + 60)));
+    // Nothing is counted outside a count.
+    let _ = net.forward(x);
+    assert_eq!(Counting::start().finish().total(), 0);
+}
+
+#[test]
+fn flop_counts_of_the_paig_unet_match_a_hand_count() {
+    use lagvae::model::flops::Counting;
+    use lagvae::model::paig::MaskEncoder;
+    use lagvae::model::{ConvImpl, HeadImpl};
+    let dev = device().autodiff();
+    let (c, h, w, objects) = (1, 8, 8, 2);
+    for imp in [ConvImpl::Fused, ConvImpl::Burn] {
+        let enc = MaskEncoder::new(
+            [c, h, w],
+            objects,
+            [2, 3, 4],
+            5,
+            (imp, HeadImpl::Dense),
+            &dev,
+        );
+        let n = 3;
+        let x = Tensor::<2>::ones([n, c * h * w], &dev);
+        let cnt = Counting::start();
+        let _ = enc.masks(x);
+        let f = cnt.finish();
+        // (pixels, c_in, c_out, k) of every convolution, by hand.
+        let convs: [(usize, usize, usize, usize); 11] = [
+            (64, 1, 2, 3),
+            (64, 2, 2, 3),
+            (16, 2, 3, 3),
+            (16, 3, 3, 3),
+            (4, 3, 4, 3),
+            (4, 4, 4, 3),
+            (16, 4 + 3, 3, 3),
+            (16, 3, 3, 3),
+            (64, 3 + 2, 2, 3),
+            (64, 2, 2, 3),
+            (64, 2, objects + 1, 1),
+        ];
+        let macs = |&(p, i, o, k): &(usize, usize, usize, usize)| (n * p * i * o * k * k) as u64;
+        let forward: u64 = convs.iter().map(macs).sum();
+        // The first layer reads data: no input gradient.
+        let backward = 2 * forward - macs(&convs[0]);
+        assert_eq!(
+            (f.forward, f.backward),
+            (2 * forward, 2 * backward),
+            "{imp:?}"
+        );
+    }
+}

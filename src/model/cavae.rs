@@ -201,8 +201,16 @@ impl CaVae {
         let link = (has_link && !elbow_from_content)
             .then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
         let px = spec.image.len();
-        let mask_encoder = (cfg.encoder == EncoderKind::Paig)
-            .then(|| MaskEncoder::new(shape, k, cfg.unet, cfg.encoder_hidden, device));
+        let mask_encoder = (cfg.encoder == EncoderKind::Paig).then(|| {
+            MaskEncoder::new(
+                shape,
+                k,
+                cfg.unet,
+                cfg.encoder_hidden,
+                (cfg.conv, cfg.paig_head),
+                device,
+            )
+        });
         let translation_decoder = (cfg.decoder == DecoderKind::Paig)
             .then(|| TranslationDecoder::new(shape, k, cfg.paig_mask, device));
         let (encoders, image_encoder) = match cfg.encoder {

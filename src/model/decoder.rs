@@ -27,7 +27,7 @@ impl ContentNet {
     /// The content image, flattened [H*W]; computed once per batch.
     pub fn content(&self, device: &Device) -> Tensor<1> {
         let one = Tensor::<2>::ones([1, 1], device);
-        let out = self.net.forward(one);
+        let out = self.net.forward_const(one);
         let pixels = out.dims()[1];
         out.reshape([pixels])
     }

@@ -150,6 +150,11 @@ fn dims(x: &FlexTensor, w: &FlexTensor) -> (usize, usize, usize) {
 
 fn run_forward(x: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     let (n, d, h) = dims(x, w);
+    on_floats!(&[x], |s| super::flops::sparse(
+        super::flops::nonzeros(s[0]),
+        h,
+        0
+    ));
     on_floats!(&[x, w, b], |s| tensor(
         forward_kernel(s[0], s[1], s[2], n, d, h),
         vec![n, h]
@@ -366,5 +371,214 @@ pub fn window_linear_of_data(
         w.into_dispatch(),
         b.into_dispatch(),
         size,
+    ))
+}
+
+/// y [n, H] = (x ⊙ m) W + b for a data frame x [n, c*hw] (mostly zeros, no
+/// gradient) and a soft mask m [n, hw] shared by the c channels: PAIG's
+/// masked-image heads. Only x's non-zero pixels enter the product.
+pub fn masked_forward_kernel<T: Real>(
+    x: &[T],
+    m: &[T],
+    w: &[T],
+    b: &[T],
+    hw: usize,
+    hidden: usize,
+) -> Vec<T> {
+    let d = w.len() / hidden;
+    let n = x.len() / d;
+    let mut y = vec![T::zero(); n * hidden];
+    y.par_chunks_mut(ROWS * hidden)
+        .zip(x.par_chunks(ROWS * d))
+        .zip(m.par_chunks(ROWS * hw))
+        .for_each(|((ys, xs), ms)| {
+            for ((yi, xi), mi) in ys.chunks_mut(hidden).zip(xs.chunks(d)).zip(ms.chunks(hw)) {
+                yi.copy_from_slice(b);
+                for (j, &v) in xi.iter().enumerate() {
+                    if v != T::zero() {
+                        axpy(v * mi[j % hw], &w[j * hidden..(j + 1) * hidden], yi);
+                    }
+                }
+            }
+        });
+    y
+}
+
+/// d loss / d m [n, hw] of the masked layer: for each non-zero pixel j of
+/// row i, x_ij times g_i . W_j, summed over the channels.
+pub fn masked_mask_grad_kernel<T: Real>(
+    x: &[T],
+    w: &[T],
+    g: &[T],
+    hw: usize,
+    hidden: usize,
+) -> Vec<T> {
+    let d = w.len() / hidden;
+    let n = x.len() / d;
+    let mut dm = vec![T::zero(); n * hw];
+    dm.par_chunks_mut(hw)
+        .zip(x.par_chunks(d))
+        .zip(g.par_chunks(hidden))
+        .for_each(|((dmi, xi), gi)| {
+            for (j, &v) in xi.iter().enumerate() {
+                if v != T::zero() {
+                    let p = j % hw;
+                    dmi[p] = dmi[p] + v * dot_lanes(gi, &w[j * hidden..(j + 1) * hidden]);
+                }
+            }
+        });
+    dm
+}
+
+/// x ⊙ m, the masked frame [n, c*hw].
+fn masked_values<T: Real>(x: &[T], m: &[T], hw: usize, d: usize) -> Vec<T> {
+    x.par_chunks(d)
+        .zip(m.par_chunks(hw))
+        .flat_map_iter(|(xi, mi)| {
+            xi.iter()
+                .enumerate()
+                .map(move |(j, &v)| if v != T::zero() { v * mi[j % hw] } else { v })
+        })
+        .collect()
+}
+
+/// The masked-head layer as a backend extension.
+#[backend_extension(Flex, Autodiff)]
+pub trait MaskedLinearBackend: burn::backend::Backend {
+    /// (x ⊙ m) W + b: x [n, c*hw] data, m [n, hw], W [c*hw, H], b [H].
+    fn masked_linear(
+        x: FloatTensor<Self>,
+        m: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+}
+
+fn run_masked(x: &FlexTensor, m: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
+    let (n, hw) = (m.layout().shape()[0], m.layout().shape()[1]);
+    let (xs, ws) = (x.layout().shape(), w.layout().shape());
+    assert!(
+        xs[0] == n && xs[1] == ws[0] && xs[1] % hw == 0,
+        "masked linear: x is {xs:?}, m is [{n}, {hw}], W is {ws:?}"
+    );
+    let hidden = ws[1];
+    // Backward: the weight gradient and the mask's, each one pass.
+    on_floats!(&[x], |s| super::flops::sparse(
+        super::flops::nonzeros(s[0]),
+        hidden,
+        1
+    ));
+    on_floats!(&[x, m, w, b], |s| tensor(
+        masked_forward_kernel(s[0], s[1], s[2], s[3], hw, hidden),
+        vec![n, hidden]
+    ))
+}
+
+impl MaskedLinearBackend for Flex {
+    fn masked_linear(x: FlexTensor, m: FlexTensor, w: FlexTensor, b: FlexTensor) -> FlexTensor {
+        run_masked(&x, &m, &w, &b)
+    }
+}
+
+/// What the masked layer's backward keeps.
+#[derive(Debug, Clone)]
+struct MaskedState {
+    x: FlexTensor,
+    m: FlexTensor,
+    w: FlexTensor,
+}
+
+#[derive(Debug)]
+struct MaskedLinearBackward;
+
+/// [dm, dW, db] of the masked layer in one float type.
+fn masked_grads<T: Real + burn::tensor::Element>(
+    [x, m, w, g]: [&[T]; 4],
+    hw: usize,
+    hidden: usize,
+    need: [bool; 3],
+) -> [Option<FlexTensor>; 3] {
+    let d = w.len() / hidden;
+    let n = x.len() / d;
+    let dm = need[0].then(|| tensor(masked_mask_grad_kernel(x, w, g, hw, hidden), vec![n, hw]));
+    let (dw, db) = if need[1] || need[2] {
+        let cols = Columns::of(&masked_values(x, m, hw, d), n, d);
+        let (dw, db) = backward_kernel(&cols, g, n, hidden);
+        (
+            Some(tensor(dw, vec![d, hidden])),
+            Some(tensor(db, vec![hidden])),
+        )
+    } else {
+        (None, None)
+    };
+    [dm, dw, db]
+}
+
+impl Backward<Flex, 3> for MaskedLinearBackward {
+    type State = MaskedState;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let g = grads.consume::<Flex>(&ops.node);
+        let st = ops.state;
+        let hw = st.m.layout().shape()[1];
+        let hidden = g.layout().shape()[1];
+        let need = [0, 1, 2].map(|i| ops.parents[i].is_some());
+        let out = on_floats!(&[&st.x, &st.m, &st.w, &g], |s| masked_grads(
+            [s[0], s[1], s[2], s[3]],
+            hw,
+            hidden,
+            need
+        ));
+        for (node, grad) in ops.parents.into_iter().zip(out) {
+            if let (Some(node), Some(grad)) = (node, grad) {
+                grads.register::<Flex>(node.id, grad);
+            }
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> MaskedLinearBackend for Autodiff<Flex, C> {
+    fn masked_linear(
+        x: FloatTensor<Self>,
+        m: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        // x is data: the mask, W and b are the parents.
+        let xp = x.into_primitive();
+        match MaskedLinearBackward
+            .prepare::<C>([m.node(), w.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let y = run_masked(&xp, m.primitive(), w.primitive(), b.primitive());
+                let state = MaskedState {
+                    x: xp,
+                    m: m.primitive().clone(),
+                    w: w.primitive().clone(),
+                };
+                prep.finish(state, y)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(run_masked(&xp, m.primitive(), w.primitive(), b.primitive()))
+            }
+        }
+    }
+}
+
+/// (x ⊙ m) W + b with the fused flex kernels: x [n, c*hw] a data frame
+/// (detached), m [n, hw] a mask shared by the channels.
+pub fn masked_linear(x: Tensor<2>, m: Tensor<2>, w: Tensor<2>, b: Tensor<1>) -> Tensor<2> {
+    Tensor::<2>::from_dispatch(<Dispatch as MaskedLinearBackend>::masked_linear(
+        x.detach().into_dispatch(),
+        m.into_dispatch(),
+        w.into_dispatch(),
+        b.into_dispatch(),
     ))
 }

@@ -7,10 +7,13 @@
 //! describe.
 pub mod activation_fused;
 pub mod cavae;
+pub mod conv_fused;
 pub mod decoder;
 pub mod distributions;
 pub mod encoder;
 pub mod flex_data;
+pub mod flops;
+pub mod gemm;
 pub mod integrate;
 pub mod lagrangian;
 pub mod linear_fused;
@@ -85,6 +88,39 @@ pub struct ModelConfig {
     /// 0.5 over the whole frame).
     #[serde(default)]
     pub paig_mask: PaigMask,
+    /// Which convolutions the PAIG U-Net runs (only with `encoder: paig`):
+    /// `fused` (our gemm kernels on the flex CPU backend, burn's elsewhere)
+    /// or `burn` (burn's own everywhere, for comparison).
+    #[serde(default)]
+    pub conv: ConvImpl,
+    /// Which first layer the PAIG heads run on a masked frame (only with
+    /// `encoder: paig`): `sparse` (skips the frame's black pixels on the
+    /// flex CPU backend) or `dense` (burn's linear layer everywhere).
+    #[serde(default)]
+    pub paig_head: HeadImpl,
+}
+
+/// The PAIG U-Net's convolution implementation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvImpl {
+    /// [`conv_fused`] on flex (bias and ReLU fused in), burn's elsewhere.
+    #[default]
+    Fused,
+    /// burn's conv2d and relu.
+    Burn,
+}
+
+/// The PAIG heads' first-layer implementation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadImpl {
+    /// [`linear_fused::masked_linear`] on flex: only the frame's non-zero
+    /// pixels enter the product, its backward and the mask's gradient.
+    #[default]
+    Sparse,
+    /// The mask times the frame, then burn's dense linear layer.
+    Dense,
 }
 
 /// The PAIG decoder's starting object masks.

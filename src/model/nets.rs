@@ -103,8 +103,20 @@ impl Mlp {
 
     /// `x`: [B, d_in] -> [B, d_out].
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        self.run(x, true)
+    }
+
+    /// [`Self::forward`] of a constant or data input (no gradient to `x`;
+    /// this only changes what [`super::flops`] counts).
+    pub fn forward_const(&self, x: Tensor<2>) -> Tensor<2> {
+        self.run(x.detach(), false)
+    }
+
+    /// The layers on x, counting their products ([`super::flops`]).
+    fn run(&self, x: Tensor<2>, input_tracked: bool) -> Tensor<2> {
         let mut h = x;
         for (i, layer) in self.layers.iter().enumerate() {
+            count_dense(layer, &h, input_tracked || i > 0);
             let z = layer.forward(h);
             h = if self.activated(i) {
                 self.act.apply(z)
@@ -121,7 +133,7 @@ impl Mlp {
     pub fn forward_data(&self, x: Tensor<2>) -> Tensor<2> {
         let first = &self.layers[0];
         let (Some(bias), true) = (first.bias.as_ref(), super::is_flex(&x.device())) else {
-            return self.forward(x.detach());
+            return self.forward_const(x);
         };
         let z = super::linear_fused::linear_of_data(x, first.weight.val(), bias.val());
         self.rest(z)
@@ -151,6 +163,31 @@ impl Mlp {
         self.rest(z)
     }
 
+    /// [`Self::forward`] of data frames x [B, c*hw] masked by m [B, hw]
+    /// (one mask for the c channels; the gradient flows to m, not x). With
+    /// `sparse` on flex the masking and the first layer are one fused
+    /// operation that skips x's zeros ([`super::linear_fused::masked_linear`]).
+    pub fn forward_masked(&self, x: Tensor<2>, m: Tensor<2>, sparse: bool) -> Tensor<2> {
+        let first = &self.layers[0];
+        match (first.bias.as_ref(), sparse && super::is_flex(&x.device())) {
+            (Some(bias), true) => {
+                let z = super::linear_fused::masked_linear(x, m, first.weight.val(), bias.val());
+                self.rest(z)
+            }
+            _ => {
+                let [b, d] = x.dims();
+                let hw = m.dims()[1];
+                let masked = x
+                    .detach()
+                    .reshape([b, d / hw, hw])
+                    .mul(m.reshape([b, 1, hw]))
+                    .reshape([b, d]);
+                // The mask carries a gradient, so the input gradient is taken.
+                self.forward(masked)
+            }
+        }
+    }
+
     /// Layers 1.. applied to the first layer's pre-activation `z`.
     fn rest(&self, z: Tensor<2>) -> Tensor<2> {
         let mut h = if self.activated(0) {
@@ -159,6 +196,7 @@ impl Mlp {
             z
         };
         for (i, layer) in self.layers.iter().enumerate().skip(1) {
+            count_dense(layer, &h, true);
             let z = layer.forward(h);
             h = if self.activated(i) {
                 self.act.apply(z)
@@ -176,10 +214,12 @@ impl Mlp {
         let mut h = x;
         let mut t = t;
         for (i, layer) in self.layers.iter().enumerate() {
+            count_dense(layer, &h, true);
             let z = layer.forward(h);
             let d_in = t.dims()[2];
             let w = layer.weight.val();
             let d_out = w.dims()[1];
+            super::flops::dense(k * b, d_in, d_out, true);
             t = t.reshape([k * b, d_in]).matmul(w).reshape([k, b, d_out]);
             if self.activated(i) {
                 let hz = self.act.apply(z);
@@ -192,6 +232,12 @@ impl Mlp {
         }
         (h, t)
     }
+}
+
+/// Counts `layer` on the input `h` ([`super::flops`]).
+fn count_dense(layer: &Linear, h: &Tensor<2>, input_tracked: bool) {
+    let [d_in, d_out] = layer.weight.dims();
+    super::flops::dense(h.dims()[0], d_in, d_out, input_tracked);
 }
 
 /// A positive-definite mass matrix M(e) of an n-DOF system on its embedding e.

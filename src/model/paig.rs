@@ -5,10 +5,11 @@
 //! content and mask there by translation only and composites them over a
 //! learned background. Translation only is the point of the ablation: these
 //! parts cannot draw a rotating rod.
+use crate::model::conv_fused;
 use crate::model::encoder::{code_of, Code};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{base_grid, sample_shared, Pose};
-use crate::model::{PaigMask, PositionMean};
+use crate::model::{ConvImpl, HeadImpl, PaigMask, PositionMean};
 use crate::system::CoordKind;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -49,9 +50,47 @@ impl DoubleConv {
         }
     }
 
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        relu(self.b.forward(relu(self.a.forward(x))))
+    /// `data` when x is a data frame (no gradient to it).
+    fn forward(&self, x: Tensor<4>, imp: ConvImpl, data: bool) -> Tensor<4> {
+        let a = conv(&self.a, x, true, imp, !data);
+        conv(&self.b, a, true, imp, true)
     }
+}
+
+/// `layer` applied to x, then ReLU'd when `relu_after`
+/// (`input_tracked` when x carries a gradient, for the count): the fused flex kernel
+/// where it computes exactly the same thing, burn's convolution otherwise.
+fn conv(
+    layer: &Conv2d,
+    x: Tensor<4>,
+    relu_after: bool,
+    imp: ConvImpl,
+    input_tracked: bool,
+) -> Tensor<4> {
+    count_conv(layer, &x, input_tracked);
+    if let (ConvImpl::Fused, true, true, Some(bias)) = (
+        imp,
+        crate::model::is_flex(&x.device()),
+        conv_fused::handles(layer),
+        layer.bias.as_ref(),
+    ) {
+        return conv_fused::conv_same(x, layer.weight.val(), bias.val(), relu_after);
+    }
+    let y = layer.forward(x);
+    if relu_after {
+        relu(y)
+    } else {
+        y
+    }
+}
+
+/// Counts the convolution's products ([`crate::model::flops`]): forward,
+/// the weight gradient, and the input gradient when x carries one.
+fn count_conv(layer: &Conv2d, x: &Tensor<4>, input_tracked: bool) {
+    let [n, _, h, w] = x.dims();
+    let [c_out, c_in, kh, kw] = layer.weight.dims();
+    let macs = (n * h * w * c_out * c_in * kh * kw) as u64;
+    crate::model::flops::add(macs, macs * (1 + u64::from(input_tracked)));
 }
 
 /// A three-level U-Net from an image [B, C, H, W] to per-pixel logits
@@ -66,10 +105,18 @@ struct MaskUnet {
     head: Conv2d,
     pool: MaxPool2d,
     upsample: Interpolate2d,
+    #[module(skip)]
+    conv: ConvImpl,
 }
 
 impl MaskUnet {
-    fn new(channels: usize, masks: usize, widths: [usize; 3], device: &Device) -> Self {
+    fn new(
+        channels: usize,
+        masks: usize,
+        widths: [usize; 3],
+        conv: ConvImpl,
+        device: &Device,
+    ) -> Self {
         let [w0, w1, w2] = widths;
         Self {
             down0: DoubleConv::new(channels, w0, device),
@@ -82,20 +129,23 @@ impl MaskUnet {
             upsample: Interpolate2dConfig::new()
                 .with_scale_factor(Some([2.0, 2.0]))
                 .init(),
+            conv,
         }
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let d0 = self.down0.forward(x);
-        let d1 = self.down1.forward(self.pool.forward(d0.clone()));
-        let b = self.bottom.forward(self.pool.forward(d1.clone()));
-        let u1 = self
-            .up1
-            .forward(Tensor::cat(vec![self.upsample.forward(b), d1], 1));
-        let u0 = self
-            .up0
-            .forward(Tensor::cat(vec![self.upsample.forward(u1), d0], 1));
-        self.head.forward(u0)
+        let imp = self.conv;
+        let d0 = self.down0.forward(x, imp, true);
+        let d1 = self
+            .down1
+            .forward(self.pool.forward(d0.clone()), imp, false);
+        let b = self
+            .bottom
+            .forward(self.pool.forward(d1.clone()), imp, false);
+        let up = |b: Tensor<4>, skip| Tensor::cat(vec![self.upsample.forward(b), skip], 1);
+        let u1 = self.up1.forward(up(b, d1), imp, false);
+        let u0 = self.up0.forward(up(u1, d0), imp, false);
+        conv(&self.head, u0, false, imp, true)
     }
 }
 
@@ -108,15 +158,19 @@ pub struct MaskEncoder {
     heads: Vec<Mlp>,
     #[module(skip)]
     shape: [usize; 3],
+    #[module(skip)]
+    head: HeadImpl,
 }
 
 impl MaskEncoder {
-    /// An encoder of `objects` objects from [C, H, W] frames.
+    /// An encoder of `objects` objects from [C, H, W] frames, with the
+    /// U-Net's convolutions and the heads' first layers `imp` says.
     pub fn new(
         shape: [usize; 3],
         objects: usize,
         unet: [usize; 3],
         hidden: usize,
+        imp: (ConvImpl, HeadImpl),
         device: &Device,
     ) -> Self {
         let [c, h, w] = shape;
@@ -136,9 +190,10 @@ impl MaskEncoder {
             })
             .collect();
         Self {
-            unet: MaskUnet::new(c, objects + 1, unet, device),
+            unet: MaskUnet::new(c, objects + 1, unet, imp.0, device),
             heads,
             shape,
+            head: imp.1,
         }
     }
 
@@ -152,15 +207,14 @@ impl MaskEncoder {
 
     /// Codes (x_k, y_k) for every object k, in that order: 2K position codes.
     pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
-        let [c, h, w] = self.shape;
+        let [_, h, w] = self.shape;
         let b = x.dims()[0];
         let masks = self.masks(x.clone());
-        let image = x.reshape([b, c, h, w]);
+        let sparse = self.head == HeadImpl::Sparse;
         let mut codes = Vec::with_capacity(2 * self.heads.len());
         for (k, head) in self.heads.iter().enumerate() {
-            let mask = masks.clone().narrow(1, k, 1);
-            let masked = image.clone().mul(mask).reshape([b, c * h * w]);
-            let out = head.forward(masked);
+            let mask = masks.clone().narrow(1, k, 1).reshape([b, h * w]);
+            let out = head.forward_masked(x.clone(), mask, sparse);
             codes.push(code_of(
                 CoordKind::Position,
                 PositionMean::Tanh,

@@ -110,6 +110,8 @@ pub struct Sweep {
     /// written there, and a trial recorded there counts as finished. None
     /// (the default) reads and writes no records.
     pub records: Option<PathBuf>,
+    /// Whether `out` came from the command line ([`Sweep::set_out`]).
+    out_given: bool,
 }
 
 /// Where a trial stands, from its run folder.
@@ -299,6 +301,7 @@ impl Sweep {
             out,
             trials,
             records: None,
+            out_given: false,
         })
     }
 
@@ -340,10 +343,25 @@ impl Sweep {
     /// The arguments that pass this sweep's settings from the command line
     /// (the records folder) on to the processes it starts.
     pub fn child_args(&self) -> Vec<String> {
-        match &self.records {
-            Some(d) => vec!["--records".into(), d.display().to_string()],
-            None => Vec::new(),
+        let mut args = Vec::new();
+        if let Some(d) = &self.records {
+            args.extend(["--records".into(), d.display().to_string()]);
         }
+        if self.out_given {
+            args.extend(["--out".into(), self.out.display().to_string()]);
+        }
+        args
+    }
+
+    /// Puts the trials' run folders and the report in `out` instead of the
+    /// sweep file's folder (e.g. outside the work tree, on a disk that
+    /// outlives it); the processes the sweep starts get the same.
+    pub fn set_out(&mut self, out: &Path) {
+        self.out = out.to_path_buf();
+        for t in &mut self.trials {
+            t.dir = out.join(&t.name);
+        }
+        self.out_given = true;
     }
 
     /// Where trial `i` stands, from its latest checkpoint and its log (None
