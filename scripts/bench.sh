@@ -17,6 +17,21 @@
 #     both at batch 512 with all cores, median of STEPS (30) steps; prints both
 #     and the ratio and writes results/bench_train_step_SYSTEM.{json,md}.
 #
+#   scripts/bench.sh conv [SYSTEM] [BATCH]
+#     Times every convolution of SYSTEM's (acrobot unless given) PAIG U-Net on
+#     the two frames of BATCH (256) windows with `lagvae bench conv`: forward,
+#     input gradient and weight gradient, our fused kernels and burn-flex's
+#     conv2d under burn's autodiff, in the same run, with the f32 matmul peak;
+#     writes results/bench_conv.{json,md}.
+#
+#   scripts/bench.sh paig [SYSTEM] [BATCH] [STEPS] [ROUNDS]
+#     Times the PAIG training step (acrobot, batch 256, 2 steps unless given)
+#     on all cores with our kernels and with burn's own ops
+#     (--set model.conv=burn --set model.paig_head=dense), alternating ROUNDS
+#     (2) times in the same run; prints each side's FLOPs, GFLOP/s and
+#     fraction of the matmul peak and the speed-up; writes
+#     results/bench_train_step_SYSTEM_paig.{json,md}.
+#
 #   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]
 #     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps, batch
 #     512 unless given) with the allocator settings of src/malloc.rs and,
@@ -33,8 +48,8 @@ what="${1:-}"
 case "$what" in
   generate) system="${2:-cartpole}" ;;
   train-step) system="${2:-pendulum}"; steps="${3:-30}" ;;
-  malloc) ;;
-  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS] | malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]" >&2; exit 2 ;;
+  malloc|conv|paig) ;;
+  *) echo "usage: scripts/bench.sh generate [SYSTEM] | train-step [SYSTEM|all] [STEPS] | conv [SYSTEM] [BATCH] | paig [SYSTEM] [BATCH] [STEPS] [ROUNDS] | malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]" >&2; exit 2 ;;
 esac
 
 cargo build --release --locked --quiet
@@ -43,6 +58,116 @@ cores="$(nproc)"
 BENCH_MACHINE="$cores cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^[[:space:]]*//')"
 export BENCH_MACHINE
 bin="$root/target/release/lagvae"
+
+if [ "$what" = conv ]; then
+  system="${2:-acrobot}"; batch="${3:-256}"
+  echo "[bench] lagvae bench conv --system $system --batch $batch --threads $cores"
+  out=$("$bin" bench conv --system "$system" --batch "$batch" --threads "$cores" --json)
+  python3 - "$out" "$cores" <<'PY'
+import datetime, json, os, sys
+r, cores = json.loads(sys.argv[1]), int(sys.argv[2])
+command = f"scripts/bench.sh conv {r['system']} {r['batch']}"
+res = {"command": command, "date": datetime.date.today().isoformat(), "machine": os.environ["BENCH_MACHINE"], **r}
+with open("results/bench_conv.json", "w") as f:
+    json.dump(res, f, indent=2); f.write("\n")
+passes = ("forward", "input gradient", "weight gradient")
+tot = {k: [0.0, 0.0, 0.0] for k in ("ours", "burn")}
+rows = []
+for l in r["layers"]:
+    # The first layer reads data: training never takes its input gradient.
+    for k in tot:
+        for i in range(3):
+            if not (l["layer"] == "down0.a" and i == 1):
+                tot[k][i] += l[f"{k}_ms"][i]
+    cells = " | ".join(f"{l['ours_gflops'][i]:.1f} / {l['burn_gflops'][i]:.1f}" for i in range(3))
+    rows.append(f"| {l['layer']} | {l['shape']} | {2 * l['macs'] / 1e9:.2f} | {cells} |")
+speed = [tot["burn"][i] / tot["ours"][i] for i in range(3)]
+all_ours, all_burn = sum(tot["ours"]), sum(tot["burn"])
+print(f"U-Net convolutions of a step: ours {all_ours:.0f} ms, burn's {all_burn:.0f} ms ({all_burn / all_ours:.2f}x)")
+newline = "\n"
+with open("results/bench_conv.md", "w") as f:
+    f.write(f"""# Convolution benchmark: the PAIG U-Net on {r['system']}
+
+Command: `{command}` ({res['date']}, {res['machine']}).
+
+Every convolution of the {r['system']} PAIG U-Net (`configs/{r['system']}/paig.yaml`) on the two
+encoded frames of {r['batch']} windows, {r['threads']} threads, median of {r['reps']} runs of each pass.
+Ours: `src/model/conv_fused.rs` (im2col tiles + `gemm`, bias and ReLU fused in the training
+model; here without the ReLU). burn's: burn-flex's `conv2d` and burn's default backward
+(input gradient by `conv_transpose2d`, weight gradient by a convolution with batch and channels
+swapped). GFLOP/s count 2 per multiply-add; each pass does the forward's multiply-adds.
+The f32 matmul peak of these threads, measured in the same run (1024^3 through `gemm`):
+{r['peak_gflops']:.1f} GFLOP/s.
+
+| layer | [n, c_in, c_out, h, w, k] | GFLOP a pass | forward GFLOP/s, ours / burn's | input gradient | weight gradient |
+|---|---|---|---|---|---|
+{newline.join(rows)}
+
+Sum over the layers as a training step runs them (the first layer's input gradient is never
+taken): forward {tot['ours'][0]:.0f} ms against {tot['burn'][0]:.0f} ms ({speed[0]:.2f}x), input gradient
+{tot['ours'][1]:.0f} against {tot['burn'][1]:.0f} ms ({speed[1]:.2f}x), weight gradient {tot['ours'][2]:.0f} against
+{tot['burn'][2]:.0f} ms ({speed[2]:.2f}x); all passes {all_ours:.0f} ms against {all_burn:.0f} ms ({all_burn / all_ours:.2f}x).
+""")
+PY
+  exit 0
+fi
+
+if [ "$what" = paig ]; then
+  python3 - "$bin" "${2:-acrobot}" "${3:-256}" "${4:-2}" "${5:-2}" "$cores" <<'PY'
+import datetime, json, os, statistics, subprocess, sys
+bin, system = sys.argv[1], sys.argv[2]
+batch, steps, rounds, cores = (int(x) for x in sys.argv[3:7])
+base = [bin, "bench", "train-step", "--system", system, "--variant", "paig", "--threads", str(cores),
+        "--batch", str(batch), "--steps", str(steps), "--warmup", "1", "--json"]
+sides = {
+    "ours": ([], "our kernels (`model.conv: fused`, `model.paig_head: sparse`, the defaults)"),
+    "burn": (["--set", "model.conv=burn", "--set", "model.paig_head=dense"],
+             "burn's ops (`--set model.conv=burn --set model.paig_head=dense`)"),
+}
+runs = {k: [] for k in sides}
+for _ in range(rounds):
+    for k, (extra, _) in sides.items():
+        r = json.loads(subprocess.run(base + extra, capture_output=True, text=True, check=True).stdout)
+        runs[k].append(r)
+        print(f"{k:5} {r['median_ms']:.0f} ms/step, {r['flops'] / 1e9:.1f} GFLOP, {r['gflops']:.1f} GFLOP/s, "
+              f"{100 * r['fraction_of_peak']:.1f} % of {r['peak_gflops']:.0f}", flush=True)
+med = {k: statistics.median(x["median_ms"] for x in v) for k, v in runs.items()}
+speedup = med["burn"] / med["ours"]
+command = f"scripts/bench.sh paig {system} {batch} {steps} {rounds}"
+ours = runs["ours"]
+flops_ours = ours[0]["flops"]
+peak = statistics.median(x["peak_gflops"] for v in runs.values() for x in v)
+frac = flops_ours / (med["ours"] * 1e-3) / 1e9 / peak
+res = {"command": command, "date": datetime.date.today().isoformat(), "machine": os.environ["BENCH_MACHINE"],
+       "batch": batch, "runs": runs, "median_ms": med, "speedup": round(speedup, 2),
+       "peak_gflops": peak, "fraction_of_peak": round(frac, 3)}
+print(f"{system} paig: ours {med['ours']:.0f} ms, burn's {med['burn']:.0f} ms: {speedup:.2f}x; ours at {100 * frac:.1f} % of the peak")
+stem = f"results/bench_train_step_{system}_paig"
+with open(stem + ".json", "w") as f:
+    json.dump(res, f, indent=2); f.write("\n")
+rows = "".join(
+    f"| {sides[k][1]} | {r['median_ms']:.0f} | {r['flops'] / 1e9:.1f} | {r['gflops']:.1f} | {r['peak_gflops']:.0f} | {100 * r['fraction_of_peak']:.1f} % |\n"
+    for i in range(rounds) for k in sides for r in [runs[k][i]])
+with open(stem + ".md", "w") as f:
+    f.write(f"""# Training-step benchmark: PAIG on the {system}
+
+Command: `{command}` ({res['date']}, {res['machine']}).
+
+`lagvae bench train-step --system {system} --variant paig --batch {batch} --steps {steps} --warmup 1 --threads {cores}`,
+one process per row, the two sides alternating. FLOPs are the step's counted products (forward and
+backward, `src/model/flops.rs`: dense layers, convolutions, and the sparse layers by their inputs'
+non-zeros, so our sparse heads count fewer); the peak is the f32 matmul rate of the same threads
+measured in the same process.
+
+| implementation | median ms/step | GFLOP a step | GFLOP/s | peak GFLOP/s | of peak |
+|---|---|---|---|---|---|
+{rows}
+Median of the medians: ours {med['ours']:.0f} ms, burn's {med['burn']:.0f} ms: **{speedup:.2f}x**. Ours runs
+its {flops_ours / 1e9:.1f} GFLOP at **{100 * frac:.1f} %** of the median peak ({peak:.0f} GFLOP/s).
+""")
+PY
+  exit 0
+fi
 
 if [ "$what" = malloc ]; then
   # Each run is its own process: the settings are made once, at start.
@@ -148,7 +273,12 @@ Full training step (forward, backward, Adam) of the {system} Lagrangian caVAE, b
 | lagvae (burn 0.22 flex, fused spatial transformer and activations) | {ours['median_ms']:.1f} | {ours['min_ms']:.1f} | {ours['max_ms']:.1f} |
 | benches/torch_reference.py (PyTorch {theirs['torch']} eager, double backward) | {theirs['median_ms']:.1f} | {theirs['min_ms']:.1f} | {theirs['max_ms']:.1f} |
 
-lagvae is {ratio:.2f}x the speed of the PyTorch reference.
+lagvae is {ratio:.2f}x the speed of the PyTorch reference. Its step's products (forward and
+backward, counted by `src/model/flops.rs`) are {ours['flops'] / 1e9:.2f} GFLOP: {ours['gflops']:.1f} GFLOP/s,
+{100 * ours['fraction_of_peak']:.1f} % of the {ours['peak_gflops']:.0f} GFLOP/s f32 matmul peak of these
+threads measured in the same process. Most of a caVAE step is not products (the spatial
+transformer's sampling, activations, the small n x n algebra of the dynamics), so this fraction
+is low by construction; the PyTorch ratio is the goal that applies.
 """)
 PY
   done

@@ -131,20 +131,39 @@ fn extends_merges_sections_and_names_bad_files() {
 fn paig_parts_mask_and_translate() {
     use burn::tensor::{Tensor, TensorData};
     use lagvae::model::paig::{MaskEncoder, TranslationDecoder};
-    use lagvae::model::PaigMask;
+    use lagvae::model::{ConvImpl, HeadImpl, PaigMask};
     let device = lagvae::eval::eval_device();
-    // The masks are a partition of every pixel over objects and background.
-    let enc = MaskEncoder::new([3, 8, 8], 2, [2, 3, 4], 5, &device);
+    // Sparse frames, as rendered ones are (the sparse heads skip the zeros).
     let x = Tensor::<2>::random(
         [3, 3 * 64],
-        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        burn::tensor::Distribution::Uniform(-1.0, 1.0),
         &device,
-    );
-    let masks = enc.masks(x.clone());
-    assert_eq!(masks.dims(), [3, 3, 8, 8]);
-    let sums: Vec<f32> = masks.sum_dim(1).try_into_vec_as::<f32>().unwrap();
-    assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5), "{sums:?}");
-    assert_eq!(enc.encode(x).len(), 4, "(x, y) for each of 2 objects");
+    )
+    .clamp_min(0.0);
+    // Our kernels and burn's own ops give the same encoder (same seed).
+    let mut codes = Vec::new();
+    for imp in [
+        (ConvImpl::Fused, HeadImpl::Sparse),
+        (ConvImpl::Burn, HeadImpl::Dense),
+    ] {
+        device.seed(7);
+        let enc = MaskEncoder::new([3, 8, 8], 2, [2, 3, 4], 5, imp, &device);
+        // The masks are a partition of every pixel over objects and background.
+        let masks = enc.masks(x.clone());
+        assert_eq!(masks.dims(), [3, 3, 8, 8]);
+        let sums: Vec<f32> = masks.sum_dim(1).try_into_vec_as::<f32>().unwrap();
+        assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5), "{sums:?}");
+        let c = enc.encode(x.clone());
+        assert_eq!(c.len(), 4, "(x, y) for each of 2 objects");
+        let means: Vec<f32> = c
+            .iter()
+            .flat_map(|c| c.mean_embedding().try_into_vec_as::<f32>().unwrap())
+            .collect();
+        codes.push(means);
+    }
+    for (a, b) in codes[0].iter().zip(&codes[1]) {
+        assert!((a - b).abs() < 1e-5, "fused {a} vs burn's {b}");
+    }
     // The decoder only translates: moving an object by (dx, dy) normalised
     // units moves its drawing by (dx, dy) * W / 2 pixels, and the drawing
     // is the same at every position (no rotation, no scaling).
