@@ -120,6 +120,10 @@ pub fn train_step(
         ),
         &device,
     );
+    // The peak is measured before and after the steps and the better one
+    // kept: on these shared machines one burst of 20 products read 105-187
+    // GFLOP/s in one session.
+    let peak_before = matmul_peak_gflops(20);
     let mut times = Vec::with_capacity(steps);
     let mut flops = Flops::default();
     for i in 0..warmup + steps {
@@ -145,7 +149,7 @@ pub fn train_step(
     times.sort_by(f64::total_cmp);
     let median_ms = times[times.len() / 2];
     let gflops = flops.total() as f64 / (median_ms * 1e-3) / 1e9;
-    let peak_gflops = matmul_peak_gflops(5);
+    let peak_gflops = peak_before.max(matmul_peak_gflops(20));
     Ok(StepTiming {
         sets: sets.to_vec(),
         flops: flops.total(),

@@ -1101,8 +1101,10 @@ fn bench(a: BenchArgs) -> Result<()> {
             let kind = system(&s)?;
             let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
             std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+            // The better of a peak measured before and after (see train_step).
+            let before = lagvae::bench::matmul_peak_gflops(20);
             let rows = lagvae::bench::conv(kind, batch, reps)?;
-            let peak = lagvae::bench::matmul_peak_gflops(5);
+            let peak = before.max(lagvae::bench::matmul_peak_gflops(20));
             if json {
                 say!(
                     "{}",
