@@ -477,7 +477,7 @@ fn fused_convolutions_equal_burns_and_finite_differences() {
     let ad = device().autodiff();
     let mut rng = common::rng(41);
     // Odd sizes, batch 1 (one image, gemm's own threads) and batch 9 (images
-    // in parallel), 3x3 and 1x1 kernels, with and without the ReLU, and a
+    // in parallel), 3x3, 5x5 (wider than some images) and 1x1 kernels, with and without the ReLU, and a
     // data input (no input gradient) as the U-Net's first layer has.
     let cases = [
         (1, 3, 5, 7, 5, 3, true, true),
@@ -485,6 +485,11 @@ fn fused_convolutions_equal_burns_and_finite_differences() {
         (2, 3, 4, 3, 1, 3, true, false),
         (9, 6, 3, 4, 4, 1, false, true),
         (1, 2, 3, 1, 1, 3, true, true),
+        (2, 2, 3, 6, 7, 5, true, true),
+        (3, 1, 2, 2, 3, 5, false, true),
+        // 8 and more output channels take the transposed weight gradient.
+        (3, 2, 8, 4, 5, 3, true, true),
+        (9, 3, 16, 3, 3, 3, true, false),
     ];
     for (n, ci, co, h, w, k, relu, track_x) in cases {
         let x: Vec<f64> = (0..n * ci * h * w)

@@ -94,34 +94,55 @@ fn tile_rows<T>(d: &ConvDims) -> usize {
 
 /// im2col of rows r0..r1 of one image x [c_in, h, w] into cols
 /// [c_in*k*k, (r1 - r0)*w]: row (ci, kh, kw) holds x shifted by
-/// (kh - p, kw - p), zeros off the edge.
+/// (kh - p, kw - p), zeros off the edge. Each such row is one contiguous
+/// copy of the shifted plane (its image rows run on into each other), then
+/// the columns that wrapped round an edge are zeroed: one memcpy per row of
+/// cols instead of one per image row, which had been a tenth of a PAIG step.
 fn im2col<T: Real>(x: &[T], d: &ConvDims, (r0, r1): (usize, usize), cols: &mut Vec<T>) {
-    let (h, w, k) = (d.h, d.w, d.k);
-    let hw = d.hw();
+    let (h, w, k) = (d.h as isize, d.w, d.k);
+    let hw = d.hw() as isize;
     let tile = (r1 - r0) * w;
     let p = (k / 2) as isize;
     cols.resize(d.kd() * tile, T::zero());
     for ci in 0..d.c_in {
-        let plane = &x[ci * hw..(ci + 1) * hw];
+        let plane = &x[ci * d.hw()..(ci + 1) * d.hw()];
         for kh in 0..k {
+            let dy = kh as isize - p;
+            // Output rows whose source row lies inside the image.
+            let rr0 = (r0 as isize).max(-dy).min(r1 as isize);
+            let rr1 = (r1 as isize).min(h - dy).max(rr0);
+            let (v0, v1) = (
+                (rr0 - r0 as isize) as usize * w,
+                (rr1 - r0 as isize) as usize * w,
+            );
             for kw in 0..k {
-                let row = &mut cols[((ci * k + kh) * k + kw) * tile..][..tile];
-                let dy = kh as isize - p;
                 let dx = kw as isize - p;
-                // Columns c with 0 <= c + dx < w.
-                let lo = (-dx).clamp(0, w as isize) as usize;
-                let hi = (w as isize - dx).clamp(0, w as isize) as usize;
-                for (r, out) in (r0..r1).zip(row.chunks_mut(w)) {
-                    let sr = r as isize + dy;
-                    if sr < 0 || sr >= h as isize || lo >= hi {
-                        out.fill(T::zero());
-                        continue;
+                let row = &mut cols[((ci * k + kh) * k + kw) * tile..][..tile];
+                row[..v0].fill(T::zero());
+                row[v1..].fill(T::zero());
+                if v0 == v1 {
+                    continue;
+                }
+                // Output v0.. reads the plane from a (one past the edge at
+                // most |dx| elements, zeroed below with the wrapped columns).
+                let a = (rr0 + dy) * w as isize + dx;
+                let (lo, hi) = (a.max(0), (a + (v1 - v0) as isize).min(hw));
+                let skip = (lo - a) as usize;
+                let len = (hi - lo).max(0) as usize;
+                let out = &mut row[v0..v1];
+                out[..skip].fill(T::zero());
+                out[skip..skip + len].copy_from_slice(&plane[lo as usize..hi as usize]);
+                out[skip + len..].fill(T::zero());
+                // Columns c with c + dx outside [0, w) wrapped round.
+                if dx != 0 {
+                    let (c0, c1) = if dx < 0 {
+                        (0, (-dx) as usize)
+                    } else {
+                        (w - dx as usize, w)
+                    };
+                    for r in out.chunks_mut(w) {
+                        r[c0.min(w)..c1.min(w)].fill(T::zero());
                     }
-                    let src = &plane[sr as usize * w..][..w];
-                    out[..lo].fill(T::zero());
-                    out[hi..].fill(T::zero());
-                    let (a, b) = ((lo as isize + dx) as usize, (hi as isize + dx) as usize);
-                    out[lo..hi].copy_from_slice(&src[a..b]);
                 }
             }
         }
@@ -155,6 +176,16 @@ fn columns<'a, T: Real>(
 fn tiles<T>(d: &ConvDims) -> impl Iterator<Item = (usize, usize)> {
     let (h, step) = (d.h, tile_rows::<T>(d));
     (0..h).step_by(step).map(move |r| (r, (r + step).min(h)))
+}
+
+/// Whether the weight gradient is taken as dW^T = cols g^T (then
+/// transposed) rather than dW = g cols^T: the same sums, but gemm then
+/// blocks the output channels by its 16-row micro-kernel and the im2col
+/// rows by its 6 columns, which for 8-32 output channels ran the weight
+/// gradient of the acrobot's U-Net 1.46x faster (396 -> 271 ms at batch
+/// 128); for fewer channels (the 1x1 head) the plain form is faster.
+fn transposed_product(d: &ConvDims) -> bool {
+    d.c_out >= 8
 }
 
 /// Whether to run images in parallel (each product on one thread) rather
@@ -239,6 +270,7 @@ pub fn input_grad_kernel<T: Real>(g: &[T], wt: &[T], d: &ConvDims) -> Vec<T> {
 pub fn weight_grad_kernel<T: Real>(x: &[T], g: &[T], d: &ConvDims) -> (Vec<T>, Vec<T>) {
     let hw = d.hw();
     let (xs, gs) = (d.c_in * hw, d.c_out * hw);
+    let transposed = transposed_product(d);
     let partials: Vec<(Vec<T>, Vec<T>)> = x
         .par_chunks(GROUP * xs)
         .zip(g.par_chunks(GROUP * gs))
@@ -257,7 +289,11 @@ pub fn weight_grad_kernel<T: Real>(x: &[T], g: &[T], d: &ConvDims) -> (Vec<T>, V
                         col_stride: 1,
                     };
                     let c = columns(xn, d, rows, cols);
-                    matmul(&mut dw, gt, c.t(), true, false);
+                    if transposed {
+                        matmul(&mut dw, c, gt.t(), true, false);
+                    } else {
+                        matmul(&mut dw, gt, c.t(), true, false);
+                    }
                 }
                 for (s, plane) in db.iter_mut().zip(gn.chunks(hw)) {
                     *s = plane.iter().fold(*s, |a, &v| a + v);
@@ -269,8 +305,16 @@ pub fn weight_grad_kernel<T: Real>(x: &[T], g: &[T], d: &ConvDims) -> (Vec<T>, V
     let mut dw = vec![T::zero(); d.c_out * d.kd()];
     let mut db = vec![T::zero(); d.c_out];
     for (pw, pb) in partials {
-        for (a, b) in dw.iter_mut().zip(pw) {
-            *a = *a + b;
+        if transposed {
+            for j in 0..d.kd() {
+                for co in 0..d.c_out {
+                    dw[co * d.kd() + j] = dw[co * d.kd() + j] + pw[j * d.c_out + co];
+                }
+            }
+        } else {
+            for (a, b) in dw.iter_mut().zip(pw) {
+                *a = *a + b;
+            }
         }
         for (a, b) in db.iter_mut().zip(pb) {
             *a = *a + b;
