@@ -204,14 +204,21 @@ pub fn forward_kernel<T: Real>(
     relu: bool,
 ) -> Vec<T> {
     let hw = d.hw();
-    let mut y = vec![T::zero(); d.n * d.c_out * hw];
+    // The output starts as the bias (one write, not zeros then the bias).
+    let mut y = match bias {
+        Some(b) => {
+            let mut y = Vec::with_capacity(d.n * d.c_out * hw);
+            for _ in 0..d.n {
+                for &bc in b {
+                    y.extend(std::iter::repeat_n(bc, hw));
+                }
+            }
+            y
+        }
+        None => vec![T::zero(); d.n * d.c_out * hw],
+    };
     let weights = View::rows(wt, d.c_out, d.kd());
     let one = |xn: &[T], yn: &mut [T], cols: &mut Vec<T>, parallel: bool| {
-        if let Some(b) = bias {
-            for (plane, &bc) in yn.chunks_mut(hw).zip(b) {
-                plane.fill(bc);
-            }
-        }
         for rows in tiles::<T>(d) {
             let at = rows.0 * d.w;
             let c = columns(xn, d, rows, cols);

@@ -282,23 +282,23 @@ impl TranslationDecoder {
         let [c, h, w] = self.shape;
         let hw = h * w;
         let n = positions.dims()[0];
-        let background = sigmoid(self.background.val()).reshape([1, c * hw]);
-        let mut frame = background.expand([n, c * hw]);
+        let background = sigmoid(self.background.val()).reshape([1, c, hw]);
+        let mut frame = background.expand([n, c, hw]);
         for (k, (content, mask)) in self.contents.iter().zip(&self.masks).enumerate() {
             let x = positions.clone().narrow(1, 2 * k, 1);
             let y = positions.clone().narrow(1, 2 * k + 1, 1);
             let pose = Pose::placing(x.ones_like(), x.zeros_like(), x, y);
             let content = sigmoid(content.val());
-            let alpha = sample_shared(sigmoid(mask.val()), &pose, h, w);
+            let alpha = sample_shared(sigmoid(mask.val()), &pose, h, w).reshape([n, 1, hw]);
             let drawn: Vec<Tensor<2>> = (0..c)
                 .map(|ch| sample_shared(content.clone().narrow(0, ch * hw, hw), &pose, h, w))
                 .collect();
-            let drawn = Tensor::cat(drawn, 1);
-            let alpha = Tensor::cat(vec![alpha; c], 1);
-            frame = frame
-                .mul(alpha.clone().neg().add_scalar(1.0))
-                .add(drawn.mul(alpha));
+            let drawn = Tensor::cat(drawn, 1).reshape([n, c, hw]);
+            // Over-compositing, frame (1 - a) + drawn a, as frame + a (drawn
+            // - frame): one pass fewer over the frames, and the mask is
+            // broadcast over the channels instead of copied.
+            frame = frame.clone().add(drawn.sub(frame).mul(alpha));
         }
-        frame
+        frame.reshape([n, c * hw])
     }
 }
