@@ -30,7 +30,10 @@
 #     (--set model.conv=burn --set model.paig_head=dense), alternating ROUNDS
 #     (2) times in the same run; prints each side's FLOPs, GFLOP/s and
 #     fraction of the matmul peak and the speed-up; writes
-#     results/bench_train_step_SYSTEM_paig.{json,md}.
+#     results/bench_train_step_SYSTEM_paig.{json,md}. With BASELINE=BIN and
+#     BASELINE_CWD=DIR it also times an older lagvae binary (e.g. one built
+#     from a `git worktree` of an earlier commit, run in that checkout) as a
+#     third side, labelled BASELINE_LABEL.
 #
 #   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]
 #     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps, batch
@@ -124,30 +127,45 @@ sides = {
     "burn": (["--set", "model.conv=burn", "--set", "model.paig_head=dense"],
              "burn's ops (`--set model.conv=burn --set model.paig_head=dense`)"),
 }
+baseline = os.environ.get("BASELINE")
+if baseline:
+    sides["baseline"] = ([], os.environ.get("BASELINE_LABEL", baseline))
 runs = {k: [] for k in sides}
 for _ in range(rounds):
     for k, (extra, _) in sides.items():
-        r = json.loads(subprocess.run(base + extra, capture_output=True, text=True, check=True).stdout)
+        if k == "baseline":
+            cmd, cwd = [baseline] + base[1:], os.environ["BASELINE_CWD"]
+        else:
+            cmd, cwd = base + extra, None
+        r = json.loads(subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=True).stdout)
         runs[k].append(r)
-        print(f"{k:5} {r['median_ms']:.0f} ms/step, {r['flops'] / 1e9:.1f} GFLOP, {r['gflops']:.1f} GFLOP/s, "
-              f"{100 * r['fraction_of_peak']:.1f} % of {r['peak_gflops']:.0f}", flush=True)
+        rate = f", {r['flops'] / 1e9:.1f} GFLOP, {r['gflops']:.1f} GFLOP/s, {100 * r['fraction_of_peak']:.1f} % of {r['peak_gflops']:.0f}" if "flops" in r else ""
+        print(f"{k:8} {r['median_ms']:.0f} ms/step{rate}", flush=True)
 med = {k: statistics.median(x["median_ms"] for x in v) for k, v in runs.items()}
 speedup = med["burn"] / med["ours"]
+vs_baseline = med["baseline"] / med["ours"] if baseline else None
 command = f"scripts/bench.sh paig {system} {batch} {steps} {rounds}"
 ours = runs["ours"]
 flops_ours = ours[0]["flops"]
-peak = statistics.median(x["peak_gflops"] for v in runs.values() for x in v)
+peak = statistics.median(x["peak_gflops"] for v in runs.values() for x in v if "peak_gflops" in x)
 frac = flops_ours / (med["ours"] * 1e-3) / 1e9 / peak
+if baseline:
+    command = f"BASELINE=... BASELINE_LABEL='{sides['baseline'][1]}' " + command
 res = {"command": command, "date": datetime.date.today().isoformat(), "machine": os.environ["BENCH_MACHINE"],
        "batch": batch, "runs": runs, "median_ms": med, "speedup": round(speedup, 2),
+       "speedup_vs_baseline": round(vs_baseline, 2) if baseline else None,
        "peak_gflops": peak, "fraction_of_peak": round(frac, 3)}
-print(f"{system} paig: ours {med['ours']:.0f} ms, burn's {med['burn']:.0f} ms: {speedup:.2f}x; ours at {100 * frac:.1f} % of the peak")
+print(f"{system} paig: ours {med['ours']:.0f} ms, burn's {med['burn']:.0f} ms: {speedup:.2f}x; ours at {100 * frac:.1f} % of the peak" + (f"; {vs_baseline:.2f}x the baseline's {med['baseline']:.0f} ms" if baseline else ""))
 stem = f"results/bench_train_step_{system}_paig"
 with open(stem + ".json", "w") as f:
     json.dump(res, f, indent=2); f.write("\n")
-rows = "".join(
-    f"| {sides[k][1]} | {r['median_ms']:.0f} | {r['flops'] / 1e9:.1f} | {r['gflops']:.1f} | {r['peak_gflops']:.0f} | {100 * r['fraction_of_peak']:.1f} % |\n"
-    for i in range(rounds) for k in sides for r in [runs[k][i]])
+def row(k, r):
+    if "flops" not in r:
+        return f"| {sides[k][1]} | {r['median_ms']:.0f} | - | - | - | - |\n"
+    return f"| {sides[k][1]} | {r['median_ms']:.0f} | {r['flops'] / 1e9:.1f} | {r['gflops']:.1f} | {r['peak_gflops']:.0f} | {100 * r['fraction_of_peak']:.1f} % |\n"
+rows = "".join(row(k, runs[k][i]) for i in range(rounds) for k in sides)
+extra = (f" The older binary ({sides['baseline'][1]}, which counts no FLOPs) took {med['baseline']:.0f} ms: "
+         f"ours is **{vs_baseline:.2f}x** faster than it.") if baseline else ""
 with open(stem + ".md", "w") as f:
     f.write(f"""# Training-step benchmark: PAIG on the {system}
 
@@ -163,7 +181,7 @@ measured in the same process.
 |---|---|---|---|---|---|
 {rows}
 Median of the medians: ours {med['ours']:.0f} ms, burn's {med['burn']:.0f} ms: **{speedup:.2f}x**. Ours runs
-its {flops_ours / 1e9:.1f} GFLOP at **{100 * frac:.1f} %** of the median peak ({peak:.0f} GFLOP/s).
+its {flops_ours / 1e9:.1f} GFLOP at **{100 * frac:.1f} %** of the median peak ({peak:.0f} GFLOP/s).{extra}
 """)
 PY
   exit 0
