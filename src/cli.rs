@@ -1056,6 +1056,14 @@ fn control(a: ControlArgs) -> Result<()> {
     Ok(())
 }
 
+/// A benchmark's thread count (all cores by default), given to burn's
+/// thread pool, which reads it when it first starts.
+fn bench_threads(threads: Option<usize>) -> usize {
+    let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
+    std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+    threads
+}
+
 fn bench(a: BenchArgs) -> Result<()> {
     match a.what {
         BenchWhat::TrainStep {
@@ -1069,9 +1077,7 @@ fn bench(a: BenchArgs) -> Result<()> {
             json,
         } => {
             let kind = system(&s)?;
-            let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
-            // Read by burn's thread pool when it first starts, which is below.
-            std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+            let threads = bench_threads(threads);
             let t =
                 lagvae::bench::train_step(kind, &variant, &sets, batch, steps, warmup, threads)?;
             if json {
@@ -1099,8 +1105,7 @@ fn bench(a: BenchArgs) -> Result<()> {
             json,
         } => {
             let kind = system(&s)?;
-            let threads = threads.unwrap_or_else(lagvae::data::generate::default_workers);
-            std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
+            let threads = bench_threads(threads);
             // The better of a peak measured before and after (see train_step).
             let before = lagvae::bench::matmul_peak_gflops(20);
             let rows = lagvae::bench::conv(kind, batch, reps)?;

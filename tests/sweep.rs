@@ -614,3 +614,34 @@ fn a_run_folder_without_its_config_gets_no_guessed_record() {
     );
     assert!(!records.join("pendulum-caae_seed0.json").exists());
 }
+
+#[test]
+fn out_on_the_command_line_moves_the_trials_and_reaches_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let (file, in_file) = one_epoch_caae_sweep(dir.path(), "");
+    let elsewhere = dir.path().join("elsewhere");
+    let (f, o) = (file.to_str().unwrap(), elsewhere.to_str().unwrap());
+    let run = lagvae(&["sweep", f, "--out", o]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    // The trial (run by a child process) and the report went to --out, not
+    // to the file's out:.
+    assert!(elsewhere.join("pendulum-caae").join("eval.json").is_file());
+    assert!(elsewhere.join("report.md").is_file());
+    assert!(!in_file.exists(), "nothing in the sweep file's out folder");
+    // --status with the same --out sees the finished trial; without it, not.
+    let status = |extra: &[&str]| {
+        let mut args = vec!["sweep", f, "--status"];
+        args.extend_from_slice(extra);
+        String::from_utf8_lossy(&lagvae(&args).stdout).to_string()
+    };
+    assert!(
+        status(&["--out", o]).contains("\tdone\t"),
+        "{}",
+        status(&["--out", o])
+    );
+    assert!(status(&[]).contains("\tpending\t"), "{}", status(&[]));
+}

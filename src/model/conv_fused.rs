@@ -12,7 +12,7 @@
 //! cols^T, summed over fixed groups of images in group order, so the result
 //! does not depend on the thread count. Registered as a custom autodiff
 //! operation of burn's flex backend; other backends keep burn's convolution.
-use super::flex_data::{on_floats, tensor, Real};
+use super::flex_data::{on_floats, register_tracked, tensor, Real};
 use super::gemm::{matmul, matmul_into, View, ViewMut};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
@@ -433,7 +433,8 @@ impl Backward<Flex, 3> for ConvBackward {
         let g = grads.consume::<Flex>(&ops.node);
         let st = ops.state;
         let d = dims_of(&st.x, &st.w);
-        let need = [0, 1, 2].map(|i| ops.parents[i].is_some());
+        let parents = ops.parents.map(|p| p.map(|node| node.id));
+        let need = parents.map(|p| p.is_some());
         let out = match &st.y {
             Some(y) => on_floats!(&[&st.x, &st.w, &g, y], |s| conv_grads(
                 [s[0], s[1], s[2]],
@@ -448,11 +449,7 @@ impl Backward<Flex, 3> for ConvBackward {
                 need
             )),
         };
-        for (node, grad) in ops.parents.into_iter().zip(out) {
-            if let (Some(node), Some(grad)) = (node, grad) {
-                grads.register::<Flex>(node.id, grad);
-            }
-        }
+        register_tracked(grads, parents, out);
     }
 }
 

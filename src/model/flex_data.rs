@@ -1,7 +1,9 @@
 //! The float data of flex tensors for the fused kernels: the kernels are
 //! generic over f32 (training) and f64 (gradient checks), and these helpers
 //! hand them the tensors' slices in whichever type they hold.
+use burn::backend::autodiff::{grads::Gradients, NodeId};
 use burn::backend::flex::FlexTensor;
+use burn::backend::Flex;
 use burn::tensor::{DType, TensorData};
 
 /// Float types the kernels run in (f32 for training, f64 for gradient checks).
@@ -47,4 +49,18 @@ pub(crate) use on_floats;
 /// A flex tensor of `shape` holding `v`.
 pub fn tensor<T: Real + burn::tensor::Element>(v: Vec<T>, shape: Vec<usize>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(v, shape))
+}
+
+/// Hands each tracked parent of a custom operation its gradient (a parent
+/// that is None takes none; its value, if any, is dropped).
+pub fn register_tracked<const N: usize>(
+    grads: &mut Gradients,
+    parents: [Option<NodeId>; N],
+    values: [Option<FlexTensor>; N],
+) {
+    for (id, grad) in parents.into_iter().zip(values) {
+        if let (Some(id), Some(grad)) = (id, grad) {
+            grads.register::<Flex>(id, grad);
+        }
+    }
 }

@@ -9,7 +9,7 @@
 //! the input is a crop of a data frame at a learned anchor, so the anchor
 //! needs a gradient, but only the pixels on the object's edges depend on it;
 //! their input gradients are dot products with W's rows, not a dense matmul.
-use super::flex_data::{on_floats, tensor, Real};
+use super::flex_data::{on_floats, register_tracked, tensor, Real};
 use super::spatial_fused::{dot_lanes, forward_each_kernel, pose_grad_each};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
@@ -527,18 +527,15 @@ impl Backward<Flex, 3> for MaskedLinearBackward {
         let st = ops.state;
         let hw = st.m.layout().shape()[1];
         let hidden = g.layout().shape()[1];
-        let need = [0, 1, 2].map(|i| ops.parents[i].is_some());
+        let parents = ops.parents.map(|p| p.map(|node| node.id));
+        let need = parents.map(|p| p.is_some());
         let out = on_floats!(&[&st.x, &st.m, &st.w, &g], |s| masked_grads(
             [s[0], s[1], s[2], s[3]],
             hw,
             hidden,
             need
         ));
-        for (node, grad) in ops.parents.into_iter().zip(out) {
-            if let (Some(node), Some(grad)) = (node, grad) {
-                grads.register::<Flex>(node.id, grad);
-            }
-        }
+        register_tracked(grads, parents, out);
     }
 }
 
