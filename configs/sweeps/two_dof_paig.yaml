@@ -4,9 +4,10 @@
 # its 64x64 masked-image heads make a step far dearer than a caVAE's; with
 # the fused convolutions and sparse heads (model.conv: fused,
 # model.paig_head: sparse, the defaults) a one-thread step on a 2-core AMD
-# EPYC took about 21 s for a cartpole batch of 1024 (640 steps a trial) and
-# a quarter of that for an acrobot batch of 256 (2560 steps), so about 4
-# hours a trial and 12-14 for the six, two at a time
+# EPYC took about 17 s for a cartpole batch of 1024 (640 steps a trial),
+# beside the other trial, and an acrobot batch of 256 (2560 steps) about a
+# quarter of that, so about 3-3.5 hours a trial and 10 for the six, two at
+# a time
 # (results/two_dof_ablations.md). A trial is checkpointed every 10 minutes
 # (train.checkpoint_minutes), inside epochs too, so the sweep can be stopped
 # and rerun losing at most that, on the same machine (a checkpoint with
