@@ -679,3 +679,70 @@ fn the_masked_head_layer_equals_mask_times_frame_then_dense_layer() {
     let loss_at = |ms: &[f64]| host(run(true, &plain, ms).1)[0];
     assert_close("dm vs fd", &f.1, &fd(&loss_at, &m, 1e-6), 1e-6);
 }
+
+#[test]
+fn the_translation_kernel_equals_the_spatial_transformer_and_finite_differences() {
+    use lagvae::model::translate_fused::translate;
+    let ad = device().autodiff();
+    let mut rng = common::rng(43);
+    let (h, w) = (6, 7);
+    let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
+    // Shifts inside, across the edges, exactly on pixel steps, and far off.
+    let mut shifts: Vec<f64> = (0..12).map(|_| rng.random_range(-1.4..1.4)).collect();
+    shifts.extend([0.0, 0.0, 2.0 / 7.0, -1.0 / 3.0, 3.0, -3.0, -1.1, 0.9]);
+    let n = shifts.len() / 2;
+    let weights: Vec<f64> = (0..n * h * w)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let run = |fused: bool, dev: &Device, c: &[f64], s: &[f64]| {
+        let mut ct = Tensor::<1>::from_data(TensorData::new(c.to_vec(), [h * w]), dev);
+        let mut st = tensor2(s, [n, 2], dev);
+        if dev.is_autodiff() {
+            ct = ct.require_grad();
+            st = st.require_grad();
+        }
+        let y = if fused {
+            translate(ct.clone(), st.clone(), h, w)
+        } else {
+            let x = st.clone().narrow(1, 0, 1);
+            let yv = st.clone().narrow(1, 1, 1);
+            let pose = Pose::placing(x.ones_like(), x.zeros_like(), x, yv);
+            // The general fused sampler (its grid in the tensors' float
+            // type; the generic one builds it in f32).
+            sample_shared(ct.clone(), &pose, h, w)
+        };
+        let loss = y.clone().mul(tensor2(&weights, [n, h * w], dev)).sum();
+        (y, loss, ct, st)
+    };
+    let grads = |fused: bool| {
+        let (y, loss, ct, st) = run(fused, &ad, &content, &shifts);
+        let g = loss.backward();
+        (
+            host(y),
+            host(ct.grad(&g).unwrap()),
+            host(st.grad(&g).unwrap()),
+        )
+    };
+    let (f, r) = (grads(true), grads(false));
+    assert_close("y", &f.0, &r.0, 1e-12);
+    assert_close("d content", &f.1, &r.1, 1e-11);
+    // At shifts of whole pixels the bilinear sample has a kink, where the
+    // two kernels may take the derivative from either side.
+    let off_steps = |v: &[f64]| [&v[..12], &v[16..]].concat();
+    assert_close("d shifts", &off_steps(&f.2), &off_steps(&r.2), 1e-10);
+    let plain = device();
+    let at_c = |c: &[f64]| host(run(true, &plain, c, &shifts).1)[0];
+    let at_s = |s: &[f64]| host(run(true, &plain, &content, s).1)[0];
+    assert_close("d content vs fd", &f.1, &fd(&at_c, &content, 1e-6), 1e-6);
+    // Away from the pixel steps.
+    let smooth: Vec<usize> = (0..12).chain(16..20).collect();
+    let num = fd(&at_s, &shifts, 1e-7);
+    for &i in &smooth {
+        assert!(
+            (f.2[i] - num[i]).abs() <= 1e-5 * (1.0 + num[i].abs()),
+            "d shift[{i}]: {} vs {}",
+            f.2[i],
+            num[i]
+        );
+    }
+}

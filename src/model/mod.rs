@@ -21,6 +21,7 @@ pub mod nets;
 pub mod paig;
 pub mod spatial;
 pub mod spatial_fused;
+pub mod translate_fused;
 pub mod true_parts;
 
 use burn::tensor::Device;

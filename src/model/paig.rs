@@ -242,6 +242,19 @@ fn blob_logits(h: usize, w: usize, device: &Device) -> Tensor<1> {
         .reshape([h * w])
 }
 
+/// `content` [h*w] moved to each of the positions `xy` [N, 2]: on flex the
+/// translation-only kernel ([`crate::model::translate_fused`]), elsewhere
+/// the spatial transformer with an identity rotation.
+fn translated(content: Tensor<1>, xy: &Tensor<2>, h: usize, w: usize) -> Tensor<2> {
+    if crate::model::is_flex(&content.device()) {
+        return crate::model::translate_fused::translate(content, xy.clone(), h, w);
+    }
+    let x = xy.clone().narrow(1, 0, 1);
+    let y = xy.clone().narrow(1, 1, 1);
+    let pose = Pose::placing(x.ones_like(), x.zeros_like(), x, y);
+    sample_shared(content, &pose, h, w)
+}
+
 /// The PAIG decoder: per object a learned content [C, H, W] and mask [H, W]
 /// (sigmoids of free parameters), translated to the object's (x, y) and
 /// alpha-composited in object order over a learned background.
@@ -285,13 +298,11 @@ impl TranslationDecoder {
         let background = sigmoid(self.background.val()).reshape([1, c, hw]);
         let mut frame = background.expand([n, c, hw]);
         for (k, (content, mask)) in self.contents.iter().zip(&self.masks).enumerate() {
-            let x = positions.clone().narrow(1, 2 * k, 1);
-            let y = positions.clone().narrow(1, 2 * k + 1, 1);
-            let pose = Pose::placing(x.ones_like(), x.zeros_like(), x, y);
+            let xy = positions.clone().narrow(1, 2 * k, 2);
             let content = sigmoid(content.val());
-            let alpha = sample_shared(sigmoid(mask.val()), &pose, h, w).reshape([n, 1, hw]);
+            let alpha = translated(sigmoid(mask.val()), &xy, h, w).reshape([n, 1, hw]);
             let drawn: Vec<Tensor<2>> = (0..c)
-                .map(|ch| sample_shared(content.clone().narrow(0, ch * hw, hw), &pose, h, w))
+                .map(|ch| translated(content.clone().narrow(0, ch * hw, hw), &xy, h, w))
                 .collect();
             let drawn = Tensor::cat(drawn, 1).reshape([n, c, hw]);
             // Over-compositing, frame (1 - a) + drawn a, as frame + a (drawn
