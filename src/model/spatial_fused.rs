@@ -24,7 +24,7 @@ fn r<T: Real>(x: f64) -> T {
 
 /// The content with a one-pixel zero border, so the four corners of any
 /// sample point with x0 in [-1, w-1] and y0 in [-1, h-1] need no checks.
-fn padded<T: Real>(content: &[T], h: usize, w: usize) -> Vec<T> {
+pub(super) fn padded<T: Real>(content: &[T], h: usize, w: usize) -> Vec<T> {
     let wp = w + 2;
     let mut p = vec![T::zero(); (h + 2) * wp];
     for i in 0..h {
@@ -267,7 +267,7 @@ impl<T: Real> Row<T> {
 
 /// The padded gradient buffer without its border (which only collected
 /// gradient of zeros outside the image), appended to `out`.
-fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
+pub(super) fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
     let wp = w + 2;
     for i in 0..h {
         out[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);

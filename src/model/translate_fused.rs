@@ -7,6 +7,7 @@
 //! with a hand-written backward to the content and the shifts, registered
 //! as a custom autodiff operation of burn's flex backend.
 use super::flex_data::{on_floats, register_tracked, tensor, Real};
+use super::spatial_fused::{padded, unpad_into};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -174,20 +175,8 @@ pub fn backward_kernel<T: Real>(
         ds.extend(d);
     }
     let mut gc = vec![T::zero(); hw];
-    for i in 0..h {
-        gc[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
-    }
+    unpad_into(&gpad, h, w, &mut gc);
     (gc, ds)
-}
-
-/// The content with a one-pixel zero border.
-fn padded<T: Real>(content: &[T], h: usize, w: usize) -> Vec<T> {
-    let wp = w + 2;
-    let mut p = vec![T::zero(); (h + 2) * wp];
-    for i in 0..h {
-        p[(i + 1) * wp + 1..(i + 1) * wp + 1 + w].copy_from_slice(&content[i * w..(i + 1) * w]);
-    }
-    p
 }
 
 /// The operation as a backend extension.
