@@ -746,3 +746,45 @@ fn the_translation_kernel_equals_the_spatial_transformer_and_finite_differences(
         );
     }
 }
+
+#[test]
+fn fused_convolutions_give_the_same_bits_on_any_thread_count() {
+    use lagvae::model::conv_fused::{
+        forward_kernel, input_grad_kernel, weight_grad_kernel, ConvDims,
+    };
+    let mut rng = common::rng(44);
+    for n in [1, 3, 9] {
+        let d = ConvDims {
+            n,
+            c_in: 5,
+            c_out: 8,
+            h: 9,
+            w: 11,
+            k: 3,
+        };
+        let x: Vec<f32> = (0..n * 5 * 99)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let wt: Vec<f32> = (0..8 * 5 * 9)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let b: Vec<f32> = (0..8).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let g: Vec<f32> = (0..n * 8 * 99)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    (
+                        forward_kernel(&x, &wt, Some(&b), &d, true),
+                        input_grad_kernel(&g, &wt, &d),
+                        weight_grad_kernel(&x, &g, &d),
+                    )
+                })
+        };
+        assert_eq!(on(1), on(3), "n = {n}");
+    }
+}
