@@ -52,7 +52,7 @@ const PEAK_SIZE: usize = 1024;
 
 /// The f32 matmul rate (GFLOP/s) of a square `PEAK_SIZE` product through
 /// `gemm` on rayon's current threads: the best of `reps` after one warm-up.
-pub fn matmul_peak_gflops(reps: usize) -> f64 {
+fn matmul_peak_gflops(reps: usize) -> f64 {
     let n = PEAK_SIZE;
     let a: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.25 - 0.5).collect();
     let b: Vec<f32> = (0..n * n).map(|i| (i % 5) as f32 * 0.25 - 0.5).collect();
@@ -74,6 +74,15 @@ pub fn matmul_peak_gflops(reps: usize) -> f64 {
     }
     std::hint::black_box(&c);
     2.0 * (n * n * n) as f64 / best / 1e9
+}
+
+/// `work`'s result and the matmul peak of these threads: the better of one
+/// measured before and one after it, since on these shared machines one
+/// burst of 20 products read 105-187 GFLOP/s within a session.
+pub fn with_peak<R>(work: impl FnOnce() -> Result<R>) -> Result<(R, f64)> {
+    let before = matmul_peak_gflops(20);
+    let r = work()?;
+    Ok((r, before.max(matmul_peak_gflops(20))))
 }
 
 /// Times the training step of `configs/<system>/<variant>.yaml` (with the
@@ -120,36 +129,34 @@ pub fn train_step(
         ),
         &device,
     );
-    // The peak is measured before and after the steps and the better one
-    // kept: on these shared machines one burst of 20 products read 105-187
-    // GFLOP/s in one session.
-    let peak_before = matmul_peak_gflops(20);
     let mut times = Vec::with_capacity(steps);
     let mut flops = Flops::default();
-    for i in 0..warmup + steps {
-        let t0 = Instant::now();
-        let mut r = step_rng(0, i as u64);
-        // Every step does the same work; the first one is counted (outside
-        // the timing of the warm-up, if there is one).
-        let counting = (i == 0).then(Counting::start);
-        let out = model.forward(x.clone(), u.clone(), cfg.train.integrator, &mut r);
-        if let Some(c) = counting {
-            flops = c.finish();
+    let ((), peak_gflops) = with_peak(|| {
+        for i in 0..warmup + steps {
+            let t0 = Instant::now();
+            let mut r = step_rng(0, i as u64);
+            // Every step does the same work; the first one is counted (outside
+            // the timing of the warm-up, if there is one).
+            let counting = (i == 0).then(Counting::start);
+            let out = model.forward(x.clone(), u.clone(), cfg.train.integrator, &mut r);
+            if let Some(c) = counting {
+                flops = c.finish();
+            }
+            let loss = out.recon + out.kl + out.norm_penalty.mul_scalar(cfg.train.lambda);
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(cfg.train.lr, model, grads);
+            device
+                .sync()
+                .map_err(|e| Error::invalid("bench", format!("{e:?}")))?;
+            if i >= warmup {
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
         }
-        let loss = out.recon + out.kl + out.norm_penalty.mul_scalar(cfg.train.lambda);
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(cfg.train.lr, model, grads);
-        device
-            .sync()
-            .map_err(|e| Error::invalid("bench", format!("{e:?}")))?;
-        if i >= warmup {
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-        }
-    }
+        Ok(())
+    })?;
     times.sort_by(f64::total_cmp);
     let median_ms = times[times.len() / 2];
     let gflops = flops.total() as f64 / (median_ms * 1e-3) / 1e9;
-    let peak_gflops = peak_before.max(matmul_peak_gflops(20));
     Ok(StepTiming {
         sets: sets.to_vec(),
         flops: flops.total(),
@@ -195,40 +202,41 @@ pub struct ConvTiming {
     pub burn_gflops: [f64; 3],
 }
 
-/// The U-Net's convolutions on `frames` images of `system`'s frame size
-/// with the widths of its PAIG config: (layer, dims).
+/// The U-Net's convolutions on `frames` images of `system`'s frame size,
+/// read off a PAIG encoder built from its config: (layer, dims).
 pub fn unet_convs(
     system: SystemKind,
     frames: usize,
 ) -> Result<Vec<(String, crate::model::conv_fused::ConvDims)>> {
     use crate::model::conv_fused::ConvDims;
+    use crate::model::paig::MaskEncoder;
     let path = Path::new("configs").join(system.name()).join("paig.yaml");
-    let cfg = Config::load(&path, &[])?;
+    let m = Config::load(&path, &[])?.model;
     let spec = system.spec();
     let (c, h, w) = (spec.image.channels, spec.image.height, spec.image.width);
-    let [w0, w1, w2] = cfg.model.unet;
-    let masks = spec.objects.len() + 1;
-    let d = |c_in, c_out, s: usize, k| ConvDims {
-        n: frames,
-        c_in,
-        c_out,
-        h: h / s,
-        w: w / s,
-        k,
-    };
-    Ok(vec![
-        ("down0.a".into(), d(c, w0, 1, 3)),
-        ("down0.b".into(), d(w0, w0, 1, 3)),
-        ("down1.a".into(), d(w0, w1, 2, 3)),
-        ("down1.b".into(), d(w1, w1, 2, 3)),
-        ("bottom.a".into(), d(w1, w2, 4, 3)),
-        ("bottom.b".into(), d(w2, w2, 4, 3)),
-        ("up1.a".into(), d(w2 + w1, w1, 2, 3)),
-        ("up1.b".into(), d(w1, w1, 2, 3)),
-        ("up0.a".into(), d(w1 + w0, w0, 1, 3)),
-        ("up0.b".into(), d(w0, w0, 1, 3)),
-        ("head".into(), d(w0, masks, 1, 1)),
-    ])
+    let enc = MaskEncoder::new(
+        [c, h, w],
+        spec.objects.len(),
+        m.unet,
+        m.encoder_hidden,
+        (m.conv, m.paig_head),
+        &Device::flex(),
+    );
+    Ok(enc
+        .conv_layers()
+        .into_iter()
+        .map(|(name, [c_out, c_in, k, _], scale)| {
+            let d = ConvDims {
+                n: frames,
+                c_in,
+                c_out,
+                h: h / scale,
+                w: w / scale,
+                k,
+            };
+            (name.to_string(), d)
+        })
+        .collect())
 }
 
 /// Median milliseconds of one pass of one implementation over `reps` runs

@@ -1106,10 +1106,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         } => {
             let kind = system(&s)?;
             let threads = bench_threads(threads);
-            // The better of a peak measured before and after (see train_step).
-            let before = lagvae::bench::matmul_peak_gflops(20);
-            let rows = lagvae::bench::conv(kind, batch, reps)?;
-            let peak = before.max(lagvae::bench::matmul_peak_gflops(20));
+            let (rows, peak) = lagvae::bench::with_peak(|| lagvae::bench::conv(kind, batch, reps))?;
             if json {
                 say!(
                     "{}",

@@ -9,8 +9,9 @@
 //! change: forward W [C_out, C_in*k*k] x cols [C_in*k*k, H*W]; the input
 //! gradient the same forward with the flipped, transposed kernel (exact for
 //! stride 1 and symmetric padding); the weight gradient dY [C_out, H*W] x
-//! cols^T, summed over fixed groups of images in group order, so the result
-//! does not depend on the thread count. Registered as a custom autodiff
+//! cols^T (or its transpose, [`transposed_product`]), summed over fixed
+//! groups of images in group order, so the result does not depend on the
+//! thread count. Registered as a custom autodiff
 //! operation of burn's flex backend; other backends keep burn's convolution.
 use super::flex_data::{on_floats, register_tracked, tensor, Real};
 use super::gemm::{matmul, matmul_into, View, ViewMut};
@@ -272,8 +273,8 @@ pub fn input_grad_kernel<T: Real>(g: &[T], wt: &[T], d: &ConvDims) -> Vec<T> {
 }
 
 /// dW [c_out, c_in, k, k] and db [c_out] from the input x and the
-/// pre-activation gradient g: per image dW += g_n cols_n^T, over groups of
-/// [`GROUP`] images summed in order.
+/// pre-activation gradient g: per image dW += g_n cols_n^T (or dW^T +=
+/// cols_n g_n^T), over groups of [`GROUP`] images summed in order.
 pub fn weight_grad_kernel<T: Real>(x: &[T], g: &[T], d: &ConvDims) -> (Vec<T>, Vec<T>) {
     let hw = d.hw();
     let (xs, gs) = (d.c_in * hw, d.c_out * hw);
@@ -309,22 +310,24 @@ pub fn weight_grad_kernel<T: Real>(x: &[T], g: &[T], d: &ConvDims) -> (Vec<T>, V
             (dw, db)
         })
         .collect();
-    let mut dw = vec![T::zero(); d.c_out * d.kd()];
+    // The groups' sums in their own layout, then one transpose if needed.
+    let mut sum = vec![T::zero(); d.c_out * d.kd()];
     let mut db = vec![T::zero(); d.c_out];
     for (pw, pb) in partials {
-        if transposed {
-            for j in 0..d.kd() {
-                for co in 0..d.c_out {
-                    dw[co * d.kd() + j] = dw[co * d.kd() + j] + pw[j * d.c_out + co];
-                }
-            }
-        } else {
-            for (a, b) in dw.iter_mut().zip(pw) {
-                *a = *a + b;
-            }
+        for (a, b) in sum.iter_mut().zip(pw) {
+            *a = *a + b;
         }
         for (a, b) in db.iter_mut().zip(pb) {
             *a = *a + b;
+        }
+    }
+    if !transposed {
+        return (sum, db);
+    }
+    let mut dw = vec![T::zero(); d.c_out * d.kd()];
+    for (j, row) in sum.chunks(d.c_out).enumerate() {
+        for (co, &v) in row.iter().enumerate() {
+            dw[co * d.kd() + j] = v;
         }
     }
     (dw, db)

@@ -34,10 +34,18 @@ pub struct Columns<T> {
 impl<T: Real> Columns<T> {
     /// The column lists of x [n, d].
     pub fn of(x: &[T], n: usize, d: usize) -> Self {
+        Self::of_scaled(x, n, d, |_, _| T::one())
+    }
+
+    /// The column lists of the matrix with entries x_ij * scale(i, j), for
+    /// x [n, d] (scale is called only where x is non-zero; products that
+    /// come out zero are left out as zeros of x are).
+    pub fn of_scaled(x: &[T], n: usize, d: usize, scale: impl Fn(usize, usize) -> T) -> Self {
+        let value = |i: usize, j: usize, v: T| if v != T::zero() { v * scale(i, j) } else { v };
         let mut count = vec![0usize; d + 1];
-        for row in x.chunks(d).take(n) {
+        for (i, row) in x.chunks(d).take(n).enumerate() {
             for (j, &v) in row.iter().enumerate() {
-                if v != T::zero() {
+                if value(i, j, v) != T::zero() {
                     count[j + 1] += 1;
                 }
             }
@@ -51,6 +59,7 @@ impl<T: Real> Columns<T> {
         let mut vals = vec![T::zero(); nnz];
         for (i, row) in x.chunks(d).take(n).enumerate() {
             for (j, &v) in row.iter().enumerate() {
+                let v = value(i, j, v);
                 if v != T::zero() {
                     rows[fill[j]] = i as u32;
                     vals[fill[j]] = v;
@@ -430,18 +439,6 @@ pub fn masked_mask_grad_kernel<T: Real>(
     dm
 }
 
-/// x ⊙ m, the masked frame [n, c*hw].
-fn masked_values<T: Real>(x: &[T], m: &[T], hw: usize, d: usize) -> Vec<T> {
-    x.par_chunks(d)
-        .zip(m.par_chunks(hw))
-        .flat_map_iter(|(xi, mi)| {
-            xi.iter()
-                .enumerate()
-                .map(move |(j, &v)| if v != T::zero() { v * mi[j % hw] } else { v })
-        })
-        .collect()
-}
-
 /// The masked-head layer as a backend extension.
 #[backend_extension(Flex, Autodiff)]
 pub trait MaskedLinearBackend: burn::backend::Backend {
@@ -502,7 +499,8 @@ fn masked_grads<T: Real + burn::tensor::Element>(
     let n = x.len() / d;
     let dm = need[0].then(|| tensor(masked_mask_grad_kernel(x, w, g, hw, hidden), vec![n, hw]));
     let (dw, db) = if need[1] || need[2] {
-        let cols = Columns::of(&masked_values(x, m, hw, d), n, d);
+        // The masked frame's columns, without a dense copy of it.
+        let cols = Columns::of_scaled(x, n, d, |i, j| m[i * hw + j % hw]);
         let (dw, db) = backward_kernel(&cols, g, n, hidden);
         (
             Some(tensor(dw, vec![d, hidden])),

@@ -133,6 +133,25 @@ impl MaskUnet {
         }
     }
 
+    /// Every convolution: its name and how many times its images are
+    /// smaller than the frame on each side (the order [`Self::forward`]
+    /// runs them).
+    fn layers(&self) -> [(&'static str, &Conv2d, usize); 11] {
+        [
+            ("down0.a", &self.down0.a, 1),
+            ("down0.b", &self.down0.b, 1),
+            ("down1.a", &self.down1.a, 2),
+            ("down1.b", &self.down1.b, 2),
+            ("bottom.a", &self.bottom.a, 4),
+            ("bottom.b", &self.bottom.b, 4),
+            ("up1.a", &self.up1.a, 2),
+            ("up1.b", &self.up1.b, 2),
+            ("up0.a", &self.up0.a, 1),
+            ("up0.b", &self.up0.b, 1),
+            ("head", &self.head, 1),
+        ]
+    }
+
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let imp = self.conv;
         let d0 = self.down0.forward(x, imp, true);
@@ -195,6 +214,16 @@ impl MaskEncoder {
             shape,
             head: imp.1,
         }
+    }
+
+    /// The U-Net's convolutions: name, weight shape [c_out, c_in, k, k], and
+    /// how many times their images are smaller than the frame on each side.
+    pub fn conv_layers(&self) -> Vec<(&'static str, [usize; 4], usize)> {
+        self.unet
+            .layers()
+            .iter()
+            .map(|&(name, layer, scale)| (name, layer.weight.dims(), scale))
+            .collect()
     }
 
     /// The soft masks of frames [B, C*H*W]: [B, K + 1, H, W], summing to one

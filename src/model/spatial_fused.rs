@@ -267,7 +267,7 @@ impl<T: Real> Row<T> {
 
 /// The padded gradient buffer without its border (which only collected
 /// gradient of zeros outside the image), appended to `out`.
-pub(super) fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
+fn unpad_into<T: Real>(gpad: &[T], h: usize, w: usize, out: &mut [T]) {
     let wp = w + 2;
     for i in 0..h {
         out[i * w..(i + 1) * w].copy_from_slice(&gpad[(i + 1) * wp + 1..(i + 1) * wp + 1 + w]);
@@ -474,17 +474,29 @@ pub fn backward_kernel<T: Real>(
             (gc, gp)
         })
         .collect();
-    let mut gc_pad = vec![T::zero(); (h + 2) * g.wp()];
-    let mut gp = Vec::with_capacity(4 * n);
+    merge_parts(parts, h, w)
+}
+
+/// The gradients of a shared content and its per-sample parameters from
+/// chunks of samples, each (padded content gradient, the chunk's
+/// per-sample gradients): the content parts summed in chunk order and
+/// unpadded, the per-sample ones concatenated.
+pub(super) fn merge_parts<T: Real>(
+    parts: Vec<(Vec<T>, Vec<T>)>,
+    h: usize,
+    w: usize,
+) -> (Vec<T>, Vec<T>) {
+    let mut gc_pad = vec![T::zero(); (h + 2) * (w + 2)];
+    let mut per_sample = Vec::new();
     for (c, p) in parts {
         for (a, b) in gc_pad.iter_mut().zip(c) {
             *a = *a + b;
         }
-        gp.extend(p);
+        per_sample.extend(p);
     }
-    let mut gc = vec![T::zero(); hw];
+    let mut gc = vec![T::zero(); h * w];
     unpad_into(&gc_pad, h, w, &mut gc);
-    (gc, gp)
+    (gc, per_sample)
 }
 
 /// out[n] = bilinear sample of image n of `content` (N*h*w) at pose n.

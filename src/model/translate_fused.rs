@@ -7,7 +7,7 @@
 //! with a hand-written backward to the content and the shifts, registered
 //! as a custom autodiff operation of burn's flex backend.
 use super::flex_data::{on_floats, register_tracked, tensor, Real};
-use super::spatial_fused::{padded, unpad_into};
+use super::spatial_fused::{merge_parts, padded};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -166,17 +166,7 @@ pub fn backward_kernel<T: Real>(
             (gc, ds)
         })
         .collect();
-    let mut gpad = vec![T::zero(); (h + 2) * wp];
-    let mut ds = Vec::with_capacity(shifts.len());
-    for (c, d) in parts {
-        for (a, b) in gpad.iter_mut().zip(c) {
-            *a = *a + b;
-        }
-        ds.extend(d);
-    }
-    let mut gc = vec![T::zero(); hw];
-    unpad_into(&gpad, h, w, &mut gc);
-    (gc, ds)
+    merge_parts(parts, h, w)
 }
 
 /// The operation as a backend extension.
