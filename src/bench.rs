@@ -2,12 +2,13 @@
 //! Adam) of the configured model on batches of the real shape, timed, with
 //! its counted FLOPs ([`crate::model::flops`]) against the machine's f32
 //! matmul peak measured in the same run on the same threads.
-use crate::config::Config;
+use crate::run::config::Config;
 use crate::error::{Error, Result};
 use crate::model::flops::{Counting, Flops};
-use crate::model::gemm::{matmul, View};
+use crate::model::kernels::gemm::{matmul, View};
 use crate::system::SystemKind;
-use crate::train::{new_model, step_rng, training_device};
+use crate::run::{new_model, training_device};
+use crate::train::step_rng;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
@@ -207,8 +208,8 @@ pub struct ConvTiming {
 pub fn unet_convs(
     system: SystemKind,
     frames: usize,
-) -> Result<Vec<(String, crate::model::conv_fused::ConvDims)>> {
-    use crate::model::conv_fused::ConvDims;
+) -> Result<Vec<(String, crate::model::kernels::conv::ConvDims)>> {
+    use crate::model::kernels::conv::ConvDims;
     use crate::model::paig::MaskEncoder;
     let path = Path::new("configs").join(system.name()).join("paig.yaml");
     let m = Config::load(&path, &[])?.model;
@@ -241,8 +242,8 @@ pub fn unet_convs(
 
 /// Median milliseconds of one pass of one implementation over `reps` runs
 /// (after one untimed run).
-fn time_pass(d: &crate::model::conv_fused::ConvDims, pass: Pass, fused: bool, reps: usize) -> f64 {
-    use crate::model::conv_fused::conv_same;
+fn time_pass(d: &crate::model::kernels::conv::ConvDims, pass: Pass, fused: bool, reps: usize) -> f64 {
+    use crate::model::kernels::conv::conv_same;
     use burn::tensor::module::conv2d;
     use burn::tensor::ops::ConvOptions;
     let device = Device::flex().autodiff();

@@ -6,9 +6,9 @@ use clap::Parser;
 
 fn main() {
     // Before the first large buffer exists (see the module's note).
-    match lagvae::malloc::Mode::from_env() {
+    match lagvae::platform::malloc::Mode::from_env() {
         Ok(mode) => {
-            lagvae::malloc::apply(mode);
+            lagvae::platform::malloc::apply(mode);
         }
         Err(e) => fail(e),
     }

@@ -2,158 +2,18 @@
 //! windows, with a metrics log, atomic checkpoints (latest and best) and exact
 //! resumption (the data order and latent samples are functions of the seed,
 //! the epoch and the step, so a resumed run retraces an uninterrupted one).
-use crate::checkpoint::{self, TrainState};
-use crate::config::Config;
+use crate::run::checkpoint::{self, TrainState};
+use crate::run::config::Config;
+use crate::run::{load_split, new_model, training_device, RunDir, StepLog};
 use crate::data::windows::{batch_tensors, epoch_batches};
-use crate::data::{load_dataset, DataSet};
 use crate::error::{Error, Result};
 use crate::model::CaVae;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
-
-/// One optimiser step, as logged to metrics.jsonl.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StepLog {
-    /// Optimiser step (0-based).
-    pub step: u64,
-    /// Epoch.
-    pub epoch: u64,
-    /// Batch within the epoch.
-    pub batch: usize,
-    /// Batches in this epoch.
-    pub batches: usize,
-    /// Total loss.
-    pub loss: f64,
-    /// Reconstruction / prediction term.
-    pub recon: f64,
-    /// KL term.
-    pub kl: f64,
-    /// Norm penalty (before lambda).
-    pub norm_penalty: f64,
-    /// Lambda used.
-    pub lambda: f64,
-    /// Learning rate.
-    pub lr: f64,
-    /// Training wall time so far, seconds.
-    pub wall_s: f64,
-}
-
-/// The files of a run folder.
-#[derive(Debug, Clone)]
-pub struct RunDir {
-    /// The folder.
-    pub root: PathBuf,
-}
-
-impl RunDir {
-    /// A run folder at `root`.
-    pub fn new(root: impl Into<PathBuf>) -> Self {
-        Self { root: root.into() }
-    }
-    /// The resolved config.
-    pub fn config(&self) -> PathBuf {
-        self.root.join("config.yaml")
-    }
-    /// JSON lines, one per step.
-    pub fn metrics(&self) -> PathBuf {
-        self.root.join("metrics.jsonl")
-    }
-    /// Latest checkpoint.
-    pub fn latest(&self) -> PathBuf {
-        self.root.join("checkpoints").join("latest")
-    }
-    /// Best checkpoint by the epoch-mean training loss.
-    pub fn best(&self) -> PathBuf {
-        self.root.join("checkpoints").join("best")
-    }
-    /// Loads the run's config.
-    pub fn load_config(&self) -> Result<Config> {
-        Config::load(&self.config(), &[])
-    }
-}
-
-/// The training device: burn's flex CPU backend with autodiff (or the GPU
-/// backend when built with `--features gpu` and `LAGVAE_DEVICE=gpu`).
-pub fn training_device() -> Device {
-    #[cfg(feature = "gpu")]
-    if std::env::var("LAGVAE_DEVICE").as_deref() == Ok("gpu") {
-        return Device::wgpu(Default::default()).autodiff();
-    }
-    Device::flex().autodiff()
-}
-
-/// The data folder's train or test split, checked against the config.
-pub fn load_split(cfg: &Config, split: &str) -> Result<DataSet> {
-    let path = cfg.data.join(format!("{split}.safetensors"));
-    if !cfg.data.is_dir() {
-        return Err(Error::invalid(
-            "data",
-            format!(
-                "data folder {} does not exist (make it with `lagvae generate --system {} --out {}`)",
-                cfg.data.display(),
-                cfg.system,
-                cfg.data.display()
-            ),
-        ));
-    }
-    let ds = load_dataset(&path)?;
-    if ds.system.name() != cfg.system {
-        return Err(Error::invalid(
-            "data",
-            format!(
-                "{} holds {} data, the config trains {}",
-                path.display(),
-                ds.system,
-                cfg.system
-            ),
-        ));
-    }
-    if ds.n_frames < cfg.train.t_pred + 1 {
-        return Err(Error::invalid(
-            "train.t_pred",
-            format!(
-                "{} frames per trajectory cannot hold windows of {}",
-                ds.n_frames,
-                cfg.train.t_pred + 1
-            ),
-        ));
-    }
-    Ok(ds)
-}
-
-/// Like [`load_split`], but first generates the paper's default data set
-/// (seed 0) into the config's data folder when that folder does not exist:
-/// evaluating a pretrained model needs no separate step. Training never does
-/// this; it wants the data it was told to use.
-pub fn load_split_or_generate(cfg: &Config, split: &str) -> Result<DataSet> {
-    if !cfg.data.exists() {
-        let kind = cfg.system_kind()?;
-        eprintln!(
-            "data folder {} is missing: generating the default {kind} data set there (lagvae generate --system {kind} --out {})",
-            cfg.data.display(),
-            cfg.data.display()
-        );
-        let opts = crate::data::GenerateOptions::paper(kind);
-        let g = crate::data::generate(&opts, &|_| {})?;
-        std::fs::create_dir_all(&cfg.data).map_err(|e| Error::io(&cfg.data, e))?;
-        let (tr, te) = (
-            cfg.data.join("train.safetensors"),
-            cfg.data.join("test.safetensors"),
-        );
-        crate::data::save_datasets(&[(&tr, &g.train), (&te, &g.test)])?;
-    }
-    load_split(cfg, split)
-}
-
-/// A new model for the config's system.
-pub fn new_model(cfg: &Config, device: &Device) -> Result<CaVae> {
-    Ok(CaVae::new(&cfg.model, cfg.system_kind()?, device))
-}
 
 /// The RNG of step `step`'s latent samples.
 pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
@@ -244,7 +104,7 @@ pub fn train_observed(
             ));
         }
     }
-    crate::data::store::write_atomically(&run.config(), |f| f.write_all(cfg.to_yaml().as_bytes()))?;
+    crate::files::write_atomically(&run.config(), |f| f.write_all(cfg.to_yaml().as_bytes()))?;
 
     let device = training_device();
     device.seed(cfg.train.seed);
@@ -284,7 +144,7 @@ pub fn train_observed(
     let start = Instant::now();
     let base_elapsed = state.elapsed_s;
     if state.epoch < t.epochs as u64 {
-        let here = crate::host::describe();
+        let here = crate::platform::host::describe();
         if state.machines.last() != Some(&here) {
             state.machines.push(here);
         }
@@ -395,7 +255,7 @@ fn truncate_metrics(path: &Path, keep_steps: u64) -> Result<()> {
         .filter(|l| serde_json::from_str::<StepLog>(l).is_ok_and(|s| s.step < keep_steps))
         .map(|l| format!("{l}\n"))
         .collect();
-    crate::data::store::write_atomically(path, |f| f.write_all(kept.as_bytes()))
+    crate::files::write_atomically(path, |f| f.write_all(kept.as_bytes()))
 }
 
 /// Training seconds whose pace [`time_left`] takes: about a dozen steps of

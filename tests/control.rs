@@ -4,12 +4,13 @@
 //! named error.
 mod common;
 
-use lagvae::config::ControlConfig;
-use lagvae::control::{control_run, run_episode, ControlRequest, Gains, Prediction, TrueStates};
+use lagvae::run::config::ControlConfig;
+use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
+use lagvae::run::config::FilterPrediction as Prediction;
 use lagvae::physics::TrueModel;
 use lagvae::sim::Simulator;
 use lagvae::system::SystemKind;
-use lagvae::train::{train, RunDir};
+use lagvae::{run::RunDir, train::train};
 
 #[test]
 fn the_true_model_on_true_states_swings_every_system_up() {
@@ -105,7 +106,7 @@ fn without_control_nothing_swings_up() {
 fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     let dir = tempfile::tempdir().unwrap();
     let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
-    let cfg = lagvae::config::Config::load(
+    let cfg = lagvae::run::config::Config::load(
         std::path::Path::new("configs/cartpole/cavae.yaml"),
         &common::tiny_model_sets(&data),
     )
@@ -243,7 +244,7 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     assert!(e.contains("--gains") && e.contains("control.tuned"), "{e}");
     let mut with = run.load_config().unwrap();
     let mut settings = with.control_settings().unwrap();
-    settings.tuned = Some(lagvae::config::TunedGains {
+    settings.tuned = Some(lagvae::run::config::TunedGains {
         kp: vec![3.0, 4.0],
         kd: vec![0.3, 0.4],
         filter: None,
@@ -269,7 +270,7 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     let f = VelocityFilter {
         alpha: 0.5,
         beta: 0.1,
-        predict: lagvae::control::Prediction::Constant,
+        predict: lagvae::run::config::FilterPrediction::Constant,
     };
     let dt = 0.05;
     // A cart at 0.6 m/s seen through a 0.075 m pixel grid (and a pole angle
@@ -313,7 +314,7 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     let e = VelocityFilter {
         alpha: 0.9,
         beta: 2.5,
-        predict: lagvae::control::Prediction::Constant,
+        predict: lagvae::run::config::FilterPrediction::Constant,
     }
     .check("--filter")
     .unwrap_err()

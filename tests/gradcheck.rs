@@ -329,7 +329,7 @@ fn fused_squared_error_matches_the_plain_sampler_and_finite_differences() {
 
 #[test]
 fn the_sparse_input_first_layer_equals_the_dense_one_in_value_and_gradient() {
-    use lagvae::model::linear_fused::linear_of_data;
+    use lagvae::model::kernels::linear::linear_of_data;
     let ad = device().autodiff();
     let mut rng = common::rng(33);
     let (n, d, h) = (37, 50, 19);
@@ -397,7 +397,7 @@ fn attention_window_pose_gradients_need_no_content_gradient() {
 
 #[test]
 fn the_windowed_first_layer_equals_window_then_dense_layer() {
-    use lagvae::model::linear_fused::window_linear_of_data;
+    use lagvae::model::kernels::linear::window_linear_of_data;
     let ad = device().autodiff();
     let (h, w, n, hidden) = (8, 8, 5, 7);
     let mut rng = common::rng(35);
@@ -473,7 +473,7 @@ fn tensor4(v: &[f64], shape: [usize; 4], dev: &Device) -> Tensor<4> {
 
 #[test]
 fn fused_convolutions_equal_burns_and_finite_differences() {
-    use lagvae::model::conv_fused::conv_same;
+    use lagvae::model::kernels::conv::conv_same;
     let ad = device().autodiff();
     let mut rng = common::rng(41);
     // Odd sizes, batch 1 (one image, gemm's own threads) and batch 9 (images
@@ -578,7 +578,7 @@ fn fused_convolutions_equal_burns_and_finite_differences() {
 fn fused_convolution_falls_back_to_burns_for_shapes_it_does_not_handle() {
     use burn::nn::conv::Conv2dConfig;
     use burn::nn::PaddingConfig2d;
-    use lagvae::model::conv_fused::handles;
+    use lagvae::model::kernels::conv::handles;
     let dev = device();
     let same = |k: usize| {
         Conv2dConfig::new([2, 3], [k, k])
@@ -612,7 +612,7 @@ fn fused_convolution_falls_back_to_burns_for_shapes_it_does_not_handle() {
 
 #[test]
 fn the_masked_head_layer_equals_mask_times_frame_then_dense_layer() {
-    use lagvae::model::linear_fused::masked_linear;
+    use lagvae::model::kernels::linear::masked_linear;
     let ad = device().autodiff();
     let mut rng = common::rng(42);
     let (n, c, hw, hidden) = (11, 3, 13, 6);
@@ -682,7 +682,7 @@ fn the_masked_head_layer_equals_mask_times_frame_then_dense_layer() {
 
 #[test]
 fn the_translation_kernel_equals_the_spatial_transformer_and_finite_differences() {
-    use lagvae::model::translate_fused::translate;
+    use lagvae::model::kernels::translate::translate;
     let ad = device().autodiff();
     let mut rng = common::rng(43);
     let (h, w) = (6, 7);
@@ -749,7 +749,7 @@ fn the_translation_kernel_equals_the_spatial_transformer_and_finite_differences(
 
 #[test]
 fn fused_convolutions_give_the_same_bits_on_any_thread_count() {
-    use lagvae::model::conv_fused::{
+    use lagvae::model::kernels::conv::{
         forward_kernel, input_grad_kernel, weight_grad_kernel, ConvDims,
     };
     let mut rng = common::rng(44);

@@ -34,7 +34,7 @@ fn a_freed_large_buffer_is_reused_without_faulting_in_again() {
         "with glibc's defaults a {BYTES}-byte buffer faulted only {with_defaults} pages in (of {pages}); the test no longer measures what it should"
     );
     assert!(
-        lagvae::malloc::apply(lagvae::malloc::Mode::Keep),
+        lagvae::platform::malloc::apply(lagvae::platform::malloc::Mode::Keep),
         "mallopt refused the settings"
     );
     step(); // the heap grows once to hold it

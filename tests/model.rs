@@ -290,7 +290,7 @@ fn the_identity_pose_reproduces_the_content() {
 
 #[test]
 fn fast_f32_tanh_and_expm1_match_f64_to_float_precision() {
-    use lagvae::model::activation_fused::{expm1_neg_f32, tanh_f32};
+    use lagvae::model::kernels::activation::{expm1_neg_f32, tanh_f32};
     let (mut worst_tanh, mut worst_expm1) = (0.0f64, 0.0f64);
     for i in 0..=200_000 {
         let x = -12.0 + 24.0 * i as f64 / 200_000.0;
@@ -313,7 +313,7 @@ fn fast_f32_tanh_and_expm1_match_f64_to_float_precision() {
 
 #[test]
 fn solve_matches_nalgebra_for_every_size() {
-    let device = lagvae::eval::eval_device();
+    let device = lagvae::run::eval_device();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     for n in 1..=4 {
         let b = 3;

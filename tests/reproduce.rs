@@ -1,6 +1,6 @@
 //! `reproduce --quick` on one system writes a report whose every link
 //! points at a file that exists, and charts are real PNGs.
-use lagvae::plots::{render, Chart, Series};
+use lagvae::viz::plots::{render, Chart, Series};
 use lagvae::reproduce::{reproduce, ReproduceOptions};
 use lagvae::system::SystemKind;
 use std::path::PathBuf;

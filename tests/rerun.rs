@@ -2,7 +2,7 @@
 //! entities with the expected row counts; an absent viewer never blocks.
 mod common;
 
-use lagvae::rerun_log::{RerunMode, RunLog};
+use lagvae::viewer::{RerunMode, RunLog};
 use lagvae::system::SystemKind;
 use std::collections::BTreeMap;
 use std::io::BufReader;

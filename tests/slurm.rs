@@ -236,7 +236,7 @@ fn a_cancelled_trial_resumes_on_resubmission_and_finished_ones_are_not_redone() 
             .unwrap()
     };
     let (t0, t2) = (stamp(0), stamp(2));
-    let epoch_before = lagvae::checkpoint::load_state(&ckpt).unwrap().epoch;
+    let epoch_before = lagvae::run::checkpoint::load_state(&ckpt).unwrap().epoch;
     assert!(epoch_before >= 1);
     // Resubmission: only the cancelled trial, resumed from its checkpoint.
     let again = slurm::submit(&sw, &exe(), &opts(Some(1))).unwrap();

@@ -319,7 +319,7 @@ fn the_committed_sweeps_load() {
 
 #[test]
 fn every_committed_sweep_resolves_every_trial_config() {
-    use lagvae::config::Config;
+    use lagvae::run::config::Config;
     use lagvae::sweep::Sweep;
     let files = common::yaml_files(std::path::Path::new("configs/sweeps"));
     // The two named above, the two budget tables, PAIG's two-DOF trials.
@@ -351,7 +351,7 @@ fn every_committed_sweep_resolves_every_trial_config() {
 
 #[test]
 fn a_trial_held_by_a_live_process_is_not_started_twice() {
-    use lagvae::rerun_log::RerunMode;
+    use lagvae::viewer::RerunMode;
     use lagvae::sweep::{self, Status, Sweep};
     let dir = tempfile::tempdir().unwrap();
     let (file, _) = one_epoch_caae_sweep(dir.path(), "");
@@ -488,7 +488,7 @@ fn trials_finished_elsewhere_count_through_their_records() {
     assert!(record["config"].as_str().unwrap().contains("seed: 0"));
     assert_eq!(
         record["machines"],
-        serde_json::json!([lagvae::host::describe()])
+        serde_json::json!([lagvae::platform::host::describe()])
     );
     // A later report leaves an existing record as it was written.
     let stamp = std::fs::metadata(&record_file).unwrap().modified().unwrap();
@@ -530,7 +530,7 @@ fn trials_finished_elsewhere_count_through_their_records() {
     assert!(
         md.contains("(n=2)")
             && md.contains("1 of the trials in the table")
-            && md.contains(&format!("Trained on: {}.", lagvae::host::describe())),
+            && md.contains(&format!("Trained on: {}.", lagvae::platform::host::describe())),
         "{md}"
     );
     // A record from before machines were kept: the table says it mixes.
@@ -546,7 +546,7 @@ fn trials_finished_elsewhere_count_through_their_records() {
         md.contains("(n=2)")
             && md.contains(&format!(
                 "Trained on (a trial repeats bit for bit where the L1 data cache and SIMD level are the same, not elsewhere): {}: 1 trial; not recorded",
-                lagvae::host::describe()
+                lagvae::platform::host::describe()
             ))
             && md.contains("not recorded (trained before machines were kept): 1 trial"),
         "{md}"

@@ -8,10 +8,11 @@ mod common;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::tensor::Tensor;
-use lagvae::config::Config;
-use lagvae::eval::{eval_device, fit_angles, learned_and_true};
+use lagvae::run::config::Config;
+use lagvae::eval::{fit_angles, learned_and_true};
 use lagvae::system::SystemKind;
-use lagvae::train::{load_split, new_model, train, RunDir, StepLog};
+use lagvae::run::{eval_device, load_split, new_model, RunDir, StepLog};
+use lagvae::train::train;
 use std::path::Path;
 
 fn config(data: &Path, seed: u64, epochs: usize) -> Config {
@@ -86,7 +87,7 @@ fn short_trainings_learn_and_resume_exactly() {
             "seed {seed}: loss {first:.2} -> {last:.2}"
         );
         first_epoch_loss = first;
-        let (_, model, _) = lagvae::eval::load_model(&run, &eval_device()).unwrap();
+        let (_, model, _) = lagvae::run::load_model(&run, &eval_device()).unwrap();
         let after = angle_error(&cfg, &model);
         eprintln!(
             "seed {seed}: loss {first:.2} -> {last:.2}, angle error {before:.3} -> {after:.3} rad"
@@ -108,7 +109,7 @@ fn short_trainings_learn_and_resume_exactly() {
     );
     let resumed = train(&config(&data_dir, 3, 2), &split, true, &mut |_| {}).unwrap();
     // Resumed on the machine that started it: named once.
-    assert_eq!(resumed.machines, [lagvae::host::describe()]);
+    assert_eq!(resumed.machines, [lagvae::platform::host::describe()]);
     let a = read_log(&straight);
     assert_same_losses(&a, &read_log(&split), "resumed run");
     // Killed inside an epoch: with a checkpoint after every batch, a run
@@ -128,7 +129,7 @@ fn short_trainings_learn_and_resume_exactly() {
         })
     }));
     assert!(killed.is_err());
-    let at = lagvae::checkpoint::load_state(&mid.latest()).unwrap();
+    let at = lagvae::run::checkpoint::load_state(&mid.latest()).unwrap();
     assert_eq!(
         (at.epoch, at.batch, at.step),
         (1, (per_epoch / 2 + 1) as u64, kill_after + 1)
@@ -145,7 +146,7 @@ fn short_trainings_learn_and_resume_exactly() {
         "{err}"
     );
     assert_eq!(
-        lagvae::checkpoint::load_state(&mid.latest()).unwrap().step,
+        lagvae::run::checkpoint::load_state(&mid.latest()).unwrap().step,
         at.step
     );
     let done = train(&often, &mid, true, &mut |_| {}).unwrap();
@@ -159,7 +160,7 @@ fn short_trainings_learn_and_resume_exactly() {
     for which in [RunDir::latest, RunDir::best] {
         let weights = |r: &RunDir| {
             let fresh = new_model(&often, &eval_device()).unwrap();
-            let (m, _, _) = lagvae::checkpoint::load(&which(r), fresh, None).unwrap();
+            let (m, _, _) = lagvae::run::checkpoint::load(&which(r), fresh, None).unwrap();
             let mut all = Weights(Vec::new());
             m.visit(&mut all);
             all.0
@@ -183,7 +184,7 @@ fn short_trainings_learn_and_resume_exactly() {
     // The controller's settings play no part in training: they may change.
     let mut controlled = config(&data_dir, 3, 4);
     controlled.train.lr_steps = vec![(2, 5e-4)];
-    let mut task = lagvae::config::ControlConfig::paper(lagvae::system::SystemKind::Pendulum);
+    let mut task = lagvae::run::config::ControlConfig::paper(lagvae::system::SystemKind::Pendulum);
     task.kp = vec![9.0];
     controlled.control = Some(task);
     train(&controlled, &split, true, &mut |_| {}).unwrap();
@@ -199,7 +200,7 @@ fn short_trainings_learn_and_resume_exactly() {
         err.contains("loss term") && err.contains("at step"),
         "{err}"
     );
-    let (_, _, st) = lagvae::checkpoint::load(
+    let (_, _, st) = lagvae::run::checkpoint::load(
         &wild.latest(),
         new_model(&cfg, &eval_device()).unwrap(),
         None,

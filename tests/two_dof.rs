@@ -229,8 +229,8 @@ fn every_system_has_a_buildable_layout_and_bad_layouts_are_named() {
 
 #[test]
 fn short_trainings_lower_the_loss_of_both_systems() {
-    use lagvae::config::Config;
-    use lagvae::train::{train, RunDir};
+    use lagvae::run::config::Config;
+    use lagvae::{run::RunDir, train::train};
     let dir = tempfile::tempdir().unwrap();
     for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
         let data_dir = common::tiny_dataset(&dir.path().join(kind.name()), kind, 8, 20, 6);
@@ -326,11 +326,11 @@ fn short_trainings_lower_the_loss_of_both_systems() {
 #[test]
 fn the_content_end_elbow_is_twice_the_centroid_of_what_link_1_draws() {
     use burn::tensor::{Tensor, TensorData};
-    let dev = lagvae::eval::eval_device();
-    let cfg = lagvae::config::Config::load(std::path::Path::new("configs/acrobot/cavae.yaml"), &[])
+    let dev = lagvae::run::eval_device();
+    let cfg = lagvae::run::config::Config::load(std::path::Path::new("configs/acrobot/cavae.yaml"), &[])
         .unwrap();
     assert_eq!(cfg.model.elbow, lagvae::model::Elbow::ContentEnd);
-    let model = lagvae::train::new_model(&cfg, &dev).unwrap();
+    let model = lagvae::run::new_model(&cfg, &dev).unwrap();
     // Link 1 at the identity pose draws its content image in channel 0.
     let z = Tensor::<2>::from_data(
         TensorData::new(vec![1.0f32, 0.0, 1.0, 0.0, 0.0, 0.0], [1, 6]),
@@ -363,7 +363,7 @@ fn the_content_end_elbow_is_twice_the_centroid_of_what_link_1_draws() {
         );
     }
     // Without content images (tradDecoder) the elbow must be a learned point.
-    let e = lagvae::config::Config::load(
+    let e = lagvae::run::config::Config::load(
         std::path::Path::new("configs/acrobot/cavae.yaml"),
         &["model.decoder=mlp".into()],
     )

@@ -3,9 +3,9 @@
 //! and their errors name the file.
 mod common;
 
-use lagvae::config::Config;
+use lagvae::run::config::Config;
 use lagvae::system::SystemKind;
-use lagvae::train::{train, RunDir};
+use lagvae::{run::RunDir, train::train};
 use std::path::{Path, PathBuf};
 
 fn system_configs() -> Vec<PathBuf> {
@@ -132,7 +132,7 @@ fn paig_parts_mask_and_translate() {
     use burn::tensor::{Tensor, TensorData};
     use lagvae::model::paig::{MaskEncoder, TranslationDecoder};
     use lagvae::model::{ConvImpl, HeadImpl, PaigMask};
-    let device = lagvae::eval::eval_device();
+    let device = lagvae::run::eval_device();
     // Sparse frames, as rendered ones are (the sparse heads skip the zeros).
     let x = Tensor::<2>::random(
         [3, 3 * 64],

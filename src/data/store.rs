@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::system::{SystemKind, SystemSpec};
 use safetensors::{Dtype, SafeTensors};
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Write};
+use crate::files::write_temp;
 use std::path::Path;
 
 /// Value of the `format` metadata key of every lagvae data set.
@@ -127,49 +127,6 @@ impl DataSet {
         }
         Ok(())
     }
-}
-
-/// A fully written and synced temp file beside `path` (removed again when
-/// dropped unless persisted).
-fn write_temp(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> Result<tempfile::NamedTempFile> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&format!(".{name}."))
-        .suffix(".tmp")
-        // tempfile's default is 0600; results are ordinary files.
-        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o644))
-        .tempfile_in(dir)
-        .map_err(|e| Error::io(path, e))?;
-    (|| {
-        let mut w = BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
-        write(&mut w)?;
-        w.flush()?;
-        drop(w);
-        tmp.as_file().sync_all()
-    })()
-    .map_err(|e| Error::io(path, e))?;
-    Ok(tmp)
-}
-
-/// Writes a file through a temp file in the same folder and a rename, so the
-/// file appears whole or not at all; the temp file is removed on failure.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> Result<()> {
-    let tmp = write_temp(path, write)?;
-    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
-    Ok(())
 }
 
 fn f32_bytes(xs: &[f32]) -> Vec<u8> {

@@ -2,26 +2,21 @@
 //! ([`distributions`]), Lagrangian dynamics ([`lagrangian`]), integrators
 //! ([`integrate`]), the spatial transformer ([`spatial`]), and the
 //! coordinate-aware encoder ([`encoder`]) and decoder ([`decoder`]), and
-//! the PAIG baseline's mask encoder and translation decoder ([`paig`]).
+//! the PAIG baseline's mask encoder and translation decoder ([`paig`]);
+//! [`kernels`] holds the fused CPU operations they use on flex.
 //! [`CaVae`] composes them for any system the [`crate::system`] tables
 //! describe.
-pub mod activation_fused;
 pub mod cavae;
-pub mod conv_fused;
 pub mod decoder;
 pub mod distributions;
 pub mod encoder;
-pub mod flex_data;
 pub mod flops;
-pub mod gemm;
 pub mod integrate;
+pub mod kernels;
 pub mod lagrangian;
-pub mod linear_fused;
 pub mod nets;
 pub mod paig;
 pub mod spatial;
-pub mod spatial_fused;
-pub mod translate_fused;
 pub mod true_parts;
 
 use burn::tensor::Device;
@@ -29,7 +24,7 @@ pub use cavae::{CaVae, Forward};
 use lagrangian::PartsHidden;
 
 /// Whether `device` is burn's flex CPU backend, where the fused kernels of
-/// [`spatial_fused`], [`activation_fused`] and [`linear_fused`] apply.
+/// [`kernels`] apply.
 pub(crate) fn is_flex(device: &Device) -> bool {
     matches!(
         device.clone().without_autodiff().as_dispatch(),
@@ -105,7 +100,7 @@ pub struct ModelConfig {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConvImpl {
-    /// [`conv_fused`] on flex (bias and ReLU fused in), burn's elsewhere.
+    /// [`kernels::conv`] on flex (bias and ReLU fused in), burn's elsewhere.
     #[default]
     Fused,
     /// burn's conv2d and relu.
@@ -116,7 +111,7 @@ pub enum ConvImpl {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HeadImpl {
-    /// [`linear_fused::masked_linear`] on flex: only the frame's non-zero
+    /// [`kernels::linear::masked_linear`] on flex: only the frame's non-zero
     /// pixels enter the product, its backward and the mask's gradient.
     #[default]
     Sparse,

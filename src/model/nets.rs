@@ -2,7 +2,7 @@
 //! mass-matrix nets built on it. burn has no double backward, so derivatives
 //! of V(q) and M(q) with respect to q are pushed forward through the layers
 //! (JVPs) as ordinary tensor ops; one ordinary backward then trains them.
-use super::activation_fused::{self, Kind};
+use super::kernels::activation::{self as fused_activation, Kind};
 use super::spatial::{sample_each, Pose};
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
@@ -26,7 +26,7 @@ impl Act {
                 Act::Tanh => Kind::Tanh,
                 Act::Elu => Kind::Elu,
             };
-            return activation_fused::apply(kind, z);
+            return fused_activation::apply(kind, z);
         }
         match self {
             Act::Tanh => z.tanh(),
@@ -129,20 +129,20 @@ impl Mlp {
 
     /// [`Self::forward`] for data inputs (frames): no gradient flows to `x`,
     /// and on flex the first layer skips x's zeros
-    /// ([`super::linear_fused`]). Same values as `forward(x.detach())`.
+    /// ([`super::kernels::linear`]). Same values as `forward(x.detach())`.
     pub fn forward_data(&self, x: Tensor<2>) -> Tensor<2> {
         let first = &self.layers[0];
         let (Some(bias), true) = (first.bias.as_ref(), super::is_flex(&x.device())) else {
             return self.forward_const(x);
         };
-        let z = super::linear_fused::linear_of_data(x, first.weight.val(), bias.val());
+        let z = super::kernels::linear::linear_of_data(x, first.weight.val(), bias.val());
         self.rest(z)
     }
 
     /// [`Self::forward`] of the attention window of data frames `images`
     /// [B, h*w] at `pose` (the window's gradient flows to the pose only). On
     /// flex the window and the first layer are one fused operation
-    /// ([`super::linear_fused::window_linear_of_data`]).
+    /// ([`super::kernels::linear::window_linear_of_data`]).
     pub fn forward_window(
         &self,
         images: Tensor<2>,
@@ -153,7 +153,7 @@ impl Mlp {
         let (Some(bias), true) = (first.bias.as_ref(), super::is_flex(&images.device())) else {
             return self.forward(sample_each(images.detach(), pose, size.0, size.1));
         };
-        let z = super::linear_fused::window_linear_of_data(
+        let z = super::kernels::linear::window_linear_of_data(
             images,
             pose.packed(),
             first.weight.val(),
@@ -166,12 +166,12 @@ impl Mlp {
     /// [`Self::forward`] of data frames x [B, c*hw] masked by m [B, hw]
     /// (one mask for the c channels; the gradient flows to m, not x). With
     /// `sparse` on flex the masking and the first layer are one fused
-    /// operation that skips x's zeros ([`super::linear_fused::masked_linear`]).
+    /// operation that skips x's zeros ([`super::kernels::linear::masked_linear`]).
     pub fn forward_masked(&self, x: Tensor<2>, m: Tensor<2>, sparse: bool) -> Tensor<2> {
         let first = &self.layers[0];
         match (first.bias.as_ref(), sparse && super::is_flex(&x.device())) {
             (Some(bias), true) => {
-                let z = super::linear_fused::masked_linear(x, m, first.weight.val(), bias.val());
+                let z = super::kernels::linear::masked_linear(x, m, first.weight.val(), bias.val());
                 self.rest(z)
             }
             _ => {

@@ -5,7 +5,7 @@
 //! content and mask there by translation only and composites them over a
 //! learned background. Translation only is the point of the ablation: these
 //! parts cannot draw a rotating rod.
-use crate::model::conv_fused;
+use crate::model::kernels::conv as fused_conv;
 use crate::model::encoder::{code_of, Code};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{base_grid, sample_shared, Pose};
@@ -71,10 +71,10 @@ fn conv(
     if let (ConvImpl::Fused, true, true, Some(bias)) = (
         imp,
         crate::model::is_flex(&x.device()),
-        conv_fused::handles(layer),
+        fused_conv::handles(layer),
         layer.bias.as_ref(),
     ) {
-        return conv_fused::conv_same(x, layer.weight.val(), bias.val(), relu_after);
+        return fused_conv::conv_same(x, layer.weight.val(), bias.val(), relu_after);
     }
     let y = layer.forward(x);
     if relu_after {
@@ -272,11 +272,11 @@ fn blob_logits(h: usize, w: usize, device: &Device) -> Tensor<1> {
 }
 
 /// `content` [h*w] moved to each of the positions `xy` [N, 2]: on flex the
-/// translation-only kernel ([`crate::model::translate_fused`]), elsewhere
+/// translation-only kernel ([`crate::model::kernels::translate`]), elsewhere
 /// the spatial transformer with an identity rotation.
 fn translated(content: Tensor<1>, xy: &Tensor<2>, h: usize, w: usize) -> Tensor<2> {
     if crate::model::is_flex(&content.device()) {
-        return crate::model::translate_fused::translate(content, xy.clone(), h, w);
+        return crate::model::kernels::translate::translate(content, xy.clone(), h, w);
     }
     let x = xy.clone().narrow(1, 0, 1);
     let y = xy.clone().narrow(1, 1, 1);

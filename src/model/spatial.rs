@@ -100,11 +100,11 @@ impl Pose {
 
 /// Samples `content` [H*W] (one image shared by the whole batch) at each
 /// sample's pose: [N, H*W]. On burn's flex CPU backend this is the fused
-/// kernel of [`super::spatial_fused`]; elsewhere the generic version.
+/// kernel of [`super::kernels::spatial`]; elsewhere the generic version.
 pub fn sample_shared(content: Tensor<1>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
     if super::is_flex(&content.device()) {
         let poses = pose.packed();
-        return super::spatial_fused::sample(content, poses, h, w);
+        return super::kernels::spatial::sample(content, poses, h, w);
     }
     sample_shared_generic(content, pose, h, w)
 }
@@ -121,7 +121,7 @@ pub fn sq_error_shared(
 ) -> Tensor<1> {
     if super::is_flex(&content.device()) {
         let poses = pose.packed();
-        return super::spatial_fused::sq_error(content, poses, target, h, w);
+        return super::kernels::spatial::sq_error(content, poses, target, h, w);
     }
     let [n, _] = target.dims();
     sample_shared_generic(content, pose, h, w)
@@ -142,7 +142,7 @@ pub fn sample_shared_generic(content: Tensor<1>, pose: &Pose, h: usize, w: usize
 /// flex a fused kernel, elsewhere generic tensor ops.
 pub fn sample_each(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor<2> {
     if super::is_flex(&content.device()) {
-        return super::spatial_fused::sample_each(content, pose.packed(), h, w);
+        return super::kernels::spatial::sample_each(content, pose.packed(), h, w);
     }
     sample_generic(content, pose, h, w)
 }

@@ -3,10 +3,10 @@
 //! first finished trial, and all their per-pixel MSE curves against the
 //! horizon in one chart; `figures.md` in the sweep folder links them.
 use super::{Status, Sweep};
-use crate::charts::variant_figures;
-use crate::config::Config;
+use crate::paper::figures::variant_figures;
+use crate::run::config::Config;
 use crate::error::Result;
-use crate::train::{load_split, RunDir};
+use crate::run::{load_split, RunDir};
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};
 
@@ -51,7 +51,7 @@ pub fn write_figures(
         let mut models = Vec::new();
         for (row, i) in &picked {
             let t = &sweep.trials[*i];
-            let (_, m, _) = crate::eval::load_model(&RunDir::new(&t.dir), device)?;
+            let (_, m, _) = crate::run::load_model(&RunDir::new(&t.dir), device)?;
             models.push((t.name.clone(), format!("{row} ({})", t.name), m));
         }
         let named: Vec<_> = models
@@ -68,7 +68,7 @@ pub fn write_figures(
         }
     }
     let p = sweep.out.join("figures.md");
-    crate::data::store::write_atomically(&p, |f| f.write_all(md.as_bytes()))?;
+    crate::files::write_atomically(&p, |f| f.write_all(md.as_bytes()))?;
     Ok(p)
 }
 

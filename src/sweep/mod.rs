@@ -13,13 +13,13 @@ pub mod figures;
 pub mod records;
 pub mod slurm;
 
-use crate::checkpoint;
-use crate::config::Config;
+use crate::run::checkpoint;
+use crate::run::config::Config;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
-use crate::rerun_log::{RerunMode, TrainingLog};
+use crate::viewer::{RerunMode, TrainingLog};
 use crate::system::SystemKind;
-use crate::train::RunDir;
+use crate::run::RunDir;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -468,8 +468,8 @@ fn stored_report(dir: &Path) -> Option<EvalReport> {
 /// data folder; None when its config does not load or its data is missing.
 fn reference_from_data(t: &Trial) -> Option<crate::eval::ReferenceMse> {
     let cfg = Config::load(&t.config, &t.sets).ok()?;
-    let train = crate::train::load_split(&cfg, "train").ok()?;
-    let test = crate::train::load_split(&cfg, "test").ok()?;
+    let train = crate::run::load_split(&cfg, "train").ok()?;
+    let test = crate::run::load_split(&cfg, "test").ok()?;
     Some(crate::eval::reference_mse(
         &train,
         &test,
@@ -539,7 +539,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
         }
         let report = crate::eval::evaluate(&run, None)?;
         let json = serde_json::to_string_pretty(&report).expect("report serialises");
-        crate::data::store::write_atomically(&t.dir.join("eval.json"), |f| {
+        crate::files::write_atomically(&t.dir.join("eval.json"), |f| {
             f.write_all(json.as_bytes())
         })?;
         records::write(sweep, i, &report)?;
@@ -934,8 +934,8 @@ pub fn write_report(sweep: &Sweep) -> Result<(PathBuf, PathBuf)> {
     let (mut md, csv) = report(sweep);
     md.extend(unrecorded);
     let (pm, pc) = (sweep.out.join("report.md"), sweep.out.join("report.csv"));
-    crate::data::store::write_atomically(&pm, |f| f.write_all(md.as_bytes()))?;
-    crate::data::store::write_atomically(&pc, |f| f.write_all(csv.as_bytes()))?;
+    crate::files::write_atomically(&pm, |f| f.write_all(md.as_bytes()))?;
+    crate::files::write_atomically(&pc, |f| f.write_all(csv.as_bytes()))?;
     Ok((pm, pc))
 }
 

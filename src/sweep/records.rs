@@ -7,10 +7,10 @@
 //! finishes, counts a recorded trial as finished (it does not train it again)
 //! and reports it beside the trials it has here.
 use super::{Sweep, Trial};
-use crate::checkpoint;
+use crate::run::checkpoint;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
-use crate::train::RunDir;
+use crate::run::RunDir;
 use std::path::{Path, PathBuf};
 
 /// What a record file holds.
@@ -143,7 +143,7 @@ pub fn write(sweep: &Sweep, i: usize, eval: &EvalReport) -> Result<Option<PathBu
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let p = path(dir, t);
     let json = serde_json::to_string_pretty(&record).expect("a record serialises");
-    crate::data::store::write_atomically(&p, |f| f.write_all(format!("{json}\n").as_bytes()))?;
+    crate::files::write_atomically(&p, |f| f.write_all(format!("{json}\n").as_bytes()))?;
     Ok(Some(p))
 }
 

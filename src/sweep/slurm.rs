@@ -308,7 +308,7 @@ fn write_and_submit(
             list = list.join(" "),
             exe = quote(&exe.display().to_string()),
         );
-        crate::data::store::write_atomically(&script, |f| f.write_all(text.as_bytes()))?;
+        crate::files::write_atomically(&script, |f| f.write_all(text.as_bytes()))?;
         Some(sbatch(opts, None, &script)?)
     };
     let report = dir.join("report.sbatch");
@@ -328,7 +328,7 @@ fn write_and_submit(
         cwd = quote(&cwd.display().to_string()),
         exe = quote(&exe.display().to_string()),
     );
-    crate::data::store::write_atomically(&report, |f| f.write_all(text.as_bytes()))?;
+    crate::files::write_atomically(&report, |f| f.write_all(text.as_bytes()))?;
     let after = array_job
         .as_ref()
         .map(|j| format!("--dependency=afterany:{j}"));
@@ -381,6 +381,6 @@ pub fn submit(sweep: &Sweep, exe: &Path, opts: &SlurmOptions) -> Result<Submissi
     let mut all = submissions(sweep);
     all.push(sub.clone());
     let text = serde_json::to_string_pretty(&all).expect("submissions serialise");
-    crate::data::store::write_atomically(&jobs_file(sweep), |f| f.write_all(text.as_bytes()))?;
+    crate::files::write_atomically(&jobs_file(sweep), |f| f.write_all(text.as_bytes()))?;
     Ok(sub)
 }

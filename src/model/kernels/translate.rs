@@ -2,12 +2,12 @@
 //! templates, so every pixel of a sample has the same bilinear weights and
 //! the sample is four shifted rows of the content blended, instead of the
 //! general spatial transformer's per-pixel grid, floor and gather
-//! ([`super::spatial_fused`]; 13 % of an acrobot PAIG step). The same values
+//! ([`super::spatial`]; 13 % of an acrobot PAIG step). The same values
 //! as `sample_shared(content, Pose::placing(1, 0, x, y))` up to rounding,
 //! with a hand-written backward to the content and the shifts, registered
 //! as a custom autodiff operation of burn's flex backend.
 use super::flex_data::{on_floats, register_tracked, tensor, Real};
-use super::spatial_fused::{merge_parts, padded};
+use super::spatial::{merge_parts, padded};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,

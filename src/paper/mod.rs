@@ -2,6 +2,8 @@
 //! (paper-facts sections 4 and 5).
 use crate::system::SystemKind;
 
+pub mod figures;
+
 /// The ablation variants, in the table's order, with the paper's names.
 pub const VARIANTS: [(&str, &str); 7] = [
     ("cavae", "Lagrangian + caVAE"),

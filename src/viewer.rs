@@ -150,7 +150,7 @@ impl RunLog {
     }
 
     /// Logs one step's loss terms on the `step` timeline.
-    pub fn step(&self, s: &crate::train::StepLog) {
+    pub fn step(&self, s: &crate::run::StepLog) {
         let Some(rec) = &self.rec else { return };
         rec.set_time_sequence("step", s.step as i64);
         for (name, v) in [
@@ -512,7 +512,7 @@ impl TrainingLog {
     /// Opens the recording of the run in `run_root` for `mode` (the probe is
     /// simulated only when something is recorded). A skipped viewer is said
     /// on stderr.
-    pub fn open(mode: &RerunMode, cfg: &crate::config::Config, run_root: &Path) -> Result<Self> {
+    pub fn open(mode: &RerunMode, cfg: &crate::run::config::Config, run_root: &Path) -> Result<Self> {
         let log = RunLog::open(mode, &rrd_path(run_root))?;
         if let Some(n) = &log.note {
             eprintln!("{n}");
@@ -526,12 +526,12 @@ impl TrainingLog {
         Ok(Self {
             log,
             probe,
-            device: crate::train::training_device(),
+            device: crate::run::training_device(),
         })
     }
 
     /// Logs one step's loss terms.
-    pub fn step(&self, s: &crate::train::StepLog) {
+    pub fn step(&self, s: &crate::run::StepLog) {
         self.log.step(s);
     }
 

@@ -4,7 +4,7 @@
 //! Markdown report, `report/index.md`, next to its images. Every stage skips
 //! what is already done (data, finished trainings and trials), so an
 //! interrupted reproduction continues where it stopped.
-use crate::config::Config;
+use crate::run::config::Config;
 use crate::control::{control_run, ControlRequest, ControlSummary};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
@@ -12,7 +12,7 @@ use crate::eval::{evaluate, EvalReport};
 use crate::paper::{paper_mse, VARIANTS};
 use crate::sweep::Sweep;
 use crate::system::SystemKind;
-use crate::train::{load_split, RunDir};
+use crate::run::{load_split, RunDir};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -116,7 +116,7 @@ struct SystemResult {
     eval: EvalReport,
     controls: Vec<ControlRow>,
     /// The config's tuned gains, if any.
-    tuned: Option<crate::config::TunedGains>,
+    tuned: Option<crate::run::config::TunedGains>,
     figures: Vec<(String, PathBuf)>,
     stages: Vec<(String, f64)>,
 }
@@ -125,7 +125,7 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
-    crate::data::store::write_atomically(path, |f| f.write_all(text.as_bytes()))
+    crate::files::write_atomically(path, |f| f.write_all(text.as_bytes()))
 }
 
 /// Generates `trajectories` initial conditions of `system` into `dir`
@@ -174,9 +174,9 @@ fn main_run(
     let mut sets = vec![format!("data={}", data.display())];
     sets.extend(budget.train_sets.iter().cloned());
     let cfg = Config::load(&opts.configs.join(system.name()).join("cavae.yaml"), &sets)?;
-    let resume = crate::checkpoint::exists(&run.latest());
+    let resume = crate::run::checkpoint::exists(&run.latest());
     let done = resume
-        && crate::checkpoint::load_state(&run.latest())
+        && crate::run::checkpoint::load_state(&run.latest())
             .is_ok_and(|s| s.epoch as usize >= cfg.train.epochs);
     if !done {
         eprintln!(
@@ -235,7 +235,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
     let start = Instant::now();
     let budget = Budget::new(opts.quick);
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
-    let device = crate::eval::eval_device();
+    let device = crate::run::eval_device();
     let mut results = Vec::new();
     // Data first for everything, so the sweep's children find theirs.
     for &system in &opts.systems {
@@ -378,9 +378,9 @@ fn system_figures(
     (episode, goal): (&crate::control::Episode, &[f64]),
     (fits, device): (&[crate::eval::CoordFit], &burn::tensor::Device),
 ) -> Result<Vec<(String, PathBuf)>> {
-    use crate::charts::*;
+    use crate::paper::figures::*;
     let mut figs = Vec::new();
-    let (cfg, model, _) = crate::eval::load_model(main, device)?;
+    let (cfg, model, _) = crate::run::load_model(main, device)?;
     let mut cfg = cfg;
     cfg.data = data.to_path_buf();
     let test = load_split(&cfg, "test")?;
@@ -392,7 +392,7 @@ fn system_figures(
         if t.system != system.name() || !seed0 || sweep.status(i) != crate::sweep::Status::Done {
             continue;
         }
-        let (_, m, _) = crate::eval::load_model(&RunDir::new(&t.dir), device)?;
+        let (_, m, _) = crate::run::load_model(&RunDir::new(&t.dir), device)?;
         models.push((t.variant.clone(), m));
     }
     let named: Vec<(String, String, &crate::model::CaVae)> = models
@@ -627,8 +627,8 @@ fn report_markdown(
 
 /// Every figure of the report into `report/figures.rrd`, for the viewer.
 fn log_figures(out: &Path, results: &[SystemResult]) {
-    let log = match crate::rerun_log::RunLog::open(
-        &crate::rerun_log::RerunMode::Save,
+    let log = match crate::viewer::RunLog::open(
+        &crate::viewer::RerunMode::Save,
         &out.join("figures.rrd"),
     ) {
         Ok(l) => l,

@@ -3,7 +3,7 @@
 //! operations of burn's flex backend. burn builds ELU from four tensor ops
 //! (compare, exp, affine, select) and both call libm per element (glibc's
 //! tanhf goes through expm1f); together they were ~25% of a pendulum
-//! training step. [`super::nets`] picks this path on flex devices.
+//! training step. [`crate::model::nets`] picks this path on flex devices.
 //!
 //! f32 runs a branch-free rational tanh and a polynomial exp (compiled for
 //! the best SIMD level the CPU has, chosen at run time); f64 (the gradient

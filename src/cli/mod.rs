@@ -2,8 +2,8 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use lagvae::data::{self, generate::total_frames, GenerateOptions};
-use lagvae::figures::save_frame_png;
-use lagvae::rerun_log::{RerunMode, RunLog, TrainingLog};
+use lagvae::viz::frames::save_frame_png;
+use lagvae::viewer::{RerunMode, RunLog, TrainingLog};
 use lagvae::sim::{FrameRenderer, Simulator};
 use lagvae::system::{frame_time, parse_vector, SystemKind, DT};
 use std::path::{Path, PathBuf};
@@ -561,7 +561,7 @@ fn inspect(a: InspectArgs) -> Result<()> {
 }
 
 fn train(a: TrainArgs) -> Result<()> {
-    let cfg = lagvae::config::Config::load(&a.config, &a.sets)?;
+    let cfg = lagvae::run::config::Config::load(&a.config, &a.sets)?;
     if cfg.train.threads > 0 {
         // Read by burn's thread pool when it first starts, which is below.
         std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
@@ -575,7 +575,7 @@ fn train(a: TrainArgs) -> Result<()> {
         let system = &cfg.system;
         PathBuf::from("runs").join(format!("{system}-{stem}"))
     });
-    let run = lagvae::train::RunDir::new(&out);
+    let run = lagvae::run::RunDir::new(&out);
     // Counted in steps, not epochs: a PAIG epoch is an hour here, and the
     // ETA should move within it. The length is known at the first step.
     let bar = indicatif::ProgressBar::new(0);
@@ -629,7 +629,7 @@ fn train(a: TrainArgs) -> Result<()> {
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
-    let run = lagvae::train::RunDir::new(&a.run);
+    let run = lagvae::run::RunDir::new(&a.run);
     let integrator = a.integrator.map(|m| match m {
         EvalIntegrator::Rk4 => lagvae::model::integrate::Integrator::Rk4,
         EvalIntegrator::Euler => lagvae::model::integrate::Integrator::Euler,
@@ -637,7 +637,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     let r = lagvae::eval::evaluate_with(&run, a.data.as_deref(), integrator)?;
     let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));
     let json = serde_json::to_string_pretty(&r)?;
-    lagvae::data::store::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;
+    lagvae::files::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;
     say!(
         "| {} ({:?}, {} frames) | train | test |",
         r.system,
@@ -771,7 +771,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
     if let Some(i) = a.trial {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             if let Some(t) = sw.trials.get(i) {
-                let cfg = lagvae::config::Config::load(&t.config, &t.sets)?;
+                let cfg = lagvae::run::config::Config::load(&t.config, &t.sets)?;
                 if cfg.train.threads > 0 {
                     std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
                 }
@@ -939,14 +939,14 @@ fn report_and_figures(sw: &lagvae::sweep::Sweep, a: &SweepArgs) -> Result<()> {
             "must be at least 1"
         ));
     }
-    let device = lagvae::eval::eval_device();
+    let device = lagvae::run::eval_device();
     let p = lagvae::sweep::figures::write_figures(sw, (60, trajectories), &device)?;
     eprintln!("wrote {}", p.display());
     Ok(())
 }
 
 fn predict(a: PredictArgs) -> Result<()> {
-    let run = lagvae::train::RunDir::new(&a.run);
+    let run = lagvae::run::RunDir::new(&a.run);
     let mode: RerunMode = a.rerun.parse()?;
     let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
     let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
@@ -954,7 +954,7 @@ fn predict(a: PredictArgs) -> Result<()> {
         eprintln!("{n}");
     }
     let system = run.load_config()?.system_kind()?;
-    lagvae::rerun_log::log_prediction(&log, system.spec(), &p)?;
+    lagvae::viewer::log_prediction(&log, system.spec(), &p)?;
     log.finish()?;
     say!("{}", serde_json::to_string(&p)?);
     Ok(())
@@ -985,7 +985,7 @@ fn reproduce(a: ReproduceArgs) -> Result<()> {
 }
 
 fn control(a: ControlArgs) -> Result<()> {
-    let run = lagvae::train::RunDir::new(&a.run);
+    let run = lagvae::run::RunDir::new(&a.run);
     let mode: RerunMode = a.rerun.parse()?;
     let vector = |what: &str, v: &Option<String>| -> Result<Option<Vec<f64>>> {
         Ok(match v {
@@ -1008,8 +1008,8 @@ fn control(a: ControlArgs) -> Result<()> {
                 alpha: v[0],
                 beta: v[1],
                 predict: match a.filter_predict {
-                    FilterPredict::Constant => lagvae::control::Prediction::Constant,
-                    FilterPredict::Learned => lagvae::control::Prediction::Learned,
+                    FilterPredict::Constant => lagvae::run::config::FilterPrediction::Constant,
+                    FilterPredict::Learned => lagvae::run::config::FilterPrediction::Learned,
                 },
             }),
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
@@ -1023,7 +1023,7 @@ fn control(a: ControlArgs) -> Result<()> {
     }
     let spec = run.load_config()?.system_kind()?.spec();
     if let Some(ep) = episodes.first() {
-        lagvae::rerun_log::log_control(&log, spec, ep)?;
+        lagvae::viewer::log_control(&log, spec, ep)?;
     }
     log.finish()?;
     for (i, r) in summary.results.iter().enumerate().take(10) {

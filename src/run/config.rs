@@ -59,9 +59,52 @@ pub struct TunedGains {
     /// Velocities from an alpha-beta filter of the encodings (absent: their
     /// plain difference).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub filter: Option<crate::control::VelocityFilter>,
+    pub filter: Option<FilterConfig>,
     /// How they were chosen (the command, the starts they were chosen on).
     pub note: String,
+}
+
+
+/// The controller's alpha-beta velocity filter (`control.tuned.filter`):
+/// each frame the track is predicted one step and corrected by the
+/// encoding's residual r, q += alpha r and qdot += beta r / dt.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterConfig {
+    /// Position correction, in (0, 1].
+    pub alpha: f64,
+    /// Velocity correction, in (0, 4 - 2 alpha) (the filter's stable range).
+    pub beta: f64,
+    /// How the track is predicted one step.
+    #[serde(default)]
+    pub predict: FilterPrediction,
+}
+
+impl FilterConfig {
+    /// Refuses values outside the stable range, naming `key`.
+    pub fn check(&self, key: &str) -> Result<()> {
+        let (a, b) = (self.alpha, self.beta);
+        if !(a > 0.0 && a <= 1.0 && b > 0.0 && b < 4.0 - 2.0 * a) {
+            return Err(Error::invalid(
+                key,
+                format!("alpha {a}, beta {b}: need 0 < alpha <= 1 and 0 < beta < 4 - 2 alpha"),
+            ));
+        }
+        Ok(())
+    }
+
+}
+
+/// The filter's one-step prediction of the track.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterPrediction {
+    /// At constant velocity.
+    #[default]
+    Constant,
+    /// By the learned dynamics under the control just applied (RK4): no
+    /// lag where the controls accelerate the system.
+    Learned,
 }
 
 impl ControlConfig {

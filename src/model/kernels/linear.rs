@@ -10,7 +10,7 @@
 //! needs a gradient, but only the pixels on the object's edges depend on it;
 //! their input gradients are dot products with W's rows, not a dense matmul.
 use super::flex_data::{on_floats, register_tracked, tensor, Real};
-use super::spatial_fused::{dot_lanes, forward_each_kernel, pose_grad_each};
+use super::spatial::{dot_lanes, forward_each_kernel, pose_grad_each};
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,
@@ -159,8 +159,8 @@ fn dims(x: &FlexTensor, w: &FlexTensor) -> (usize, usize, usize) {
 
 fn run_forward(x: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     let (n, d, h) = dims(x, w);
-    on_floats!(&[x], |s| super::flops::sparse(
-        super::flops::nonzeros(s[0]),
+    on_floats!(&[x], |s| crate::model::flops::sparse(
+        crate::model::flops::nonzeros(s[0]),
         h,
         0
     ));
@@ -460,8 +460,8 @@ fn run_masked(x: &FlexTensor, m: &FlexTensor, w: &FlexTensor, b: &FlexTensor) ->
     );
     let hidden = ws[1];
     // Backward: the weight gradient and the mask's, each one pass.
-    on_floats!(&[x], |s| super::flops::sparse(
-        super::flops::nonzeros(s[0]),
+    on_floats!(&[x], |s| crate::model::flops::sparse(
+        crate::model::flops::nonzeros(s[0]),
         hidden,
         1
     ));

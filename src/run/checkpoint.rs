@@ -21,7 +21,7 @@ pub struct TrainState {
     pub best_epoch: Option<u64>,
     /// Training wall time so far, seconds.
     pub elapsed_s: f64,
-    /// The machines that trained it ([`crate::host::describe`]), in order:
+    /// The machines that trained it ([`crate::platform::host::describe`]), in order:
     /// one, unless it was resumed elsewhere. Empty in checkpoints from
     /// before it was kept.
     #[serde(default)]

@@ -46,7 +46,7 @@ pub fn save_frame_png(path: &Path, frame: &[u8], img: ImageSpec, scale: usize) -
         image::ImageFormat::Png,
     )
     .map_err(|e| Error::invalid("image", e.to_string()))?;
-    crate::data::store::write_atomically(path, |f| f.write_all(&png))
+    crate::files::write_atomically(path, |f| f.write_all(&png))
 }
 
 /// Lays frames out in rows (each row a sequence), `gap` black pixels between
@@ -98,7 +98,7 @@ pub fn save_grid_png(
     let mut png = Vec::new();
     im.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| Error::invalid("image", e.to_string()))?;
-    crate::data::store::write_atomically(path, |f| f.write_all(&png))
+    crate::files::write_atomically(path, |f| f.write_all(&png))
 }
 
 /// Writes an animated GIF: frame k shows column k of every row side by side
@@ -131,7 +131,7 @@ pub fn save_gif(
                 .map_err(|e| Error::invalid("gif", e.to_string()))?;
         }
     }
-    crate::data::store::write_atomically(path, |f| f.write_all(&bytes))
+    crate::files::write_atomically(path, |f| f.write_all(&bytes))
 }
 
 /// Frame values in [0, 1] (any float) to u8, clamped.

@@ -2,16 +2,14 @@
 //! windows (RK4 rollouts), and how interpretable the learned coordinates are
 //! (errors after an offset/sign fit per angle and an offset/scale fit per
 //! position, learned V against the true V).
-use crate::checkpoint;
-use crate::config::Config;
 use crate::data::windows::{all_windows, batch_tensors};
 use crate::data::DataSet;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::lagrangian::{Embedding, LagrangianParts};
 use crate::model::{integrate::Integrator, CaVae};
 use crate::physics::TrueModel;
 use crate::system::{Anchor, CoordKind, SystemKind};
-use crate::train::{load_split_or_generate, new_model, RunDir};
+use crate::run::{eval_device, load_model, load_split_or_generate, RunDir};
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
@@ -322,30 +320,6 @@ impl CoordFit {
     pub fn invert(&self, truth: f64) -> f64 {
         (truth - self.offset) / self.scale
     }
-}
-
-/// The evaluation device (no autodiff).
-pub fn eval_device() -> Device {
-    Device::flex()
-}
-
-/// Loads the run's best checkpoint (or its latest) on `device`.
-pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, String)> {
-    let cfg = run.load_config()?;
-    let dir = if checkpoint::exists(&run.best()) {
-        run.best()
-    } else {
-        run.latest()
-    };
-    if !checkpoint::exists(&dir) {
-        return Err(Error::invalid(
-            run.root.display().to_string(),
-            "no checkpoint in this run folder (train it first)",
-        ));
-    }
-    let model = new_model(&cfg, device)?;
-    let (model, _, _) = checkpoint::load(&dir, model, None)?;
-    Ok((cfg, model, dir.display().to_string()))
 }
 
 /// The per-pixel MSE of a data set's windows, split by frame and channel.
@@ -847,7 +821,7 @@ pub fn evaluate_with(
             let goal = cfg
                 .control
                 .clone()
-                .unwrap_or_else(|| crate::config::ControlConfig::paper(spec.kind))
+                .unwrap_or_else(|| crate::run::config::ControlConfig::paper(spec.kind))
                 .goal;
             Some(input_response(
                 parts,

@@ -265,7 +265,7 @@ pub fn save_chart(path: &Path, chart: &Chart) -> Result<()> {
     image::DynamicImage::ImageRgb8(img)
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| Error::invalid("image", e.to_string()))?;
-    crate::data::store::write_atomically(path, |f| f.write_all(&png))
+    crate::files::write_atomically(path, |f| f.write_all(&png))
 }
 
 #[cfg(test)]

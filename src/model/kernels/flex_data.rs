@@ -41,7 +41,7 @@ pub fn with_data<R>(
 /// code instantiated twice).
 macro_rules! on_floats {
     ($ts:expr, |$d:ident| $body:expr) => {
-        $crate::model::flex_data::with_data($ts, |$d| $body, |$d| $body)
+        $crate::model::kernels::flex_data::with_data($ts, |$d| $body, |$d| $body)
     };
 }
 pub(crate) use on_floats;

@@ -6,11 +6,11 @@ use crate::control::Episode;
 use crate::data::DataSet;
 use crate::error::{Error, Result};
 use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
-use crate::figures::{save_grid_png, to_u8};
+use crate::viz::frames::{save_grid_png, to_u8};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::physics::TrueModel;
-use crate::plots::{save_chart, Chart, Series};
+use crate::viz::plots::{save_chart, Chart, Series};
 use crate::predict::{rollout_against_truth, Rollout};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, SystemKind, SystemSpec};
@@ -151,7 +151,7 @@ pub fn variant_figures(
         }
     }
     let p = dir.join("mse_horizon.csv");
-    crate::data::store::write_atomically(&p, |f| f.write_all(csv.as_bytes()))?;
+    crate::files::write_atomically(&p, |f| f.write_all(csv.as_bytes()))?;
     Ok((figs, firsts))
 }
 

@@ -1,0 +1,68 @@
+//! The run folder: where a training writes its config, metrics and
+//! checkpoints, and where every later task reads them.
+use super::config::Config;
+use crate::error::Result;
+use std::path::PathBuf;
+
+/// The files of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// The folder.
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    /// A run folder at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+    /// The resolved config.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.yaml")
+    }
+    /// JSON lines, one per step.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+    /// Latest checkpoint.
+    pub fn latest(&self) -> PathBuf {
+        self.root.join("checkpoints").join("latest")
+    }
+    /// Best checkpoint by the epoch-mean training loss.
+    pub fn best(&self) -> PathBuf {
+        self.root.join("checkpoints").join("best")
+    }
+    /// Loads the run's config.
+    pub fn load_config(&self) -> Result<Config> {
+        Config::load(&self.config(), &[])
+    }
+}
+
+
+/// One optimiser step, as logged to metrics.jsonl.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepLog {
+    /// Optimiser step (0-based).
+    pub step: u64,
+    /// Epoch.
+    pub epoch: u64,
+    /// Batch within the epoch.
+    pub batch: usize,
+    /// Batches in this epoch.
+    pub batches: usize,
+    /// Total loss.
+    pub loss: f64,
+    /// Reconstruction / prediction term.
+    pub recon: f64,
+    /// KL term.
+    pub kl: f64,
+    /// Norm penalty (before lambda).
+    pub norm_penalty: f64,
+    /// Lambda used.
+    pub lambda: f64,
+    /// Learning rate.
+    pub lr: f64,
+    /// Training wall time so far, seconds.
+    pub wall_s: f64,
+}
+
