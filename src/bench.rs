@@ -2,12 +2,12 @@
 //! Adam) of the configured model on batches of the real shape, timed, with
 //! its counted FLOPs ([`crate::model::flops`]) against the machine's f32
 //! matmul peak measured in the same run on the same threads.
-use crate::run::config::Config;
 use crate::error::{Error, Result};
 use crate::model::flops::{Counting, Flops};
 use crate::model::kernels::gemm::{matmul, View};
-use crate::system::SystemKind;
+use crate::run::config::Config;
 use crate::run::{new_model, training_device};
+use crate::system::SystemKind;
 use crate::train::step_rng;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -242,7 +242,12 @@ pub fn unet_convs(
 
 /// Median milliseconds of one pass of one implementation over `reps` runs
 /// (after one untimed run).
-fn time_pass(d: &crate::model::kernels::conv::ConvDims, pass: Pass, fused: bool, reps: usize) -> f64 {
+fn time_pass(
+    d: &crate::model::kernels::conv::ConvDims,
+    pass: Pass,
+    fused: bool,
+    reps: usize,
+) -> f64 {
     use crate::model::kernels::conv::conv_same;
     use burn::tensor::module::conv2d;
     use burn::tensor::ops::ConvOptions;

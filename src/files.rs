@@ -46,4 +46,3 @@ pub fn write_atomically(
     tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
     Ok(())
 }
-

@@ -3,12 +3,12 @@
 //! the simulator's own continuation of the same true state.
 use crate::data::DataSet;
 use crate::error::{Error, Result};
-use crate::run::{eval_device, load_model};
-use crate::viz::frames::{save_gif, save_grid_png, to_u8};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
-use crate::sim::{FrameRenderer, Simulator};
+use crate::run::{eval_device, load_model};
 use crate::run::{load_split_or_generate, RunDir};
+use crate::sim::{FrameRenderer, Simulator};
+use crate::viz::frames::{save_gif, save_grid_png, to_u8};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::PathBuf;
 

@@ -2,12 +2,12 @@
 //! windows, with a metrics log, atomic checkpoints (latest and best) and exact
 //! resumption (the data order and latent samples are functions of the seed,
 //! the epoch and the step, so a resumed run retraces an uninterrupted one).
-use crate::run::checkpoint::{self, TrainState};
-use crate::run::config::Config;
-use crate::run::{load_split, new_model, training_device, RunDir, StepLog};
 use crate::data::windows::{batch_tensors, epoch_batches};
 use crate::error::{Error, Result};
 use crate::model::CaVae;
+use crate::run::checkpoint::{self, TrainState};
+use crate::run::config::Config;
+use crate::run::{load_split, new_model, training_device, RunDir, StepLog};
 use burn::optim::{AdamConfig, GradientsParams};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -512,7 +512,11 @@ impl TrainingLog {
     /// Opens the recording of the run in `run_root` for `mode` (the probe is
     /// simulated only when something is recorded). A skipped viewer is said
     /// on stderr.
-    pub fn open(mode: &RerunMode, cfg: &crate::run::config::Config, run_root: &Path) -> Result<Self> {
+    pub fn open(
+        mode: &RerunMode,
+        cfg: &crate::run::config::Config,
+        run_root: &Path,
+    ) -> Result<Self> {
         let log = RunLog::open(mode, &rrd_path(run_root))?;
         if let Some(n) = &log.note {
             eprintln!("{n}");

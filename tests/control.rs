@@ -4,10 +4,10 @@
 //! named error.
 mod common;
 
-use lagvae::run::config::ControlConfig;
 use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
-use lagvae::run::config::FilterPrediction as Prediction;
 use lagvae::physics::TrueModel;
+use lagvae::run::config::ControlConfig;
+use lagvae::run::config::FilterPrediction as Prediction;
 use lagvae::sim::Simulator;
 use lagvae::system::SystemKind;
 use lagvae::{run::RunDir, train::train};

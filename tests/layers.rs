@@ -127,7 +127,10 @@ fn every_module_uses_only_lower_layers() {
     for (rel, text) in library() {
         let top = &rel[0];
         let Some(own) = layer_of(top) else {
-            bad.push(format!("src/{} is in no layer of tests/layers.rs", rel.join("/")));
+            bad.push(format!(
+                "src/{} is in no layer of tests/layers.rs",
+                rel.join("/")
+            ));
             continue;
         };
         for used in after(&text, "crate::") {
@@ -162,7 +165,9 @@ fn files_within_a_folder_form_no_cycle() {
         for (rel, _) in &files {
             if rel.len() > 1 && rel.last().unwrap() != "mod" {
                 let folder = rel[..rel.len() - 1].join("::");
-                m.entry(folder).or_default().insert(rel.last().unwrap().clone());
+                m.entry(folder)
+                    .or_default()
+                    .insert(rel.last().unwrap().clone());
             }
         }
         m
@@ -190,7 +195,10 @@ fn files_within_a_folder_form_no_cycle() {
     assert!(folders.contains_key("model"), "the model folder was read");
     for (folder, edges) in &folders {
         if let Some(c) = find_cycle(edges) {
-            panic!("files of src/{folder} use each other in a cycle: {}", c.join(" -> "));
+            panic!(
+                "files of src/{folder} use each other in a cycle: {}",
+                c.join(" -> ")
+            );
         }
     }
 }

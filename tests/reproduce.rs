@@ -1,8 +1,8 @@
 //! `reproduce --quick` on one system writes a report whose every link
 //! points at a file that exists, and charts are real PNGs.
-use lagvae::viz::plots::{render, Chart, Series};
 use lagvae::reproduce::{reproduce, ReproduceOptions};
 use lagvae::system::SystemKind;
+use lagvae::viz::plots::{render, Chart, Series};
 use std::path::PathBuf;
 
 #[test]

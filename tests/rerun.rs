@@ -2,8 +2,8 @@
 //! entities with the expected row counts; an absent viewer never blocks.
 mod common;
 
-use lagvae::viewer::{RerunMode, RunLog};
 use lagvae::system::SystemKind;
+use lagvae::viewer::{RerunMode, RunLog};
 use std::collections::BTreeMap;
 use std::io::BufReader;
 use std::path::Path;

@@ -351,8 +351,8 @@ fn every_committed_sweep_resolves_every_trial_config() {
 
 #[test]
 fn a_trial_held_by_a_live_process_is_not_started_twice() {
-    use lagvae::viewer::RerunMode;
     use lagvae::sweep::{self, Status, Sweep};
+    use lagvae::viewer::RerunMode;
     let dir = tempfile::tempdir().unwrap();
     let (file, _) = one_epoch_caae_sweep(dir.path(), "");
     let sw = Sweep::load(&file).unwrap();
@@ -530,7 +530,10 @@ fn trials_finished_elsewhere_count_through_their_records() {
     assert!(
         md.contains("(n=2)")
             && md.contains("1 of the trials in the table")
-            && md.contains(&format!("Trained on: {}.", lagvae::platform::host::describe())),
+            && md.contains(&format!(
+                "Trained on: {}.",
+                lagvae::platform::host::describe()
+            )),
         "{md}"
     );
     // A record from before machines were kept: the table says it mixes.

@@ -8,10 +8,10 @@ mod common;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::tensor::Tensor;
-use lagvae::run::config::Config;
 use lagvae::eval::{fit_angles, learned_and_true};
-use lagvae::system::SystemKind;
+use lagvae::run::config::Config;
 use lagvae::run::{eval_device, load_split, new_model, RunDir, StepLog};
+use lagvae::system::SystemKind;
 use lagvae::train::train;
 use std::path::Path;
 
@@ -146,7 +146,9 @@ fn short_trainings_learn_and_resume_exactly() {
         "{err}"
     );
     assert_eq!(
-        lagvae::run::checkpoint::load_state(&mid.latest()).unwrap().step,
+        lagvae::run::checkpoint::load_state(&mid.latest())
+            .unwrap()
+            .step,
         at.step
     );
     let done = train(&often, &mid, true, &mut |_| {}).unwrap();

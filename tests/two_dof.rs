@@ -327,8 +327,9 @@ fn short_trainings_lower_the_loss_of_both_systems() {
 fn the_content_end_elbow_is_twice_the_centroid_of_what_link_1_draws() {
     use burn::tensor::{Tensor, TensorData};
     let dev = lagvae::run::eval_device();
-    let cfg = lagvae::run::config::Config::load(std::path::Path::new("configs/acrobot/cavae.yaml"), &[])
-        .unwrap();
+    let cfg =
+        lagvae::run::config::Config::load(std::path::Path::new("configs/acrobot/cavae.yaml"), &[])
+            .unwrap();
     assert_eq!(cfg.model.elbow, lagvae::model::Elbow::ContentEnd);
     let model = lagvae::run::new_model(&cfg, &dev).unwrap();
     // Link 1 at the identity pose draws its content image in channel 0.

@@ -1,9 +1,9 @@
 //! One controlled rollout in the simulator, and how success is judged.
+use super::law::{control_law, coordinates, ControlModel, Gains};
+use super::observer::Observer;
 use crate::error::Result;
 use crate::sim::Simulator;
 use crate::system::{CoordKind, SystemSpec};
-use super::law::{control_law, coordinates, ControlModel, Gains};
-use super::observer::Observer;
 
 /// Frames at the end of an episode over which success is judged.
 pub const SETTLE_STEPS: usize = 20;

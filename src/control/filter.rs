@@ -41,7 +41,6 @@ impl VelocityFilter {
         .check(key)
     }
 
-
     /// One update of the track (q, qdot) by a measurement of q taken `dt`
     /// after it, predicting at constant velocity.
     pub fn step(

@@ -14,7 +14,9 @@ pub mod filter;
 pub mod law;
 pub mod observer;
 
-pub use episode::{goal_error, run_episode, Episode, GOAL_TOLERANCE, SETTLE_STEPS, VELOCITY_TOLERANCE};
+pub use episode::{
+    goal_error, run_episode, Episode, GOAL_TOLERANCE, SETTLE_STEPS, VELOCITY_TOLERANCE,
+};
 pub use filter::VelocityFilter;
 pub use law::{control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation};
 pub use observer::{ImageObserver, Observer, TrueStates};
@@ -253,4 +255,3 @@ fn write_episode(
     crate::files::write_atomically(&json, |f| f.write_all(text.as_bytes()))?;
     Ok(vec![strip, gif, json])
 }
-

@@ -1,14 +1,14 @@
 //! Where the controller's observations come from: true states, or rendered
 //! frames through a trained model's encoder.
+use super::filter::VelocityFilter;
+use super::law::{coordinates, embed, Observation};
 use crate::error::Result;
 use crate::model::encoder::{velocity, Code};
 use crate::model::CaVae;
+use crate::run::config::FilterPrediction;
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, DT};
 use burn::tensor::{Device, Tensor, TensorData};
-use super::filter::VelocityFilter;
-use super::law::{coordinates, embed, Observation};
-use crate::run::config::FilterPrediction;
 
 /// Where the controller's observations come from.
 pub trait Observer {

@@ -7,10 +7,10 @@
 //! (not by the safetensors crate) because the crate orders metadata keys by
 //! hash-map iteration, which would make files differ run to run.
 use crate::error::{Error, Result};
+use crate::files::write_temp;
 use crate::system::{SystemKind, SystemSpec};
 use safetensors::{Dtype, SafeTensors};
 use std::collections::BTreeMap;
-use crate::files::write_temp;
 use std::path::Path;
 
 /// Value of the `format` metadata key of every lagvae data set.

@@ -5,8 +5,8 @@
 //! content and mask there by translation only and composites them over a
 //! learned background. Translation only is the point of the ablation: these
 //! parts cannot draw a rotating rod.
-use crate::model::kernels::conv as fused_conv;
 use crate::model::encoder::{code_of, Code};
+use crate::model::kernels::conv as fused_conv;
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{base_grid, sample_shared, Pose};
 use crate::model::{ConvImpl, HeadImpl, PaigMask, PositionMean};

@@ -6,14 +6,14 @@ use crate::control::Episode;
 use crate::data::DataSet;
 use crate::error::{Error, Result};
 use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
-use crate::viz::frames::{save_grid_png, to_u8};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::physics::TrueModel;
-use crate::viz::plots::{save_chart, Chart, Series};
 use crate::predict::{rollout_against_truth, Rollout};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, SystemKind, SystemSpec};
+use crate::viz::frames::{save_grid_png, to_u8};
+use crate::viz::plots::{save_chart, Chart, Series};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::{Path, PathBuf};
 

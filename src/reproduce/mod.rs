@@ -4,15 +4,15 @@
 //! Markdown report, `report/index.md`, next to its images. Every stage skips
 //! what is already done (data, finished trainings and trials), so an
 //! interrupted reproduction continues where it stopped.
-use crate::run::config::Config;
 use crate::control::{control_run, ControlRequest, ControlSummary};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
 use crate::eval::{evaluate, EvalReport};
 use crate::paper::{paper_mse, VARIANTS};
+use crate::run::config::Config;
+use crate::run::{load_split, RunDir};
 use crate::sweep::Sweep;
 use crate::system::SystemKind;
-use crate::run::{load_split, RunDir};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -64,7 +64,6 @@ pub struct TunedGains {
     pub note: String,
 }
 
-
 /// The controller's alpha-beta velocity filter (`control.tuned.filter`):
 /// each frame the track is predicted one step and corrected by the
 /// encoding's residual r, q += alpha r and qdot += beta r / dt.
@@ -92,7 +91,6 @@ impl FilterConfig {
         }
         Ok(())
     }
-
 }
 
 /// The filter's one-step prediction of the track.

@@ -15,4 +15,3 @@ pub fn training_device() -> Device {
 pub fn eval_device() -> Device {
     Device::flex()
 }
-

@@ -38,7 +38,6 @@ impl RunDir {
     }
 }
 
-
 /// One optimiser step, as logged to metrics.jsonl.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepLog {
@@ -65,4 +64,3 @@ pub struct StepLog {
     /// Training wall time so far, seconds.
     pub wall_s: f64,
 }
-

@@ -94,4 +94,3 @@ pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, Strin
     let (model, _, _) = checkpoint::load(&dir, model, None)?;
     Ok((cfg, model, dir.display().to_string()))
 }
-

@@ -3,9 +3,9 @@
 //! first finished trial, and all their per-pixel MSE curves against the
 //! horizon in one chart; `figures.md` in the sweep folder links them.
 use super::{Status, Sweep};
+use crate::error::Result;
 use crate::paper::figures::variant_figures;
 use crate::run::config::Config;
-use crate::error::Result;
 use crate::run::{load_split, RunDir};
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};

@@ -7,9 +7,9 @@
 //! finishes, counts a recorded trial as finished (it does not train it again)
 //! and reports it beside the trials it has here.
 use super::{Sweep, Trial};
-use crate::run::checkpoint;
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
+use crate::run::checkpoint;
 use crate::run::RunDir;
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,142 @@
+//! `lagvae control`.
+use anyhow::Result;
+use clap::Args;
+use lagvae::system::parse_vector;
+use lagvae::viewer::{RerunMode, RunLog};
+use std::path::PathBuf;
+
+/// The one-step predictions of `--filter`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FilterPredict {
+    /// At constant velocity.
+    Constant,
+    /// By the learned dynamics under the applied control.
+    Learned,
+}
+
+/// The gain sets a run's config offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum GainSet {
+    /// The paper's (control.kp, control.kd).
+    Paper,
+    /// Tuned for this model (control.tuned).
+    Tuned,
+}
+
+#[derive(Debug, Args)]
+pub struct ControlArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Start state, comma-separated [q, qdot] (or q alone, at rest);
+    /// default: the config's control.start.
+    #[arg(long, value_name = "STATE", allow_hyphen_values = true)]
+    start: Option<String>,
+    /// Goal configuration q (velocities of a full state are ignored); it is
+    /// rendered and encoded; default: the config's control.goal.
+    #[arg(long, value_name = "STATE", allow_hyphen_values = true)]
+    goal: Option<String>,
+    /// Control steps of 0.05 s (default: the config's control.steps, 100).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Run K random starts from the data distribution and report the success
+    /// rate (instead of one start).
+    #[arg(long, value_name = "K")]
+    starts: Option<usize>,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Proportional gains, one per coordinate (default: the config's control.kp).
+    #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
+    kp: Option<String>,
+    /// Derivative gains, one per coordinate (default: the config's control.kd).
+    #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
+    kd: Option<String>,
+    /// Which gains --kp / --kd default to: the paper's (control.kp, control.kd)
+    /// or those tuned for this model (control.tuned).
+    #[arg(long, value_enum, default_value = "paper")]
+    gains: GainSet,
+    /// Velocities from an alpha-beta filter of the encodings (the paper's:
+    /// their plain difference; default: control.tuned.filter with --gains tuned).
+    #[arg(long, value_name = "ALPHA,BETA")]
+    filter: Option<String>,
+    /// How --filter predicts the track one step: at constant velocity, or by
+    /// the learned dynamics under the applied control.
+    #[arg(long, value_enum, default_value = "constant", requires = "filter")]
+    filter_predict: FilterPredict,
+    /// rerun logging of the first episode (frames, coordinates, controls):
+    /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
+}
+
+pub fn control(a: ControlArgs) -> Result<()> {
+    let run = lagvae::run::RunDir::new(&a.run);
+    let mode: RerunMode = a.rerun.parse()?;
+    let vector = |what: &str, v: &Option<String>| -> Result<Option<Vec<f64>>> {
+        Ok(match v {
+            Some(t) => Some(parse_vector(what, t)?),
+            None => None,
+        })
+    };
+    let req = lagvae::control::ControlRequest {
+        start: vector("--start", &a.start)?,
+        goal: vector("--goal", &a.goal)?,
+        steps: a.steps,
+        starts: a.starts,
+        seed: a.seed,
+        dir: None,
+        kp: vector("--kp", &a.kp)?,
+        kd: vector("--kd", &a.kd)?,
+        tuned: a.gains == GainSet::Tuned,
+        filter: match vector("--filter", &a.filter)? {
+            Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter {
+                alpha: v[0],
+                beta: v[1],
+                predict: match a.filter_predict {
+                    FilterPredict::Constant => lagvae::run::config::FilterPrediction::Constant,
+                    FilterPredict::Learned => lagvae::run::config::FilterPrediction::Learned,
+                },
+            }),
+            Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
+            None => None,
+        },
+    };
+    let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
+    let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;
+    if let Some(n) = &log.note {
+        eprintln!("{n}");
+    }
+    let spec = run.load_config()?.system_kind()?.spec();
+    if let Some(ep) = episodes.first() {
+        lagvae::viewer::log_control(&log, spec, ep)?;
+    }
+    log.finish()?;
+    for (i, r) in summary.results.iter().enumerate().take(10) {
+        eprintln!(
+            "start {i}: final error {:?}, clipped {} of {} steps, {}",
+            r.final_error
+                .iter()
+                .map(|e| format!("{e:.3}"))
+                .collect::<Vec<_>>(),
+            r.clipped_steps,
+            summary.steps,
+            match (r.success, r.diverged_at) {
+                (true, _) => "success".to_string(),
+                (false, Some(k)) => format!("failure (non-finite control at step {k}: ended)"),
+                (false, None) => "failure".to_string(),
+            }
+        );
+    }
+    if let Some(w) = lagvae::eval::orientation_warning(&run.root, &summary.goal) {
+        eprintln!("warning: {w}");
+    }
+    eprintln!(
+        "{}: success rate {:.1} % of {} start(s) ({})",
+        summary.system,
+        100.0 * summary.success_rate,
+        summary.starts,
+        summary.criterion
+    );
+    say!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! `lagvae predict`.
+use anyhow::Result;
+use clap::Args;
+use lagvae::viewer::{RerunMode, RunLog};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Frames to predict.
+    #[arg(long, default_value_t = 60)]
+    steps: usize,
+    /// Test trajectory.
+    #[arg(long, default_value_t = 0)]
+    trajectory: usize,
+    /// Control of the data set (0: the zero control).
+    #[arg(long, default_value_t = 0)]
+    control_index: usize,
+    /// Keep every k-th frame in the PNG strip.
+    #[arg(long, default_value_t = 4)]
+    every: usize,
+    /// rerun logging of the frames and errors: off, save
+    /// (RUN/predict/<name>.rrd), spawn or connect[=HOST:PORT].
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
+}
+
+pub fn predict(a: PredictArgs) -> Result<()> {
+    let run = lagvae::run::RunDir::new(&a.run);
+    let mode: RerunMode = a.rerun.parse()?;
+    let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
+    let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
+    if let Some(n) = &log.note {
+        eprintln!("{n}");
+    }
+    let system = run.load_config()?.system_kind()?;
+    lagvae::viewer::log_prediction(&log, system.spec(), &p)?;
+    log.finish()?;
+    say!("{}", serde_json::to_string(&p)?);
+    Ok(())
+}

@@ -1,0 +1,92 @@
+//! `lagvae train`.
+use anyhow::Result;
+use clap::Args;
+use lagvae::viewer::{RerunMode, TrainingLog};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The experiment config (e.g. configs/pendulum/cavae.yaml).
+    config: PathBuf,
+    /// Override a config key, e.g. --set train.epochs=10 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Run folder (default: runs/<config name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// rerun logging: off, save (RUN/run.rrd), spawn (a viewer, and the
+    /// file) or connect[=HOST:PORT] (a running viewer, and the file).
+    #[arg(long, default_value = "save", value_name = "MODE")]
+    rerun: String,
+}
+
+pub fn train(a: TrainArgs) -> Result<()> {
+    let cfg = lagvae::run::config::Config::load(&a.config, &a.sets)?;
+    if cfg.train.threads > 0 {
+        // Read by burn's thread pool when it first starts, which is below.
+        std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a
+            .config
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let system = &cfg.system;
+        PathBuf::from("runs").join(format!("{system}-{stem}"))
+    });
+    let run = lagvae::run::RunDir::new(&out);
+    // Counted in steps, not epochs: a PAIG epoch is an hour here, and the
+    // ETA should move within it. The length is known at the first step.
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "step {pos}/{len} [{bar:25}] {msg} {elapsed_precise} ETA {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let epochs = cfg.train.epochs as u64;
+    let mode: RerunMode = a.rerun.parse()?;
+    let log = TrainingLog::open(&mode, &cfg, &out)?;
+    let state = lagvae::train::train_observed(
+        &cfg,
+        &run,
+        a.resume,
+        &mut |s| {
+            log.step(s);
+            let first = bar.length() == Some(0);
+            bar.set_length(epochs * s.batches as u64);
+            bar.set_position(s.step + 1);
+            if first {
+                // A resumed run starts part-way: its pace starts here.
+                bar.reset_eta();
+            }
+            bar.set_message(format!(
+                "epoch {}/{epochs} batch {}/{} loss {:.3} (recon {:.3} kl {:.3})",
+                s.epoch + 1,
+                s.batch + 1,
+                s.batches,
+                s.loss,
+                s.recon,
+                s.kl
+            ));
+        },
+        &mut |epoch, model| log.epoch(epoch, model),
+    )?;
+    bar.finish_and_clear();
+    log.finish()?;
+    eprintln!(
+        "trained {} epochs ({} steps) in {:.0} s; best epoch-mean loss {:.4} at epoch {}; run folder {}",
+        state.epoch,
+        state.step,
+        state.elapsed_s,
+        state.best_loss,
+        state.best_epoch.map_or("-".into(), |e| e.to_string()),
+        out.display()
+    );
+    Ok(())
+}
