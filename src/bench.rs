@@ -86,8 +86,8 @@ pub fn with_peak<R>(work: impl FnOnce() -> Result<R>) -> Result<(R, f64)> {
     Ok((r, before.max(matmul_peak_gflops(20))))
 }
 
-/// Times the training step of `configs/<system>/<variant>.yaml` (with the
-/// `sets` overrides), counts its FLOPs and measures the matmul peak.
+/// Times the training step of `variant` on `system` (its configs under
+/// `configs/`, see [`Config::variant_layers`], with the `sets` overrides), counts its FLOPs and measures the matmul peak.
 pub fn train_step(
     system: SystemKind,
     variant: &str,
@@ -97,10 +97,8 @@ pub fn train_step(
     warmup: usize,
     threads: usize,
 ) -> Result<StepTiming> {
-    let path = Path::new("configs")
-        .join(system.name())
-        .join(format!("{variant}.yaml"));
-    let mut cfg = Config::load(&path, sets)?;
+    let layers = Config::variant_layers(Path::new("configs"), system.name(), variant)?;
+    let mut cfg = Config::load_layers(&layers, sets)?;
     cfg.train.batch = batch;
     if steps == 0 || batch == 0 {
         return Err(Error::invalid(
@@ -211,8 +209,8 @@ pub fn unet_convs(
 ) -> Result<Vec<(String, crate::model::kernels::conv::ConvDims)>> {
     use crate::model::kernels::conv::ConvDims;
     use crate::model::paig::MaskEncoder;
-    let path = Path::new("configs").join(system.name()).join("paig.yaml");
-    let m = Config::load(&path, &[])?.model;
+    let layers = Config::variant_layers(Path::new("configs"), system.name(), "paig")?;
+    let m = Config::load_layers(&layers, &[])?.model;
     let spec = system.spec();
     let (c, h, w) = (spec.image.channels, spec.image.height, spec.image.width);
     let enc = MaskEncoder::new(

@@ -48,10 +48,44 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
             v.0
         );
     }
-    // Rerunning reuses what is done: nothing is trained twice.
-    let t = std::time::Instant::now();
+    // Rerunning reuses what is done: nothing is trained twice, so every
+    // training's metrics log and checkpoint state stays byte for byte.
+    let before = training_files(dir.path());
+    assert!(
+        before.keys().any(|p| p.ends_with("metrics.jsonl")),
+        "the first run trained something: {:?}",
+        before.keys()
+    );
     reproduce(&opts).unwrap();
-    eprintln!("second run {:.1} s", t.elapsed().as_secs_f64());
+    let after = training_files(dir.path());
+    assert_eq!(
+        before.keys().collect::<Vec<_>>(),
+        after.keys().collect::<Vec<_>>()
+    );
+    for (path, bytes) in &before {
+        assert!(
+            &after[path] == bytes,
+            "{} changed on the rerun",
+            path.display()
+        );
+    }
+}
+
+/// Every metrics.jsonl and checkpoint state.json under `dir`, with its bytes.
+fn training_files(dir: &std::path::Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.ends_with("metrics.jsonl") || p.ends_with("state.json") {
+                out.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
 }
 
 #[test]

@@ -319,7 +319,6 @@ fn the_committed_sweeps_load() {
 
 #[test]
 fn every_committed_sweep_resolves_every_trial_config() {
-    use lagvae::run::config::Config;
     use lagvae::sweep::Sweep;
     let files = common::yaml_files(std::path::Path::new("configs/sweeps"));
     // The two named above, the two budget tables, PAIG's two-DOF trials.
@@ -339,7 +338,8 @@ fn every_committed_sweep_resolves_every_trial_config() {
         let sw = Sweep::load(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert!(!sw.trials.is_empty(), "{}", f.display());
         for t in &sw.trials {
-            let cfg = Config::load(&t.config, &t.sets)
+            let cfg = t
+                .load_config()
                 .unwrap_or_else(|e| panic!("{} trial {}: {e}", f.display(), t.name));
             assert_eq!(cfg.system, t.system, "{} trial {}", f.display(), t.name);
         }

@@ -1,6 +1,7 @@
-//! Every config under configs/ loads, and every variant of every system
-//! builds its model and trains on a tiny data set; `extends` chains merge
-//! and their errors name the file.
+//! Every system x variant composes from configs/ (each system's base once,
+//! each ablation once), builds its model and trains on a tiny data set;
+//! `extends` lists merge in order, their errors name the file, and configs
+//! written before `model.latent` still load.
 mod common;
 
 use lagvae::run::config::Config;
@@ -8,27 +9,84 @@ use lagvae::system::SystemKind;
 use lagvae::{run::RunDir, train::train};
 use std::path::{Path, PathBuf};
 
-fn system_configs() -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = SystemKind::ALL
-        .iter()
-        .flat_map(|kind| common::yaml_files(&Path::new("configs").join(kind.name())))
-        .collect();
-    files.sort();
-    files
+/// Every (system, variant, its config files) of the paper's table.
+fn system_configs() -> Vec<(SystemKind, String, Vec<PathBuf>)> {
+    let mut out = Vec::new();
+    for kind in SystemKind::ALL {
+        for (variant, _) in lagvae::paper::VARIANTS {
+            let layers = Config::variant_layers(Path::new("configs"), kind.name(), variant)
+                .unwrap_or_else(|e| panic!("{kind} {variant}: {e}"));
+            out.push((kind, variant.to_string(), layers));
+        }
+    }
+    out
 }
 
 #[test]
 fn every_config_loads_and_validates() {
-    let files = system_configs();
-    assert!(
-        files.len() >= 21,
-        "expected 7 configs per system, found {files:?}"
-    );
-    for f in &files {
-        let cfg = Config::load(f, &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-        let system = f.parent().unwrap().file_name().unwrap().to_str().unwrap();
-        assert_eq!(cfg.system, system, "{}", f.display());
+    let combos = system_configs();
+    assert_eq!(combos.len(), 21, "7 variants on 3 systems");
+    for (kind, variant, layers) in &combos {
+        let cfg = Config::load_layers(layers, &[])
+            .unwrap_or_else(|e| panic!("{kind} {variant} ({layers:?}): {e}"));
+        assert_eq!(cfg.system, kind.name(), "{layers:?}");
     }
+    // Each ablation is written once: every shared variant file is in the
+    // table, and a system's own file exists only as a real exception.
+    for f in common::yaml_files(Path::new("configs/variants")) {
+        let name = f.file_stem().unwrap().to_str().unwrap().to_string();
+        assert!(
+            lagvae::paper::VARIANTS.iter().any(|v| v.0 == name),
+            "{} is no variant of the table",
+            f.display()
+        );
+    }
+    for kind in SystemKind::ALL {
+        for f in common::yaml_files(&Path::new("configs").join(kind.name())) {
+            let name = f.file_stem().unwrap().to_str().unwrap();
+            if name == "cavae" {
+                continue;
+            }
+            let shared = Path::new("configs/variants").join(format!("{name}.yaml"));
+            // A real exception: the shared file alone is invalid on this
+            // system, or the system's file changes something.
+            let composed = Config::load_layers(
+                &[
+                    Path::new("configs").join(kind.name()).join("cavae.yaml"),
+                    shared,
+                ],
+                &[],
+            );
+            let own = Config::load(&f, &[]).unwrap();
+            if let Ok(c) = composed {
+                assert_ne!(own, c, "{} adds nothing to the shared variant", f.display());
+            }
+        }
+    }
+    // The ablations differ from the base where their names say.
+    let pend = |v: &str| {
+        Config::load_layers(
+            &Config::variant_layers(Path::new("configs"), "pendulum", v).unwrap(),
+            &[],
+        )
+        .unwrap()
+    };
+    assert_eq!(
+        pend("cavae").model.latent,
+        lagvae::model::Latent::Stochastic
+    );
+    assert_eq!(
+        pend("caae").model.latent,
+        lagvae::model::Latent::Deterministic
+    );
+    assert_eq!(
+        pend("paig").model.latent,
+        lagvae::model::Latent::Deterministic
+    );
+    let e = Config::variant_layers(Path::new("configs"), "pendulum", "nonesuch")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("nonesuch") && e.contains("variants"), "{e}");
 }
 
 #[test]
@@ -36,33 +94,30 @@ fn every_variant_of_every_system_trains_a_step() {
     let dir = tempfile::tempdir().unwrap();
     for kind in SystemKind::ALL {
         let data_dir = common::tiny_dataset(&dir.path().join(kind.name()), kind, 4, 6, 8);
-        for f in system_configs()
-            .into_iter()
-            .filter(|f| f.parent().unwrap().ends_with(kind.name()))
-        {
+        for (_, name, layers) in system_configs().into_iter().filter(|c| c.0 == kind) {
+            let f = format!("{kind} {name}");
             let mut sets = common::tiny_model_sets(&data_dir);
             sets.push("model.unet=[2, 2, 2]".into());
-            let cfg = Config::load(&f, &sets).unwrap();
-            let name = f.file_stem().unwrap().to_string_lossy().into_owned();
+            let cfg = Config::load_layers(&layers, &sets).unwrap();
             let run = RunDir::new(dir.path().join(format!("{kind}-{name}")));
             let mut losses = Vec::new();
             train(&cfg, &run, false, &mut |s| losses.push(s.loss))
-                .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+                .unwrap_or_else(|e| panic!("{f}: {e}"));
             assert!(
                 !losses.is_empty() && losses.iter().all(|l| l.is_finite()),
                 "{}: losses {losses:?}",
-                f.display()
+                f
             );
             // Evaluation works for every variant (no V for the MLP dynamics
             // or for PAIG's Cartesian latent, whose fits are (x, y) per
             // object against where the object is drawn).
             let report = lagvae::eval::evaluate(&run, None).unwrap();
-            assert!(report.test_mse.is_finite(), "{}", f.display());
+            assert!(report.test_mse.is_finite(), "{}", f);
             assert_eq!(
                 report.potential_corr.is_none(),
                 cfg.model.dynamics == lagvae::model::DynamicsKind::Mlp || cfg.model.cartesian(),
                 "{}",
-                f.display()
+                f
             );
             let names: Vec<String> = report.coordinates.iter().map(|c| c.name.clone()).collect();
             if cfg.model.cartesian() {
@@ -72,9 +127,9 @@ fn every_variant_of_every_system_trains_a_step() {
                     .iter()
                     .flat_map(|o| [format!("x_{}", o.name), format!("y_{}", o.name)])
                     .collect();
-                assert_eq!(names, want, "{}", f.display());
+                assert_eq!(names, want, "{}", f);
             } else {
-                assert_eq!(names.len(), kind.spec().nq(), "{}", f.display());
+                assert_eq!(names.len(), kind.spec().nq(), "{}", f);
             }
             assert!(
                 report
@@ -82,7 +137,7 @@ fn every_variant_of_every_system_trains_a_step() {
                     .iter()
                     .all(|c| c.median_error.is_finite()),
                 "{}",
-                f.display()
+                f
             );
         }
     }
@@ -114,10 +169,37 @@ fn extends_merges_sections_and_names_bad_files() {
     std::fs::write(&missing, "extends: nowhere.yaml\n").unwrap();
     let e = Config::load(&missing, &[]).unwrap_err().to_string();
     assert!(e.contains("nowhere.yaml"), "{e}");
-    let cyc = dir.path().join("cycle.yaml");
-    std::fs::write(&cyc, "extends: cycle.yaml\n").unwrap();
-    let e = Config::load(&cyc, &[]).unwrap_err().to_string();
-    assert!(e.contains("cycle"), "{e}");
+    // A cycle through two files is named, not followed (the file names
+    // do not say "cycle", the error does).
+    std::fs::write(dir.path().join("one.yaml"), "extends: two.yaml\n").unwrap();
+    std::fs::write(
+        dir.path().join("two.yaml"),
+        "extends: [base.yaml, one.yaml]\n",
+    )
+    .unwrap();
+    let e = Config::load(&dir.path().join("one.yaml"), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("'extends' cycle") && e.contains("one.yaml -> ") && e.contains("two.yaml"),
+        "{e}"
+    );
+    // A list merges in order: the later file wins.
+    std::fs::write(dir.path().join("fast.yaml"), "train:\n  lr: 2.0e-3\n").unwrap();
+    std::fs::write(dir.path().join("slow.yaml"), "train:\n  lr: 1.0e-4\n").unwrap();
+    let both = dir.path().join("both.yaml");
+    std::fs::write(&both, "extends: [base.yaml, fast.yaml, slow.yaml]\n").unwrap();
+    assert_eq!(Config::load(&both, &[]).unwrap().train.lr, 1e-4);
+    let layered = Config::load_layers(
+        &[
+            dir.path().join("base.yaml"),
+            dir.path().join("slow.yaml"),
+            dir.path().join("fast.yaml"),
+        ],
+        &[],
+    )
+    .unwrap();
+    assert_eq!(layered.train.lr, 2e-3);
     let typo = dir.path().join("typo.yaml");
     std::fs::write(&typo, "extends: base.yaml\ntrain:\n  learning_rate: 1.0\n").unwrap();
     let e = Config::load(&typo, &[]).unwrap_err().to_string();
@@ -199,13 +281,59 @@ fn paig_parts_mask_and_translate() {
 }
 
 #[test]
-fn paig_parts_compose_only_with_cartesian_decoders() {
-    let e = Config::load(
-        Path::new("configs/cartpole/paig.yaml"),
-        &["model.decoder=coordinate_aware".into()],
+fn configs_saying_model_variant_still_load() {
+    // Run folders written before the key was renamed keep `model.variant`.
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string("configs/pendulum/cavae.yaml").unwrap();
+    for (old, latent) in [
+        ("cavae", lagvae::model::Latent::Stochastic),
+        ("caae", lagvae::model::Latent::Deterministic),
+    ] {
+        let f = dir.path().join(format!("{old}.yaml"));
+        let text = base.replace("latent: stochastic", &format!("variant: {old}"));
+        assert!(text.contains("variant:"));
+        std::fs::write(&f, text).unwrap();
+        let cfg = Config::load(&f, &[]).unwrap();
+        assert_eq!(cfg.model.latent, latent);
+        // Saved again, it says the new key.
+        assert!(cfg.to_yaml().contains("latent:") && !cfg.to_yaml().contains("variant:"));
+    }
+    let both = dir.path().join("both.yaml");
+    std::fs::write(
+        &both,
+        base.replace("latent: stochastic", "latent: stochastic\n  variant: caae"),
     )
-    .unwrap_err()
-    .to_string();
+    .unwrap();
+    let e = Config::load(&both, &[]).unwrap_err().to_string();
+    assert!(e.contains("both.yaml") && e.contains("model.latent"), "{e}");
+    let bad = dir.path().join("bad.yaml");
+    std::fs::write(&bad, base.replace("latent: stochastic", "variant: vae")).unwrap();
+    let e = Config::load(&bad, &[]).unwrap_err().to_string();
+    assert!(e.contains("bad.yaml") && e.contains("model.variant"), "{e}");
+    // The pretrained runs say the old key and load.
+    for run in [
+        "pretrained/pendulum",
+        "pretrained/cartpole",
+        "pretrained/acrobot",
+    ] {
+        RunDir::new(run)
+            .load_config()
+            .unwrap_or_else(|e| panic!("{run}: {e}"));
+    }
+}
+
+fn paig_on_cartpole(sets: &[String]) -> lagvae::Result<Config> {
+    Config::load_layers(
+        &Config::variant_layers(Path::new("configs"), "cartpole", "paig")?,
+        sets,
+    )
+}
+
+#[test]
+fn paig_parts_compose_only_with_cartesian_decoders() {
+    let e = paig_on_cartpole(&["model.decoder=coordinate_aware".into()])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("model.decoder") && e.contains("paig"), "{e}");
     let e = Config::load(
         Path::new("configs/cartpole/cavae.yaml"),
@@ -215,10 +343,6 @@ fn paig_parts_compose_only_with_cartesian_decoders() {
     .to_string();
     assert!(e.contains("model.decoder"), "{e}");
     // An MLP decoder from the Cartesian positions composes.
-    let cfg = Config::load(
-        Path::new("configs/cartpole/paig.yaml"),
-        &["model.decoder=mlp".into()],
-    )
-    .unwrap();
+    let cfg = paig_on_cartpole(&["model.decoder=mlp".into()]).unwrap();
     assert!(cfg.model.cartesian());
 }

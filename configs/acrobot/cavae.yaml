@@ -10,7 +10,7 @@
 system: acrobot
 data: data/acrobot
 model:
-  variant: cavae          # cavae | caae
+  latent: stochastic      # stochastic (caVAE) | deterministic (caAE)
   encoder_hidden: 300     # per object: MLP 4096 -> 300 -> 300 -> code, ELU
   content_hidden: 100     # per object: content MLP 1 -> 100 -> 100 -> 4096, ELU
   dynamics_hidden:        # tanh MLPs on (cos phi1, sin phi1, cos psi2, sin psi2)

@@ -1,7 +1,6 @@
-# Ablation: caEncoder + tradDecoder: coordinate-aware encoders; a plain MLP
-# decoder from the latent embedding to the whole image. Everything else as
-# cavae.yaml.
-extends: cavae.yaml
+# caEncoder + tradDecoder on the acrobot: the shared ablation, and one real
+# exception. With no content images the elbow cannot be read off the drawn
+# first link, so it is a freely learned point.
+extends: [cavae.yaml, ../variants/trad_decoder.yaml]
 model:
-  decoder: mlp
-  elbow: learned_point    # no content images to take the elbow from
+  elbow: learned_point

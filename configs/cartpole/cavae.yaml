@@ -5,7 +5,7 @@
 system: cartpole
 data: data/cartpole
 model:
-  variant: cavae          # cavae | caae
+  latent: stochastic      # stochastic (caVAE) | deterministic (caAE)
   encoder_hidden: 300     # per object: MLP 4096 -> 300 -> 300 -> code, ELU
   content_hidden: 100     # per object: content MLP 1 -> 100 -> 100 -> 4096, ELU
   dynamics_hidden:        # tanh MLPs on (r, cos phi, sin phi)

@@ -1,7 +1,6 @@
-# Ablation: caEncoder + tradDecoder: coordinate-aware encoders; a plain MLP
-# decoder from the latent embedding to the whole image. Everything else as
-# cavae.yaml.
-extends: cavae.yaml
+# caEncoder + tradDecoder on the cartpole: the shared ablation, and one real
+# exception. With no content images the pole's pivot cannot be read off the
+# drawn cart, so it is the frame origin at the encoded cart position.
+extends: [cavae.yaml, ../variants/trad_decoder.yaml]
 model:
-  decoder: mlp
-  pivot: frame_origin     # no content images to take the pivot from
+  pivot: frame_origin

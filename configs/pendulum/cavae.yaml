@@ -3,7 +3,7 @@
 system: pendulum
 data: data/pendulum
 model:
-  variant: cavae          # cavae | caae
+  latent: stochastic      # stochastic (caVAE) | deterministic (caAE)
   encoder_hidden: 300     # MLP 1024 -> 300 -> 300 -> (alpha, beta, kappa), ELU
   content_hidden: 100     # content MLP 1 -> 100 -> 100 -> 1024, ELU
   dynamics_hidden:        # tanh MLPs on (cos phi, sin phi)

@@ -16,7 +16,7 @@ enum BenchWhat {
         /// pendulum, cartpole or acrobot.
         #[arg(long, default_value = "pendulum")]
         system: String,
-        /// The variant's config: configs/<system>/<variant>.yaml.
+        /// The variant: configs/<system>/<variant>.yaml or configs/variants/<variant>.yaml.
         #[arg(long, default_value = "cavae")]
         variant: String,
         /// Windows per batch.

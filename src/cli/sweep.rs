@@ -85,7 +85,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     if let Some(i) = a.trial {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             if let Some(t) = sw.trials.get(i) {
-                let cfg = lagvae::run::config::Config::load(&t.config, &t.sets)?;
+                let cfg = t.load_config()?;
                 if cfg.train.threads > 0 {
                     std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
                 }
@@ -178,7 +178,11 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
                 "{i}\t{:?}\t{}\t{} {}",
                 sw.status(i),
                 t.dir.display(),
-                t.config.display(),
+                t.configs
+                    .iter()
+                    .map(|c| format!("--config {}", c.display()))
+                    .collect::<Vec<_>>()
+                    .join(" "),
                 t.sets
                     .iter()
                     .map(|s| format!("--set {s}"))

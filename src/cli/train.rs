@@ -8,6 +8,11 @@ use std::path::PathBuf;
 pub struct TrainArgs {
     /// The experiment config (e.g. configs/pendulum/cavae.yaml).
     config: PathBuf,
+    /// An ablation composed onto the config: configs/variants/NAME.yaml (or
+    /// the system's own configs/<system>/NAME.yaml where one exists), e.g.
+    /// --variant paig.
+    #[arg(long, value_name = "NAME")]
+    variant: Option<String>,
     /// Override a config key, e.g. --set train.epochs=10 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
@@ -24,17 +29,22 @@ pub struct TrainArgs {
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
-    let cfg = lagvae::run::config::Config::load(&a.config, &a.sets)?;
+    let layers = match &a.variant {
+        Some(v) => lagvae::run::config::Config::variant_of(&a.config, v)?,
+        None => vec![a.config.clone()],
+    };
+    let cfg = lagvae::run::config::Config::load_layers(&layers, &a.sets)?;
     if cfg.train.threads > 0 {
         // Read by burn's thread pool when it first starts, which is below.
         std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
     }
     let out = a.out.clone().unwrap_or_else(|| {
-        let stem = a
-            .config
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let stem = a.variant.clone().unwrap_or_else(|| {
+            a.config
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
         let system = &cfg.system;
         PathBuf::from("runs").join(format!("{system}-{stem}"))
     });

@@ -15,7 +15,7 @@ use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
 use crate::model::{
-    DecoderKind, DynamicsKind, Elbow, EncoderKind, ModelConfig, Pivot, PositionMean, Variant,
+    DecoderKind, DynamicsKind, Elbow, EncoderKind, Latent, ModelConfig, Pivot, PositionMean,
 };
 use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
@@ -278,7 +278,7 @@ impl CaVae {
             position_mean: cfg.position_mean,
             emb,
             system,
-            variational: cfg.variant == Variant::Cavae,
+            variational: cfg.latent == Latent::Stochastic,
         }
     }
 

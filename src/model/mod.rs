@@ -36,9 +36,9 @@ pub(crate) fn is_flex(device: &Device) -> bool {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    /// `cavae` (sampled von Mises latents and their KL) or `caae`
-    /// (deterministic means, no KL).
-    pub variant: Variant,
+    /// `stochastic` (sampled latents and their KL: the caVAE) or
+    /// `deterministic` (the encoders' means, no KL: the caAE).
+    pub latent: Latent,
     /// Hidden width of the encoder MLPs.
     pub encoder_hidden: usize,
     /// Hidden width of the content MLPs.
@@ -256,12 +256,13 @@ pub enum DynamicsKind {
     Mlp,
 }
 
-/// Probabilistic or deterministic latents.
+/// Sampled or deterministic latents (`model.latent`; configs written
+/// before it was renamed say `model.variant: cavae|caae`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Variant {
-    /// Coordinate-aware VAE.
-    Cavae,
-    /// Coordinate-aware autoencoder.
-    Caae,
+pub enum Latent {
+    /// Sampled latents and their KL: the coordinate-aware VAE.
+    Stochastic,
+    /// The encoders' means, no KL: the coordinate-aware autoencoder.
+    Deterministic,
 }

@@ -178,22 +178,48 @@ pub struct EvalConfig {
 
 impl Config {
     /// Reads `path` and applies `key=value` overrides (dotted keys, YAML
-    /// values). A file may start from another with `extends: base.yaml`
-    /// (relative to the file; chains allowed): its keys override the base's,
-    /// section by section.
+    /// values). A file may start from others with `extends: base.yaml` or
+    /// `extends: [base.yaml, ../variants/caae.yaml]` (relative to the file,
+    /// merged in order; chains allowed): its keys override theirs, section
+    /// by section.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::load_layers(&[path.to_path_buf()], sets)
+    }
+
+    /// Merges `layers` in order (each with its own `extends`), then applies
+    /// `key=value` overrides: `[configs/cartpole/cavae.yaml,
+    /// configs/variants/paig.yaml]` is PAIG on the cartpole.
+    pub fn load_layers(layers: &[PathBuf], sets: &[String]) -> Result<Self> {
+        let last = layers.last().expect("at least one config layer");
         let bad = |why: String| Error::Config {
-            path: path.display().to_string(),
+            path: last.display().to_string(),
             why,
         };
-        let own: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
-        let cfg: Config = if own.get("extends").is_some() {
-            let merged = resolve_extends(path, own, 0)?;
-            serde_yaml::from_value(merged).map_err(|e| bad(e.to_string()))?
-        } else {
+        let single_plain = layers.len() == 1 && {
+            let text = std::fs::read_to_string(last).map_err(|e| Error::io(last, e))?;
+            let own: serde_yaml::Value =
+                serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+            own.get("extends").is_none() && !has_old_latent_key(&own)
+        };
+        let cfg: Config = if single_plain {
             // From the text itself, so errors carry line numbers.
+            let text = std::fs::read_to_string(last).map_err(|e| Error::io(last, e))?;
             serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?
+        } else {
+            let mut merged = serde_yaml::Value::Mapping(Default::default());
+            for layer in layers {
+                let text = std::fs::read_to_string(layer).map_err(|e| Error::io(layer, e))?;
+                let layer_bad = |why: String| Error::Config {
+                    path: layer.display().to_string(),
+                    why,
+                };
+                let mut own: serde_yaml::Value =
+                    serde_yaml::from_str(&text).map_err(|e| layer_bad(e.to_string()))?;
+                upgrade_old_keys(&mut own).map_err(layer_bad)?;
+                let resolved = resolve_extends(layer, own, &mut vec![layer.clone()])?;
+                merge(&mut merged, resolved);
+            }
+            serde_yaml::from_value(merged).map_err(|e| bad(e.to_string()))?
         };
         if sets.is_empty() {
             cfg.validate().map_err(|e| bad(e.to_string()))?;
@@ -208,6 +234,42 @@ impl Config {
             .map_err(|e| Error::invalid("--set", format!("{} (after {})", e, sets.join(" "))))?;
         cfg.validate().map_err(|e| bad(e.to_string()))?;
         Ok(cfg)
+    }
+
+    /// The config files of `variant` on `system` under the `configs`
+    /// folder: [`Config::variant_of`] the system's base,
+    /// `<configs>/<system>/cavae.yaml`.
+    pub fn variant_layers(configs: &Path, system: &str, variant: &str) -> Result<Vec<PathBuf>> {
+        Self::variant_of(&configs.join(system).join("cavae.yaml"), variant)
+    }
+
+    /// The config files of `variant` composed onto the base config `base`
+    /// (in `<configs>/<system>/`): `<system>/<variant>.yaml` where that file
+    /// exists (the base itself, or an ablation with a system-specific
+    /// exception), else `[base, <configs>/variants/<variant>.yaml]`.
+    pub fn variant_of(base: &Path, variant: &str) -> Result<Vec<PathBuf>> {
+        let dir = base.parent().unwrap_or(Path::new("."));
+        let own = dir.join(format!("{variant}.yaml"));
+        if own.is_file() {
+            return Ok(vec![own]);
+        }
+        let shared = dir
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("variants")
+            .join(format!("{variant}.yaml"));
+        if base.is_file() && shared.is_file() {
+            return Ok(vec![base.to_path_buf(), shared]);
+        }
+        Err(Error::invalid(
+            "variant",
+            format!(
+                "unknown variant '{variant}' for {}: neither {} nor {} exists",
+                base.display(),
+                own.display(),
+                shared.display()
+            ),
+        ))
     }
 
     /// The system named by `system`.
@@ -325,11 +387,12 @@ impl Config {
     }
 }
 
-/// `value` (the YAML of `path`) with its `extends:` chain merged in.
+/// `value` with its `extends` files merged under it; `chain` holds the
+/// files being resolved, so a cycle is named instead of followed.
 fn resolve_extends(
     path: &Path,
     mut value: serde_yaml::Value,
-    depth: usize,
+    chain: &mut Vec<PathBuf>,
 ) -> Result<serde_yaml::Value> {
     let bad = |why: String| Error::Config {
         path: path.display().to_string(),
@@ -338,24 +401,76 @@ fn resolve_extends(
     let Some(map) = value.as_mapping_mut() else {
         return Err(bad("a config is a mapping of sections".into()));
     };
-    let Some(base) = map.remove("extends") else {
+    let Some(bases) = map.remove("extends") else {
         return Ok(value);
     };
-    if depth >= 8 {
-        return Err(bad("'extends' chain deeper than 8 files (a cycle?)".into()));
+    let names: Vec<String> = match &bases {
+        serde_yaml::Value::String(s) => vec![s.clone()],
+        serde_yaml::Value::Sequence(v) => v
+            .iter()
+            .map(|x| x.as_str().map(str::to_string))
+            .collect::<Option<_>>()
+            .ok_or_else(|| bad("'extends' must be a file name or a list of them".into()))?,
+        _ => return Err(bad("'extends' must be a file name or a list of them".into())),
+    };
+    let mut merged = serde_yaml::Value::Mapping(Default::default());
+    for name in names {
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(&name);
+        let same = |p: &PathBuf| match (std::fs::canonicalize(p), std::fs::canonicalize(&base_path))
+        {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        if chain.iter().any(same) {
+            let names: Vec<String> = chain
+                .iter()
+                .chain(std::iter::once(&base_path))
+                .map(|p| p.display().to_string())
+                .collect();
+            return Err(bad(format!("'extends' cycle: {}", names.join(" -> "))));
+        }
+        let text = std::fs::read_to_string(&base_path).map_err(|e| Error::io(&base_path, e))?;
+        let base_bad = |why: String| Error::Config {
+            path: base_path.display().to_string(),
+            why,
+        };
+        let mut base_value: serde_yaml::Value =
+            serde_yaml::from_str(&text).map_err(|e| base_bad(e.to_string()))?;
+        upgrade_old_keys(&mut base_value).map_err(base_bad)?;
+        chain.push(base_path.clone());
+        let resolved = resolve_extends(&base_path, base_value, chain)?;
+        chain.pop();
+        merge(&mut merged, resolved);
     }
-    let name = base
-        .as_str()
-        .ok_or_else(|| bad("'extends' must be a file name".into()))?;
-    let base_path = path.parent().unwrap_or(Path::new(".")).join(name);
-    let text = std::fs::read_to_string(&base_path).map_err(|e| Error::io(&base_path, e))?;
-    let base_value: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| Error::Config {
-        path: base_path.display().to_string(),
-        why: e.to_string(),
-    })?;
-    let mut merged = resolve_extends(&base_path, base_value, depth + 1)?;
     merge(&mut merged, value);
     Ok(merged)
+}
+
+/// Whether `value` still says `model.variant` (the key before
+/// `model.latent`).
+fn has_old_latent_key(value: &serde_yaml::Value) -> bool {
+    value.get("model").and_then(|m| m.get("variant")).is_some()
+}
+
+/// Maps keys of an older config file (run folders keep theirs) to today's:
+/// `model.variant: cavae|caae` is `model.latent: stochastic|deterministic`.
+fn upgrade_old_keys(value: &mut serde_yaml::Value) -> std::result::Result<(), String> {
+    let Some(model) = value.get_mut("model").and_then(|m| m.as_mapping_mut()) else {
+        return Ok(());
+    };
+    let Some(old) = model.remove("variant") else {
+        return Ok(());
+    };
+    let latent = match old.as_str() {
+        Some("cavae") => "stochastic",
+        Some("caae") => "deterministic",
+        _ => return Err(format!("model.variant: {old:?} is not cavae or caae (the key is now model.latent: stochastic | deterministic)")),
+    };
+    if model.contains_key("latent") {
+        return Err("model.variant and model.latent: say only model.latent".into());
+    }
+    model.insert("latent".into(), latent.into());
+    Ok(())
 }
 
 /// Overrides `base` with `top`: mappings merge key by key, anything else is replaced.

@@ -5,7 +5,6 @@
 use super::{Status, Sweep};
 use crate::error::Result;
 use crate::paper::figures::variant_figures;
-use crate::run::config::Config;
 use crate::run::{load_split, RunDir};
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};
@@ -46,7 +45,7 @@ pub fn write_figures(
             continue;
         };
         let t = &sweep.trials[first];
-        let cfg = Config::load(&t.config, &t.sets)?;
+        let cfg = t.load_config()?;
         let test = load_split(&cfg, "test")?;
         let mut models = Vec::new();
         for (row, i) in &picked {

@@ -37,7 +37,8 @@ use std::path::{Path, PathBuf};
 struct SweepFile {
     /// Systems to run.
     systems: Vec<String>,
-    /// Variant config names: `<configs>/<system>/<variant>.yaml`.
+    /// Variant names: `<configs>/<system>/<variant>.yaml` where it exists,
+    /// else `<configs>/variants/<variant>.yaml` on the system's base.
     variants: Vec<String>,
     /// Folder holding the per-system config folders, relative to the sweep
     /// file (default: the folder above the sweep file's, i.e. `configs/`).
@@ -64,8 +65,9 @@ pub struct Trial {
     pub system: String,
     /// Variant (config file stem).
     pub variant: String,
-    /// The variant's config file.
-    pub config: PathBuf,
+    /// The variant's config files, merged in order (see
+    /// [`Config::variant_layers`]).
+    pub configs: Vec<PathBuf>,
     /// Overrides: the sweep's `set`, then this grid point's.
     pub sets: Vec<String>,
     /// This grid point, key -> value as written.
@@ -75,6 +77,11 @@ pub struct Trial {
 }
 
 impl Trial {
+    /// The trial's config: its files merged, then its overrides.
+    pub fn load_config(&self) -> Result<Config> {
+        Config::load_layers(&self.configs, &self.sets)
+    }
+
     /// Its row in the report: the variant and the grid values but the seed.
     pub fn row_label(&self) -> String {
         let rest: Vec<String> = self
@@ -257,16 +264,8 @@ impl Sweep {
                 .parse()
                 .map_err(|e: Error| bad(path, e.to_string()))?;
             for variant in &file.variants {
-                let config = configs.join(kind.name()).join(format!("{variant}.yaml"));
-                if !config.is_file() {
-                    return Err(bad(
-                        path,
-                        format!(
-                            "unknown variant '{variant}' for {system}: no {}",
-                            config.display()
-                        ),
-                    ));
-                }
+                let layers = Config::variant_layers(&configs, kind.name(), variant)
+                    .map_err(|e| bad(path, e.to_string()))?;
                 for point in &points {
                     let mut name = format!("{}-{}", kind.name(), slug(variant));
                     for (k, v) in point {
@@ -290,14 +289,14 @@ impl Sweep {
                     sets.extend(point.iter().map(|(k, v)| format!("{k}={v}")));
                     // Loading now turns a bad key or value into an error
                     // before anything runs.
-                    Config::load(&config, &sets)
+                    Config::load_layers(&layers, &sets)
                         .map_err(|e| bad(path, format!("trial '{name}': {e}")))?;
                     trials.push(Trial {
                         dir: out.join(&name),
                         name,
                         system: kind.name().to_string(),
                         variant: variant.clone(),
-                        config: config.clone(),
+                        configs: layers.clone(),
                         sets,
                         point: point.clone(),
                     });
@@ -392,7 +391,7 @@ impl Sweep {
 /// The trial's latest training state and the epochs its config asks for
 /// (None without a checkpoint, or with a config that does not load).
 pub(crate) fn checkpoint_of(t: &Trial) -> Option<(checkpoint::TrainState, usize)> {
-    let cfg = Config::load(&t.config, &t.sets).ok()?;
+    let cfg = t.load_config().ok()?;
     let state = checkpoint::load_state(&RunDir::new(&t.dir).latest()).ok()?;
     Some((state, cfg.train.epochs))
 }
@@ -421,7 +420,7 @@ mod tests {
             name: "t".into(),
             system: "pendulum".into(),
             variant: "cavae".into(),
-            config,
+            configs: vec![config],
             sets: vec!["train.epochs=2".into()],
             point: Vec::new(),
             dir: dir.path().to_path_buf(),

@@ -3,7 +3,6 @@
 use super::{records, stored_report, Status, Sweep, Trial};
 use crate::error::{Error, Result};
 use crate::run::checkpoint;
-use crate::run::config::Config;
 use crate::run::RunDir;
 use crate::system::SystemKind;
 use std::collections::BTreeMap;
@@ -397,7 +396,7 @@ struct Cell {
 /// The learned-nothing reference ([`crate::eval::reference_mse`]) of a trial's
 /// data folder; None when its config does not load or its data is missing.
 fn reference_from_data(t: &Trial) -> Option<crate::eval::ReferenceMse> {
-    let cfg = Config::load(&t.config, &t.sets).ok()?;
+    let cfg = t.load_config().ok()?;
     let train = crate::run::load_split(&cfg, "train").ok()?;
     let test = crate::run::load_split(&cfg, "test").ok()?;
     Some(crate::eval::reference_mse(

@@ -3,7 +3,6 @@ use super::{records, stored_report, trained_out, Status, Sweep};
 use crate::error::{Error, Result};
 use crate::eval::EvalReport;
 use crate::run::checkpoint;
-use crate::run::config::Config;
 use crate::run::RunDir;
 use crate::viewer::{RerunMode, TrainingLog};
 
@@ -53,7 +52,7 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     let error_file = t.dir.join("error.txt");
     let _ = std::fs::remove_file(&error_file);
     let result = (|| {
-        let cfg = Config::load(&t.config, &t.sets)?;
+        let cfg = t.load_config()?;
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
         if !trained_out(t) {

@@ -1,6 +1,0 @@
-# Ablation: caEncoder + tradDecoder: coordinate-aware encoders; a plain MLP
-# decoder from the latent embedding to the whole image. Everything else as
-# cavae.yaml.
-extends: cavae.yaml
-model:
-  decoder: mlp
