@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # A real single-node Slurm cluster on this machine, for the Slurm executor's
 # tests (no systemd needed):
-#   scripts/slurm-local.sh start   # install if missing, start, wait until idle
+#   scripts/slurm-local.sh install # the Debian packages (scripts/setup.sh runs it)
+#   scripts/slurm-local.sh start   # start the daemons, wait until the node is idle
 #   scripts/slurm-local.sh stop    # cancel jobs, stop what start started
 #   scripts/slurm-local.sh env     # print the export line clients need
 # State lives in $LAGVAE_SLURM_DIR (default /tmp/lagvae-slurm): slurm.conf,
 # logs, pids. Clients need SLURM_CONF=$LAGVAE_SLURM_DIR/slurm.conf.
-# Recipe and pitfalls: ../shared/notes/slurm.md.
+# `start` never installs anything (the tests call it); see docs/slurm.md.
 set -euo pipefail
 dir="${LAGVAE_SLURM_DIR:-/tmp/lagvae-slurm}"
 conf="$dir/slurm.conf"
@@ -66,8 +67,17 @@ PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 EOF
 }
 
+installed() {
+  for p in slurmctld slurmd slurm-client munge; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || return 1
+  done
+}
+
 start() {
-  install
+  if ! installed; then
+    say "Slurm is not installed: run scripts/setup.sh (or scripts/slurm-local.sh install) first"
+    exit 1
+  fi
   mkdir -p "$dir"
   export SLURM_CONF="$conf"
   if alive "$dir/slurmctld.pid" && alive "$dir/slurmd.pid"; then
@@ -127,8 +137,9 @@ stop() {
 }
 
 case "${1:-}" in
+  install) install ;;
   start) start ;;
   stop) stop ;;
   env) echo "export SLURM_CONF=$conf" ;;
-  *) echo "usage: $0 start|stop|env" >&2; exit 2 ;;
+  *) echo "usage: $0 install|start|stop|env" >&2; exit 2 ;;
 esac

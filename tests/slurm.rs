@@ -2,8 +2,9 @@
 //! (`scripts/slurm-local.sh`): a 2 x 2 sweep gives the local executor's
 //! report; a trial cancelled while running resumes on resubmission without
 //! redoing the finished ones; a failing trial is reported and the others
-//! still make the table. Skipped, saying why, only when no cluster can be
-//! started; with LAGVAE_REQUIRE_SLURM=1 (CI) that is a failure.
+//! still make the table. A cluster that cannot be started (Slurm not
+//! installed: `scripts/setup.sh` installs it) fails these tests, unless
+//! LAGVAE_SKIP_SLURM=1 says to skip them; the tests never install anything.
 mod common;
 
 use lagvae::sweep::{self, slurm, Sweep};
@@ -32,18 +33,20 @@ fn sinfo_ok() -> bool {
 /// be started and the cluster is not required.
 fn cluster() -> bool {
     if !sinfo_ok() {
+        if std::env::var("LAGVAE_SKIP_SLURM").is_ok_and(|v| v == "1") {
+            eprintln!("SKIPPED: no Slurm cluster answers and LAGVAE_SKIP_SLURM=1");
+            return false;
+        }
+        // Starts the daemons only; installing is scripts/setup.sh's job.
         let started = Command::new("scripts/slurm-local.sh")
             .arg("start")
             .status()
             .is_ok_and(|s| s.success());
-        if !started || !sinfo_ok() {
-            let why = "no Slurm cluster could be started (scripts/slurm-local.sh start failed)";
-            if std::env::var("LAGVAE_REQUIRE_SLURM").is_ok_and(|v| v == "1") {
-                panic!("{why}, and LAGVAE_REQUIRE_SLURM=1");
-            }
-            eprintln!("SKIPPED: {why}");
-            return false;
-        }
+        assert!(
+            started && sinfo_ok(),
+            "no Slurm cluster could be started (scripts/slurm-local.sh start failed; \
+             scripts/setup.sh installs Slurm, LAGVAE_SKIP_SLURM=1 skips these tests)"
+        );
     }
     // Every client the library runs reads this.
     std::env::set_var("SLURM_CONF", conf());
