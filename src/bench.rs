@@ -108,7 +108,6 @@ pub fn train_step(
     }
     let spec = system.spec();
     let device = training_device();
-    device.seed(0);
     let mut model = new_model(&cfg, &device)?;
     let mut optim = AdamConfig::new()
         .with_epsilon(cfg.train.adam_epsilon as f32)
@@ -219,6 +218,7 @@ pub fn unet_convs(
         m.unet,
         m.encoder_hidden,
         (m.conv, m.paig_head),
+        &mut crate::model::init::InitRng::seeded(0),
         &Device::flex(),
     );
     Ok(enc

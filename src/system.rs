@@ -350,6 +350,21 @@ impl FromStr for SystemKind {
     }
 }
 
+// Written by name (`system: cartpole`), read through FromStr so a typo gets
+// the same message as on the command line.
+impl serde::Serialize for SystemKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for SystemKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 impl SystemSpec {
     /// Number of generalised coordinates.
     pub fn nq(&self) -> usize {

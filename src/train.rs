@@ -28,19 +28,41 @@ pub fn train(
     cfg: &Config,
     run: &RunDir,
     resume: bool,
-    on_step: &mut dyn FnMut(&StepLog),
+    on_step: &mut (dyn FnMut(&StepLog) + Send),
 ) -> Result<TrainState> {
     train_observed(cfg, run, resume, on_step, &mut |_, _| {})
 }
 
 /// [`train`] that also hands the model to `on_epoch(epoch, model)` after
-/// each epoch's checkpoint (for inspection: figures, viewers).
+/// each epoch's checkpoint (for inspection: figures, viewers). Runs on its
+/// own pool of `train.threads` compute threads (0: the calling pool's, by
+/// default every core), so trainings with different counts can share a
+/// process.
 pub fn train_observed(
     cfg: &Config,
     run: &RunDir,
     resume: bool,
-    on_step: &mut dyn FnMut(&StepLog),
-    on_epoch: &mut dyn FnMut(u64, &CaVae),
+    on_step: &mut (dyn FnMut(&StepLog) + Send),
+    on_epoch: &mut (dyn FnMut(u64, &CaVae) + Send),
+) -> Result<TrainState> {
+    let threads = cfg.train.threads;
+    if threads == 0 || threads == rayon::current_num_threads() {
+        return train_here(cfg, run, resume, on_step, on_epoch);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::invalid("train.threads", format!("{threads} threads: {e}")))?;
+    pool.install(|| train_here(cfg, run, resume, on_step, on_epoch))
+}
+
+/// [`train_observed`] on the calling thread pool.
+fn train_here(
+    cfg: &Config,
+    run: &RunDir,
+    resume: bool,
+    on_step: &mut (dyn FnMut(&StepLog) + Send),
+    on_epoch: &mut (dyn FnMut(u64, &CaVae) + Send),
 ) -> Result<TrainState> {
     let data = load_split(cfg, "train")?;
     std::fs::create_dir_all(&run.root).map_err(|e| Error::io(&run.root, e))?;
@@ -107,7 +129,6 @@ pub fn train_observed(
     crate::files::write_atomically(&run.config(), |f| f.write_all(cfg.to_yaml().as_bytes()))?;
 
     let device = training_device();
-    device.seed(cfg.train.seed);
     let mut model = new_model(cfg, &device)?;
     let mut optim = AdamConfig::new()
         .with_epsilon(cfg.train.adam_epsilon as f32)

@@ -523,7 +523,7 @@ impl TrainingLog {
         }
         let probe = if log.enabled() {
             log.training_blueprint()?;
-            Some(Probe::new(cfg.system_kind()?, 40, cfg.train.seed)?)
+            Some(Probe::new(cfg.system, 40, cfg.train.seed)?)
         } else {
             None
         };

@@ -153,7 +153,17 @@ fn nets() -> (LearnedParts, Embedding) {
         potential: 16,
         input: 16,
     };
-    (LearnedParts::new(emb.dim(), 2, 2, hidden, &device()), emb)
+    (
+        LearnedParts::new(
+            emb.dim(),
+            2,
+            2,
+            hidden,
+            &mut lagvae::model::init::InitRng::seeded(0),
+            &device(),
+        ),
+        emb,
+    )
 }
 
 #[test]

@@ -401,7 +401,14 @@ fn flop_counts_of_a_small_network_match_a_hand_count() {
     use lagvae::model::nets::{Act, Init, Mlp};
     let dev = device().autodiff();
     // 4 -> 3 -> 2 on 5 rows: 5*4*3 + 5*3*2 = 90 multiply-adds forward.
-    let net = Mlp::new(&[4, 3, 2], Act::Tanh, false, Init::Default, &dev);
+    let net = Mlp::new(
+        &[4, 3, 2],
+        Act::Tanh,
+        false,
+        Init::Default,
+        &mut lagvae::model::init::InitRng::seeded(0),
+        &dev,
+    );
     let x = Tensor::<2>::ones([5, 4], &dev);
     let c = Counting::start();
     let _ = net.forward(x.clone());
@@ -451,6 +458,7 @@ fn flop_counts_of_the_paig_unet_match_a_hand_count() {
             [2, 3, 4],
             5,
             (imp, HeadImpl::Dense),
+            &mut lagvae::model::init::InitRng::seeded(0),
             &dev,
         );
         let n = 3;
@@ -481,5 +489,48 @@ fn flop_counts_of_the_paig_unet_match_a_hand_count() {
             (2 * forward, 2 * backward),
             "{imp:?}"
         );
+    }
+}
+
+#[test]
+fn a_new_model_depends_on_its_seed_alone() {
+    use lagvae::run::config::Config;
+    let dev = device();
+    let cfg = |seed: u64| {
+        let mut sets = common::tiny_model_sets(std::path::Path::new("data/none"));
+        sets.push(format!("train.seed={seed}"));
+        Config::load(std::path::Path::new("configs/pendulum/cavae.yaml"), &sets).unwrap()
+    };
+    let z = Tensor::<2>::from_data(TensorData::new(vec![0.6f32, 0.8, 0.3], [1, 3]), &dev);
+    let drawn = |seed: u64| -> Vec<f32> {
+        let m = lagvae::run::new_model(&cfg(seed), &dev).unwrap();
+        m.decode(z.clone()).try_into_vec_as::<f32>().unwrap()
+    };
+    let first = drawn(3);
+    // Whatever else the process draws meanwhile, from burn's generator or
+    // by building other models, the same seed gives the same weights.
+    dev.seed(99);
+    let _ = Tensor::<1>::random([1000], burn::tensor::Distribution::Default, &dev);
+    let other = drawn(4);
+    assert_eq!(first, drawn(3));
+    assert_ne!(first, other);
+    // Orthogonal initial weights are orthogonal, both ways round.
+    let mut rng = lagvae::model::init::InitRng::seeded(0);
+    for shape in [[6, 4], [4, 6], [5, 5]] {
+        let q = rng.orthogonal(shape, &dev);
+        let [r, c] = shape;
+        let gram = if r >= c {
+            q.clone().transpose().matmul(q)
+        } else {
+            q.clone().matmul(q.transpose())
+        };
+        let g: Vec<f32> = gram.try_into_vec_as::<f32>().unwrap();
+        let k = r.min(c);
+        for i in 0..k {
+            for j in 0..k {
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((g[i * k + j] - want).abs() < 1e-5, "{shape:?}: {g:?}");
+            }
+        }
     }
 }

@@ -363,7 +363,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
     let holder = std::fs::File::create(trial.join(".lock")).unwrap();
     holder.lock().unwrap();
     assert_eq!(sw.status(0), Status::Running);
-    let e = sweep::run_trial(&sw, 0, &RerunMode::Off)
+    let e = sweep::run_trial(&sw, 0, &RerunMode::Off, None)
         .unwrap_err()
         .to_string();
     assert!(e.contains("live process"), "{e}");
@@ -383,7 +383,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
     assert!(failed.is_empty());
     // Released (as when its process dies), the trial runs.
     drop(holder);
-    let first = sweep::run_trial(&sw, 0, &RerunMode::Off).unwrap();
+    let first = sweep::run_trial(&sw, 0, &RerunMode::Off, None).unwrap();
     assert!(!first.already_done);
     assert_eq!(sw.status(0), Status::Done);
     // Asked again (a resubmitted job array), a finished trial is neither
@@ -393,7 +393,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
         serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     stored["test_mse"] = serde_json::json!(123.0);
     std::fs::write(&path, stored.to_string()).unwrap();
-    let again = sweep::run_trial(&sw, 0, &RerunMode::Off).unwrap();
+    let again = sweep::run_trial(&sw, 0, &RerunMode::Off, None).unwrap();
     assert!(again.already_done);
     assert_eq!(again.report.test_mse, 123.0);
     assert_eq!(std::fs::read_to_string(&path).unwrap(), stored.to_string());

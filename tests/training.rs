@@ -73,7 +73,6 @@ fn short_trainings_learn_and_resume_exactly() {
         let run = RunDir::new(dir.path().join(format!("run-{seed}")));
         let before = {
             let dev = eval_device();
-            dev.seed(seed);
             angle_error(&cfg, &new_model(&cfg, &dev).unwrap())
         };
         let state = train(&cfg, &run, false, &mut |_| {}).unwrap();

@@ -29,7 +29,7 @@ fn every_config_loads_and_validates() {
     for (kind, variant, layers) in &combos {
         let cfg = Config::load_layers(layers, &[])
             .unwrap_or_else(|e| panic!("{kind} {variant} ({layers:?}): {e}"));
-        assert_eq!(cfg.system, kind.name(), "{layers:?}");
+        assert_eq!(cfg.system, *kind, "{layers:?}");
     }
     // Each ablation is written once: every shared variant file is in the
     // table, and a system's own file exists only as a real exception.
@@ -228,8 +228,8 @@ fn paig_parts_mask_and_translate() {
         (ConvImpl::Fused, HeadImpl::Sparse),
         (ConvImpl::Burn, HeadImpl::Dense),
     ] {
-        device.seed(7);
-        let enc = MaskEncoder::new([3, 8, 8], 2, [2, 3, 4], 5, imp, &device);
+        let mut rng = lagvae::model::init::InitRng::seeded(7);
+        let enc = MaskEncoder::new([3, 8, 8], 2, [2, 3, 4], 5, imp, &mut rng, &device);
         // The masks are a partition of every pixel over objects and background.
         let masks = enc.masks(x.clone());
         assert_eq!(masks.dims(), [3, 3, 8, 8]);
@@ -250,7 +250,13 @@ fn paig_parts_mask_and_translate() {
     // units moves its drawing by (dx, dy) * W / 2 pixels, and the drawing
     // is the same at every position (no rotation, no scaling).
     for start in [PaigMask::Blob, PaigMask::Uniform] {
-        let dec = TranslationDecoder::new([1, 16, 16], 1, start, &device);
+        let dec = TranslationDecoder::new(
+            [1, 16, 16],
+            1,
+            start,
+            &mut lagvae::model::init::InitRng::seeded(0),
+            &device,
+        );
         let at = |x: f32, y: f32| {
             let p = Tensor::<2>::from_data(TensorData::new(vec![x, y], [1, 2]), &device);
             dec.decode(p).try_into_vec_as::<f32>().unwrap()

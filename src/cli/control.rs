@@ -106,7 +106,7 @@ pub fn control(a: ControlArgs) -> Result<()> {
     if let Some(n) = &log.note {
         eprintln!("{n}");
     }
-    let spec = run.load_config()?.system_kind()?.spec();
+    let spec = run.load_config()?.system.spec();
     if let Some(ep) = episodes.first() {
         lagvae::viewer::log_control(&log, spec, ep)?;
     }

@@ -34,7 +34,7 @@ pub fn predict(a: PredictArgs) -> Result<()> {
     if let Some(n) = &log.note {
         eprintln!("{n}");
     }
-    let system = run.load_config()?.system_kind()?;
+    let system = run.load_config()?.system;
     lagvae::viewer::log_prediction(&log, system.spec(), &p)?;
     log.finish()?;
     say!("{}", serde_json::to_string(&p)?);

@@ -83,15 +83,13 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
         sw.set_out(out);
     }
     if let Some(i) = a.trial {
-        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-            if let Some(t) = sw.trials.get(i) {
-                let cfg = t.load_config()?;
-                if cfg.train.threads > 0 {
-                    std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
-                }
-            }
-        }
-        let run = sweep::run_trial(&sw, i, &a.rerun.parse()?)?;
+        // The executors hand each trial its share of the cores this way
+        // (local children and Slurm tasks alike).
+        let threads = std::env::var("RAYON_NUM_THREADS")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&n| n > 0);
+        let run = sweep::run_trial(&sw, i, &a.rerun.parse()?, threads)?;
         let r = run.report;
         say!(
             "trial {i} {}{}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",

@@ -34,10 +34,6 @@ pub fn train(a: TrainArgs) -> Result<()> {
         None => vec![a.config.clone()],
     };
     let cfg = lagvae::run::config::Config::load_layers(&layers, &a.sets)?;
-    if cfg.train.threads > 0 {
-        // Read by burn's thread pool when it first starts, which is below.
-        std::env::set_var("RAYON_NUM_THREADS", cfg.train.threads.to_string());
-    }
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = a.variant.clone().unwrap_or_else(|| {
             a.config

@@ -134,7 +134,7 @@ pub fn control_run(
     let device = crate::run::eval_device();
     let (cfg, model, _) = crate::run::load_model(run, &device)?;
     let settings = cfg.control_settings()?;
-    let spec = cfg.system_kind()?.spec();
+    let spec = cfg.system.spec();
     let n = spec.nq();
     let start = match &req.start {
         Some(s) if s.len() == n => {

@@ -79,7 +79,7 @@ pub fn evaluate_with(
         l.try_into_vec_as::<f32>().expect("float tensor")[0] as f64 * spec.image.view_m / 2.0
     });
     Ok(EvalReport {
-        system: cfg.system.clone(),
+        system: cfg.system.to_string(),
         checkpoint: ckpt,
         integrator: method,
         window: len,

@@ -6,9 +6,11 @@
 //!
 //! image -> per-object coordinates -> Lagrangian rollout -> per-object
 //! content placed by the spatial transformer.
+use crate::error::{Error, Result};
 use crate::model::decoder::ContentNet;
 use crate::model::encoder::{code_of, code_width};
 use crate::model::encoder::{velocity, Code, CoordEncoder};
+use crate::model::init::InitRng;
 use crate::model::integrate::{rollout, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedParts};
 use crate::model::nets::{Act, Init, Mlp};
@@ -23,7 +25,7 @@ use burn::tensor::{Device, Tensor};
 use rand::Rng;
 
 /// The model. Built by [`CaVae::new`], which checks the system description
-/// once, so the forward pass has no shape surprises.
+/// and the config once, so the forward pass has no shape surprises.
 #[derive(Module, Debug)]
 pub struct CaVae {
     /// One per object, in the spec's object order.
@@ -80,6 +82,34 @@ pub struct Forward {
     pub kl: Tensor<1>,
     /// Sum over angles of (mean ||(alpha, beta)|| - 1)^2 of frame 0.
     pub norm_penalty: Tensor<1>,
+}
+
+/// The encoder a model has, as its parts: exactly one kind per model.
+pub enum Encoder<'a> {
+    /// One encoder per object on its channel, attention windows at anchors.
+    CoordinateAware(&'a [CoordEncoder]),
+    /// tradEncoder: one MLP over the whole image.
+    Mlp(&'a Mlp),
+    /// PAIG: U-Net masks and per-object position heads.
+    Paig(&'a MaskEncoder),
+}
+
+/// The decoder a model has.
+pub enum Decoder<'a> {
+    /// One content image per object, placed by the spatial transformer.
+    CoordinateAware(&'a [ContentNet]),
+    /// tradDecoder: one MLP from the embedding to the whole image.
+    Mlp(&'a Mlp),
+    /// PAIG: translated contents and masks over a learned background.
+    Paig(&'a TranslationDecoder),
+}
+
+/// The latent dynamics a model has.
+pub enum Dynamics<'a> {
+    /// Learned M(q), V(q), g(q) and the Euler-Lagrange equations.
+    Lagrangian(&'a LearnedParts),
+    /// qddot = MLP(e(q), qdot, u).
+    Mlp(&'a Mlp),
 }
 
 /// The attention window of an object hanging from an anchor: image n of
@@ -142,17 +172,24 @@ pub fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
 }
 
 impl CaVae {
-    /// A freshly initialised model of `system`.
-    ///
-    /// Panics with the reason if the system's tables are inconsistent (a
-    /// programming error, caught by the tests for every system).
-    pub fn new(cfg: &ModelConfig, system: SystemKind, device: &Device) -> Self {
+    /// A freshly initialised model of `system`, its weights drawn from `rng`,
+    /// building only the parts the config chooses; an inconsistent system table or an invalid
+    /// combination of parts is an error naming the config key.
+    pub fn new(
+        cfg: &ModelConfig,
+        system: SystemKind,
+        rng: &mut InitRng,
+        device: &Device,
+    ) -> Result<Self> {
         let spec = system.spec();
-        if let Err(why) = check_layout(spec) {
-            panic!("{}: cannot build the model: {why}", spec.name);
-        }
+        check_layout(spec).map_err(|why| {
+            Error::invalid(
+                "system",
+                format!("{}: cannot build the model: {why}", spec.name),
+            )
+        })?;
         if let Some((key, why)) = cfg.incompatibility() {
-            panic!("{}: cannot build the model: {key}: {why}", spec.name);
+            return Err(Error::invalid(key, why));
         }
         let kinds: Vec<CoordKind> = if cfg.cartesian() {
             vec![CoordKind::Position; 2 * spec.objects.len()]
@@ -163,24 +200,104 @@ impl CaVae {
         let hw = spec.image.height * spec.image.width;
         let shape = [spec.image.channels, spec.image.height, spec.image.width];
         let k = spec.objects.len();
-        let encoders = spec
-            .objects
-            .iter()
-            .map(|o| {
-                CoordEncoder::new(
-                    kinds[o.coordinate],
-                    cfg.position_mean,
-                    hw,
-                    cfg.encoder_hidden,
+        let px = spec.image.len();
+        // Built in a fixed order (encoder, decoder, dynamics, link), each
+        // only when chosen, so a variant's initial weights do not depend on
+        // parts it does not have.
+        let (mut encoders, mut image_encoder, mut mask_encoder) = (Vec::new(), None, None);
+        match cfg.encoder {
+            EncoderKind::CoordinateAware => {
+                encoders = spec
+                    .objects
+                    .iter()
+                    .map(|o| {
+                        CoordEncoder::new(
+                            kinds[o.coordinate],
+                            cfg.position_mean,
+                            hw,
+                            cfg.encoder_hidden,
+                            rng,
+                            device,
+                        )
+                    })
+                    .collect();
+            }
+            EncoderKind::Mlp => {
+                let out = kinds.iter().map(|&k| code_width(k)).sum();
+                let h = cfg.encoder_hidden;
+                image_encoder = Some(Mlp::new(
+                    &[px, h, h, out],
+                    Act::Elu,
+                    false,
+                    Init::Default,
+                    rng,
                     device,
-                )
-            })
-            .collect();
-        let contents = spec
-            .objects
-            .iter()
-            .map(|_| ContentNet::new(hw, cfg.content_hidden, device))
-            .collect();
+                ));
+            }
+            EncoderKind::Paig => {
+                mask_encoder = Some(MaskEncoder::new(
+                    shape,
+                    k,
+                    cfg.unet,
+                    cfg.encoder_hidden,
+                    (cfg.conv, cfg.paig_head),
+                    rng,
+                    device,
+                ));
+            }
+        }
+        let (mut contents, mut image_decoder, mut translation_decoder) = (Vec::new(), None, None);
+        match cfg.decoder {
+            DecoderKind::CoordinateAware => {
+                contents = spec
+                    .objects
+                    .iter()
+                    .map(|_| ContentNet::new(hw, cfg.content_hidden, rng, device))
+                    .collect();
+            }
+            DecoderKind::Mlp => {
+                let h = cfg.encoder_hidden;
+                image_decoder = Some(Mlp::new(
+                    &[emb.dim(), h, h, px],
+                    Act::Elu,
+                    false,
+                    Init::Default,
+                    rng,
+                    device,
+                ));
+            }
+            DecoderKind::Paig => {
+                translation_decoder = Some(TranslationDecoder::new(
+                    shape,
+                    k,
+                    cfg.paig_mask,
+                    rng,
+                    device,
+                ));
+            }
+        }
+        let mlp_dynamics = (cfg.dynamics == DynamicsKind::Mlp).then(|| {
+            let h = cfg.dynamics_hidden.mass;
+            let d_in = emb.dim() + emb.n() + spec.control_dim();
+            Mlp::new(
+                &[d_in, h, h, emb.n()],
+                Act::Tanh,
+                false,
+                Init::Orthogonal,
+                rng,
+                device,
+            )
+        });
+        // The checkpoints' layout has the Lagrangian nets in every model, so
+        // a model with MLP dynamics carries them unused.
+        let parts = LearnedParts::new(
+            emb.dim(),
+            emb.n(),
+            spec.control_dim(),
+            cfg.dynamics_hidden,
+            rng,
+            device,
+        );
         // Only the coordinate-aware parts hang objects from link ends (a
         // Cartesian latent, PAIG, places every object itself).
         let uses_anchors = cfg.encoder == EncoderKind::CoordinateAware
@@ -190,7 +307,6 @@ impl CaVae {
                 .objects
                 .iter()
                 .any(|o| matches!(o.anchor, Anchor::LinkEnd(_)));
-        // a = (0, 0.5): the paper's starting length, sigmoid(0), along +y.
         let elbow_from_content = has_link && cfg.elbow == Elbow::ContentEnd;
         let pivot_from_content = uses_anchors
             && cfg.pivot == Pivot::ContentCentre
@@ -198,66 +314,10 @@ impl CaVae {
                 .objects
                 .iter()
                 .any(|o| matches!(o.anchor, Anchor::Track(_)));
+        // a = (0, 0.5): the paper's starting length, sigmoid(0), along +y.
         let link = (has_link && !elbow_from_content)
             .then(|| Param::from_tensor(Tensor::<1>::from_floats([0.0f32, 0.5], device)));
-        let px = spec.image.len();
-        let mask_encoder = (cfg.encoder == EncoderKind::Paig).then(|| {
-            MaskEncoder::new(
-                shape,
-                k,
-                cfg.unet,
-                cfg.encoder_hidden,
-                (cfg.conv, cfg.paig_head),
-                device,
-            )
-        });
-        let translation_decoder = (cfg.decoder == DecoderKind::Paig)
-            .then(|| TranslationDecoder::new(shape, k, cfg.paig_mask, device));
-        let (encoders, image_encoder) = match cfg.encoder {
-            EncoderKind::CoordinateAware => (encoders, None),
-            EncoderKind::Paig => (Vec::new(), None),
-            EncoderKind::Mlp => {
-                let out = kinds.iter().map(|&k| code_width(k)).sum();
-                let h = cfg.encoder_hidden;
-                (
-                    Vec::new(),
-                    Some(Mlp::new(
-                        &[px, h, h, out],
-                        Act::Elu,
-                        false,
-                        Init::Default,
-                        device,
-                    )),
-                )
-            }
-        };
-        let (contents, image_decoder) = match cfg.decoder {
-            DecoderKind::CoordinateAware => (contents, None),
-            DecoderKind::Paig => (Vec::new(), None),
-            DecoderKind::Mlp => {
-                let h = cfg.encoder_hidden;
-                let net = Mlp::new(
-                    &[emb.dim(), h, h, px],
-                    Act::Elu,
-                    false,
-                    Init::Default,
-                    device,
-                );
-                (Vec::new(), Some(net))
-            }
-        };
-        let mlp_dynamics = (cfg.dynamics == DynamicsKind::Mlp).then(|| {
-            let h = cfg.dynamics_hidden.mass;
-            let d_in = emb.dim() + emb.n() + spec.control_dim();
-            Mlp::new(
-                &[d_in, h, h, emb.n()],
-                Act::Tanh,
-                false,
-                Init::Orthogonal,
-                device,
-            )
-        });
-        Self {
+        Ok(Self {
             encoders,
             contents,
             image_encoder,
@@ -265,13 +325,7 @@ impl CaVae {
             mlp_dynamics,
             mask_encoder,
             translation_decoder,
-            parts: LearnedParts::new(
-                emb.dim(),
-                emb.n(),
-                spec.control_dim(),
-                cfg.dynamics_hidden,
-                device,
-            ),
+            parts,
             link,
             elbow_from_content,
             pivot_from_content,
@@ -279,6 +333,33 @@ impl CaVae {
             emb,
             system,
             variational: cfg.latent == Latent::Stochastic,
+        })
+    }
+
+    /// The model's encoder. (Stored as optional fields, the layout its
+    /// checkpoints were written in; [`CaVae::new`] fills exactly one.)
+    pub fn encoder(&self) -> Encoder<'_> {
+        match (&self.mask_encoder, &self.image_encoder) {
+            (Some(m), _) => Encoder::Paig(m),
+            (None, Some(net)) => Encoder::Mlp(net),
+            (None, None) => Encoder::CoordinateAware(&self.encoders),
+        }
+    }
+
+    /// The model's decoder.
+    pub fn decoder(&self) -> Decoder<'_> {
+        match (&self.translation_decoder, &self.image_decoder) {
+            (Some(d), _) => Decoder::Paig(d),
+            (None, Some(net)) => Decoder::Mlp(net),
+            (None, None) => Decoder::CoordinateAware(&self.contents),
+        }
+    }
+
+    /// The model's latent dynamics.
+    pub fn dynamics(&self) -> Dynamics<'_> {
+        match &self.mlp_dynamics {
+            Some(net) => Dynamics::Mlp(net),
+            None => Dynamics::Lagrangian(&self.parts),
         }
     }
 
@@ -293,7 +374,10 @@ impl CaVae {
 
     /// The learned Lagrangian parts (None with MLP dynamics).
     pub fn parts(&self) -> Option<&LearnedParts> {
-        self.mlp_dynamics.is_none().then_some(&self.parts)
+        match self.dynamics() {
+            Dynamics::Lagrangian(p) => Some(p),
+            Dynamics::Mlp(_) => None,
+        }
     }
 
     /// The latent state embedding.
@@ -326,7 +410,7 @@ impl CaVae {
     /// Whether the latent coordinates are Cartesian object positions (PAIG)
     /// rather than the system's coordinates.
     pub fn cartesian(&self) -> bool {
-        self.mask_encoder.is_some()
+        matches!(self.encoder(), Encoder::Paig(_))
     }
 
     /// The link end a in its parent's content frame, normalised image units
@@ -426,36 +510,38 @@ impl CaVae {
         }
     }
 
+    /// tradEncoder: every coordinate's code from one MLP of the image.
+    fn encode_whole(&self, net: &Mlp, x: Tensor<2>) -> Vec<Code> {
+        let out = net.forward_data(x);
+        let mut at = 0;
+        self.emb
+            .kinds()
+            .iter()
+            .map(|&k| {
+                let w = code_width(k);
+                let code = code_of(k, self.position_mean, out.clone().narrow(1, at, w));
+                at += w;
+                code
+            })
+            .collect()
+    }
+
     /// Encodes frames [B, C*H*W]: one code per coordinate, in coordinate
     /// order. Objects hanging from another read an attention window centred
     /// on their anchor at the encoded means.
     pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
-        if let Some(enc) = &self.mask_encoder {
-            return enc.encode(x);
-        }
-        if let Some(net) = &self.image_encoder {
-            // tradEncoder: every coordinate's code from one MLP of the image.
-            let out = net.forward_data(x);
-            let mut at = 0;
-            return self
-                .emb
-                .kinds()
-                .iter()
-                .map(|&k| {
-                    let w = code_width(k);
-                    let code = code_of(k, self.position_mean, out.clone().narrow(1, at, w));
-                    at += w;
-                    code
-                })
-                .collect();
-        }
+        let encoders = match self.encoder() {
+            Encoder::Paig(enc) => return enc.encode(x),
+            Encoder::Mlp(net) => return self.encode_whole(net, x),
+            Encoder::CoordinateAware(encoders) => encoders,
+        };
         let spec = self.spec();
         let [b, _] = x.dims();
         let hw = self.hw();
         let (h, w) = (spec.image.height, spec.image.width);
         let device = x.device();
         let mut codes: Vec<Option<Code>> = vec![None; self.emb.n()];
-        for (obj, enc) in spec.objects.iter().zip(&self.encoders) {
+        for (obj, enc) in spec.objects.iter().zip(encoders) {
             let channel = x.clone().narrow(1, obj.channel * hw, hw);
             let code = if obj.anchor == Anchor::Centre {
                 enc.forward(channel)
@@ -520,9 +606,9 @@ impl CaVae {
         steps: usize,
         method: Integrator,
     ) -> Vec<Tensor<2>> {
-        let f = |z: Tensor<2>| match &self.mlp_dynamics {
-            Some(net) => self.mlp_derivative(net, z, u.clone()),
-            None => derivative(&self.parts, &self.emb, z, u.clone()),
+        let f = |z: Tensor<2>| match self.dynamics() {
+            Dynamics::Mlp(net) => self.mlp_derivative(net, z, u.clone()),
+            Dynamics::Lagrangian(parts) => derivative(parts, &self.emb, z, u.clone()),
         };
         rollout(&f, z0, DT, steps, method)
     }
@@ -565,19 +651,18 @@ impl CaVae {
     /// Decodes latent states [N, dim + n] into frames [N, C*H*W] (channels
     /// without an object stay black).
     pub fn decode(&self, z: Tensor<2>) -> Tensor<2> {
-        if let Some(net) = &self.image_decoder {
-            return net.forward(z.narrow(1, 0, self.emb.dim()));
-        }
-        if let Some(dec) = &self.translation_decoder {
-            return dec.decode(z.narrow(1, 0, self.emb.dim()));
-        }
+        let contents = match self.decoder() {
+            Decoder::Mlp(net) => return net.forward(z.narrow(1, 0, self.emb.dim())),
+            Decoder::Paig(dec) => return dec.decode(z.narrow(1, 0, self.emb.dim())),
+            Decoder::CoordinateAware(contents) => contents,
+        };
         let spec = self.spec();
         let (h, w) = (spec.image.height, spec.image.width);
         let [n, _] = z.dims();
         let device = z.device();
         let poses = self.poses(&z);
         let mut channels: Vec<Option<Tensor<2>>> = vec![None; spec.image.channels];
-        for ((obj, content), pose) in spec.objects.iter().zip(&self.contents).zip(&poses) {
+        for ((obj, content), pose) in spec.objects.iter().zip(contents).zip(&poses) {
             channels[obj.channel] = Some(sample_shared(content.content(&device), pose, h, w));
         }
         let channels = channels
@@ -624,7 +709,7 @@ impl CaVae {
         // Squared error per decoded frame [N]: of the whole image for a
         // plain or PAIG decoder, else summed over the objects' channels (fused, the
         // frames never materialised).
-        let per_frame = if self.image_decoder.is_some() || self.translation_decoder.is_some() {
+        let per_frame = if let Decoder::Mlp(_) | Decoder::Paig(_) = self.decoder() {
             self.decode(z)
                 .sub(target)
                 .powi_scalar(2)

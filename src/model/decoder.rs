@@ -1,5 +1,6 @@
 //! Coordinate-aware decoder: one learned content image per object, placed in
 //! the frame by the spatial transformer at the latent coordinates.
+use crate::model::init::InitRng;
 use crate::model::nets::{Act, Init, Mlp};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
@@ -12,13 +13,14 @@ pub struct ContentNet {
 
 impl ContentNet {
     /// `1 -> hidden -> hidden -> pixels`, ELU (the reference's content net).
-    pub fn new(pixels: usize, hidden: usize, device: &Device) -> Self {
+    pub fn new(pixels: usize, hidden: usize, rng: &mut InitRng, device: &Device) -> Self {
         Self {
             net: Mlp::new(
                 &[1, hidden, hidden, pixels],
                 Act::Elu,
                 false,
                 Init::Default,
+                rng,
                 device,
             ),
         }

@@ -2,6 +2,7 @@
 //! and gives the parameters of its coordinate's distribution, a von Mises
 //! for an angle, a Gaussian for a position.
 use crate::model::distributions::{Gaussian, VonMises};
+use crate::model::init::InitRng;
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::Pose;
 use crate::model::PositionMean;
@@ -54,6 +55,7 @@ impl CoordEncoder {
         position_mean: PositionMean,
         pixels: usize,
         hidden: usize,
+        rng: &mut InitRng,
         device: &Device,
     ) -> Self {
         Self {
@@ -62,6 +64,7 @@ impl CoordEncoder {
                 Act::Elu,
                 false,
                 Init::Default,
+                rng,
                 device,
             ),
             kind,

@@ -7,6 +7,7 @@
 //! The parts M, V and g sit behind [`LagrangianParts`], so a learned model and
 //! known physics (tests, control) run through the same equation. Derivatives
 //! with respect to q are forward-mode tangents, so one backward trains all.
+use crate::model::init::InitRng;
 use crate::model::nets::{Act, Init, MassNet, Mlp};
 use crate::system::CoordKind;
 use burn::module::Module;
@@ -181,20 +182,31 @@ pub struct PartsHidden {
 
 impl LearnedParts {
     /// Nets for an n-DOF system with m inputs on an embedding of size `d_in`.
-    pub fn new(d_in: usize, n: usize, m: usize, hidden: PartsHidden, device: &Device) -> Self {
-        let mlp = |h: usize, out: usize| {
+    pub fn new(
+        d_in: usize,
+        n: usize,
+        m: usize,
+        hidden: PartsHidden,
+        rng: &mut InitRng,
+        device: &Device,
+    ) -> Self {
+        let mlp = |h: usize, out: usize, rng: &mut InitRng| {
             Mlp::new(
                 &[d_in, h, h, out],
                 Act::Tanh,
                 false,
                 Init::Orthogonal,
+                rng,
                 device,
             )
         };
+        let mass = MassNet::new(d_in, hidden.mass, n, rng, device);
+        let potential = mlp(hidden.potential, 1, rng);
+        let input = mlp(hidden.input, n * m, rng);
         Self {
-            mass: MassNet::new(d_in, hidden.mass, n, device),
-            potential: mlp(hidden.potential, 1),
-            input: mlp(hidden.input, n * m),
+            mass,
+            potential,
+            input,
             n,
             m,
         }

@@ -11,6 +11,7 @@ pub mod decoder;
 pub mod distributions;
 pub mod encoder;
 pub mod flops;
+pub mod init;
 pub mod integrate;
 pub mod kernels;
 pub mod lagrangian;

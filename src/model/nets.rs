@@ -2,10 +2,11 @@
 //! mass-matrix nets built on it. burn has no double backward, so derivatives
 //! of V(q) and M(q) with respect to q are pushed forward through the layers
 //! (JVPs) as ordinary tensor ops; one ordinary backward then trains them.
+use super::init::InitRng;
 use super::kernels::activation::{self as fused_activation, Kind};
 use super::spatial::{sample_each, Pose};
 use burn::module::Module;
-use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::nn::Linear;
 use burn::tensor::activation;
 use burn::tensor::{Device, Tensor};
 
@@ -67,18 +68,18 @@ pub enum Init {
 
 impl Mlp {
     /// A new MLP on `device`.
-    pub fn new(dims: &[usize], act: Act, act_last: bool, init: Init, device: &Device) -> Self {
+    pub fn new(
+        dims: &[usize],
+        act: Act,
+        act_last: bool,
+        init: Init,
+        rng: &mut InitRng,
+        device: &Device,
+    ) -> Self {
         assert!(dims.len() >= 2, "an MLP needs input and output sizes");
         let layers = dims
             .windows(2)
-            .map(|w| {
-                let mut layer = LinearConfig::new(w[0], w[1]).init(device);
-                if init == Init::Orthogonal {
-                    // Only the weights: burn's orthogonal initialiser needs a matrix.
-                    layer.weight = Initializer::Orthogonal { gain: 1.0 }.init([w[0], w[1]], device);
-                }
-                layer
-            })
+            .map(|w| rng.linear(w[0], w[1], init == Init::Orthogonal, device))
             .collect();
         Self {
             layers,
@@ -252,13 +253,14 @@ impl MassNet {
     /// The reference's nets: for n = 1, three tanh layers giving h and
     /// M = h^2 + 0.1; for n > 1, three tanh layers and a linear one giving the
     /// lower-triangular L and M = L L^T + 0.1 I.
-    pub fn new(d_in: usize, hidden: usize, n: usize, device: &Device) -> Self {
+    pub fn new(d_in: usize, hidden: usize, n: usize, rng: &mut InitRng, device: &Device) -> Self {
         let net = if n == 1 {
             Mlp::new(
                 &[d_in, hidden, hidden, 1],
                 Act::Tanh,
                 true,
                 Init::Orthogonal,
+                rng,
                 device,
             )
         } else {
@@ -268,6 +270,7 @@ impl MassNet {
                 Act::Tanh,
                 false,
                 Init::Orthogonal,
+                rng,
                 device,
             )
         };

@@ -6,18 +6,18 @@
 //! learned background. Translation only is the point of the ablation: these
 //! parts cannot draw a rotating rod.
 use crate::model::encoder::{code_of, Code};
+use crate::model::init::InitRng;
 use crate::model::kernels::conv as fused_conv;
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::spatial::{base_grid, sample_shared, Pose};
 use crate::model::{ConvImpl, HeadImpl, PaigMask, PositionMean};
 use crate::system::CoordKind;
 use burn::module::{Module, Param};
-use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::conv::Conv2d;
 use burn::nn::interpolate::{Interpolate2d, Interpolate2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
-use burn::nn::PaddingConfig2d;
 use burn::tensor::activation::{relu, sigmoid, softmax};
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::{Device, Tensor};
 
 /// Widths of the U-Net's three levels (full, half and quarter resolution).
 pub const DEFAULT_UNET: [usize; 3] = [8, 16, 32];
@@ -38,16 +38,10 @@ struct DoubleConv {
 }
 
 impl DoubleConv {
-    fn new(c_in: usize, c_out: usize, device: &Device) -> Self {
-        let conv = |i, o| {
-            Conv2dConfig::new([i, o], [3, 3])
-                .with_padding(PaddingConfig2d::Same)
-                .init(device)
-        };
-        Self {
-            a: conv(c_in, c_out),
-            b: conv(c_out, c_out),
-        }
+    fn new(c_in: usize, c_out: usize, rng: &mut InitRng, device: &Device) -> Self {
+        let a = rng.conv2d(c_in, c_out, 3, device);
+        let b = rng.conv2d(c_out, c_out, 3, device);
+        Self { a, b }
     }
 
     /// `data` when x is a data frame (no gradient to it).
@@ -115,16 +109,17 @@ impl MaskUnet {
         masks: usize,
         widths: [usize; 3],
         conv: ConvImpl,
+        rng: &mut InitRng,
         device: &Device,
     ) -> Self {
         let [w0, w1, w2] = widths;
         Self {
-            down0: DoubleConv::new(channels, w0, device),
-            down1: DoubleConv::new(w0, w1, device),
-            bottom: DoubleConv::new(w1, w2, device),
-            up1: DoubleConv::new(w2 + w1, w1, device),
-            up0: DoubleConv::new(w1 + w0, w0, device),
-            head: Conv2dConfig::new([w0, masks], [1, 1]).init(device),
+            down0: DoubleConv::new(channels, w0, rng, device),
+            down1: DoubleConv::new(w0, w1, rng, device),
+            bottom: DoubleConv::new(w1, w2, rng, device),
+            up1: DoubleConv::new(w2 + w1, w1, rng, device),
+            up0: DoubleConv::new(w1 + w0, w0, rng, device),
+            head: rng.conv2d(w0, masks, 1, device),
             pool: MaxPool2dConfig::new([2, 2]).init(),
             upsample: Interpolate2dConfig::new()
                 .with_scale_factor(Some([2.0, 2.0]))
@@ -190,6 +185,7 @@ impl MaskEncoder {
         unet: [usize; 3],
         hidden: usize,
         imp: (ConvImpl, HeadImpl),
+        rng: &mut InitRng,
         device: &Device,
     ) -> Self {
         let [c, h, w] = shape;
@@ -204,12 +200,13 @@ impl MaskEncoder {
                     Act::Elu,
                     false,
                     Init::Default,
+                    rng,
                     device,
                 )
             })
             .collect();
         Self {
-            unet: MaskUnet::new(c, objects + 1, unet, imp.0, device),
+            unet: MaskUnet::new(c, objects + 1, unet, imp.0, rng, device),
             heads,
             shape,
             head: imp.1,
@@ -299,20 +296,29 @@ pub struct TranslationDecoder {
 impl TranslationDecoder {
     /// A decoder of `objects` objects into [C, H, W] frames, its masks
     /// starting as `start` says.
-    pub fn new(shape: [usize; 3], objects: usize, start: PaigMask, device: &Device) -> Self {
+    pub fn new(
+        shape: [usize; 3],
+        objects: usize,
+        start: PaigMask,
+        rng: &mut InitRng,
+        device: &Device,
+    ) -> Self {
         let [c, h, w] = shape;
-        let noise = |n: usize| Tensor::<1>::random([n], Distribution::Normal(0.0, 0.1), device);
-        let mask = || {
-            Param::from_tensor(match start {
-                PaigMask::Uniform => noise(h * w),
-                PaigMask::Blob => blob_logits(h, w, device).add(noise(h * w)),
+        let contents = (0..objects)
+            .map(|_| Param::from_tensor(rng.normal([c * h * w], 0.1, device)))
+            .collect();
+        let masks = (0..objects)
+            .map(|_| {
+                let noise = rng.normal([h * w], 0.1, device);
+                Param::from_tensor(match start {
+                    PaigMask::Uniform => noise,
+                    PaigMask::Blob => blob_logits(h, w, device).add(noise),
+                })
             })
-        };
+            .collect();
         Self {
-            contents: (0..objects)
-                .map(|_| Param::from_tensor(noise(c * h * w)))
-                .collect(),
-            masks: (0..objects).map(|_| mask()).collect(),
+            contents,
+            masks,
             // A dark start: the frames are mostly black.
             background: Param::from_tensor(Tensor::<1>::full([c * h * w], -4.0, device)),
             shape,

@@ -389,7 +389,7 @@ fn system_figures(
     let mut models = vec![("main".to_string(), model)];
     for (i, t) in sweep.trials.iter().enumerate() {
         let seed0 = t.point.iter().any(|(k, v)| k == "train.seed" && v == "0");
-        if t.system != system.name() || !seed0 || sweep.status(i) != crate::sweep::Status::Done {
+        if t.system != system || !seed0 || sweep.status(i) != crate::sweep::Status::Done {
             continue;
         }
         let (_, m, _) = crate::run::load_model(&RunDir::new(&t.dir), device)?;

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct Config {
     /// `pendulum`, `cartpole` or `acrobot`.
-    pub system: String,
+    pub system: SystemKind,
     /// Folder with train.safetensors and test.safetensors (relative paths
     /// are taken from the current directory).
     pub data: PathBuf,
@@ -272,22 +272,16 @@ impl Config {
         ))
     }
 
-    /// The system named by `system`.
-    pub fn system_kind(&self) -> Result<SystemKind> {
-        self.system.parse()
-    }
-
     /// The controller settings: the `control` section, or the paper's.
     pub fn control_settings(&self) -> Result<ControlConfig> {
         match &self.control {
             Some(c) => Ok(c.clone()),
-            None => Ok(ControlConfig::paper(self.system_kind()?)),
+            None => Ok(ControlConfig::paper(self.system)),
         }
     }
 
-    /// Checks values serde cannot: ranges and the system name.
+    /// Checks values serde cannot: ranges, and gains and states per coordinate.
     pub fn validate(&self) -> Result<()> {
-        self.system_kind()?;
         let t = &self.train;
         let checks = [
             (t.t_pred >= 1, "train.t_pred", "must be at least 1"),
@@ -330,7 +324,7 @@ impl Config {
             }
         }
         if let Some(c) = &self.control {
-            let spec = self.system_kind()?.spec();
+            let spec = self.system.spec();
             spec.check_state("control.start", &c.start)?;
             for (key, v) in [
                 ("control.goal", &c.goal),

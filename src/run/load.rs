@@ -23,7 +23,7 @@ pub fn load_split(cfg: &Config, split: &str) -> Result<DataSet> {
         ));
     }
     let ds = load_dataset(&path)?;
-    if ds.system.name() != cfg.system {
+    if ds.system != cfg.system {
         return Err(Error::invalid(
             "data",
             format!(
@@ -53,7 +53,7 @@ pub fn load_split(cfg: &Config, split: &str) -> Result<DataSet> {
 /// this; it wants the data it was told to use.
 pub fn load_split_or_generate(cfg: &Config, split: &str) -> Result<DataSet> {
     if !cfg.data.exists() {
-        let kind = cfg.system_kind()?;
+        let kind = cfg.system;
         eprintln!(
             "data folder {} is missing: generating the default {kind} data set there (lagvae generate --system {kind} --out {})",
             cfg.data.display(),
@@ -71,9 +71,12 @@ pub fn load_split_or_generate(cfg: &Config, split: &str) -> Result<DataSet> {
     load_split(cfg, split)
 }
 
-/// A new model for the config's system.
+/// A new model for the config's system, its weights drawn from a generator
+/// seeded by `train.seed` (so the same config gives the same model, in any
+/// process and whatever ran before it).
 pub fn new_model(cfg: &Config, device: &Device) -> Result<CaVae> {
-    Ok(CaVae::new(&cfg.model, cfg.system_kind()?, device))
+    let mut rng = crate::model::init::InitRng::seeded(cfg.train.seed);
+    CaVae::new(&cfg.model, cfg.system, &mut rng, device)
 }
 
 /// Loads the run's best checkpoint (or its latest) on `device`.

@@ -24,14 +24,14 @@ pub fn write_figures(
     );
     let mut systems: Vec<&str> = Vec::new();
     for t in &sweep.trials {
-        if !systems.contains(&t.system.as_str()) {
-            systems.push(&t.system);
+        if !systems.contains(&t.system.name()) {
+            systems.push(t.system.name());
         }
     }
     for system in systems {
         let mut picked: Vec<(String, usize)> = Vec::new();
         for (i, t) in sweep.trials.iter().enumerate() {
-            if t.system != system || sweep.status(i) != Status::Done {
+            if t.system.name() != system || sweep.status(i) != Status::Done {
                 continue;
             }
             let row = t.row_label();

@@ -62,7 +62,7 @@ pub struct Trial {
     /// Folder name, from the system, variant and grid values.
     pub name: String,
     /// System.
-    pub system: String,
+    pub system: SystemKind,
     /// Variant (config file stem).
     pub variant: String,
     /// The variant's config files, merged in order (see
@@ -294,7 +294,7 @@ impl Sweep {
                     trials.push(Trial {
                         dir: out.join(&name),
                         name,
-                        system: kind.name().to_string(),
+                        system: kind,
                         variant: variant.clone(),
                         configs: layers.clone(),
                         sets,
@@ -418,7 +418,7 @@ mod tests {
         let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pendulum/cavae.yaml");
         let trial = Trial {
             name: "t".into(),
-            system: "pendulum".into(),
+            system: SystemKind::Pendulum,
             variant: "cavae".into(),
             configs: vec![config],
             sets: vec!["train.epochs=2".into()],

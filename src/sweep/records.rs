@@ -56,7 +56,7 @@ pub fn path(dir: &Path, t: &Trial) -> PathBuf {
 /// may differ where the code's defaults changed since; it is kept for a
 /// reader to compare).
 fn mismatch(r: &Record, t: &Trial) -> Option<String> {
-    if r.name != t.name || r.system != t.system || r.variant != t.variant {
+    if r.name != t.name || r.system != t.system.name() || r.variant != t.variant {
         return Some(format!(
             "it records trial '{}' ({} {}), not '{}'",
             r.name, r.system, r.variant, t.name
@@ -115,7 +115,7 @@ pub fn from_run(t: &Trial, eval: &EvalReport) -> Result<Record> {
     let config = std::fs::read_to_string(run.config()).map_err(|e| Error::io(run.config(), e))?;
     Ok(Record {
         name: t.name.clone(),
-        system: t.system.clone(),
+        system: t.system.to_string(),
         variant: t.variant.clone(),
         sets: t.sets.clone(),
         config,

@@ -51,15 +51,15 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     // Per finished trial, the machines that trained it.
     let mut trained_on: Vec<Vec<String>> = Vec::new();
     for (i, t) in sweep.trials.iter().enumerate() {
-        if !systems.contains(&t.system) {
-            systems.push(t.system.clone());
+        if !systems.contains(&t.system.to_string()) {
+            systems.push(t.system.to_string());
         }
         let label = t.row_label();
         let order = rows.iter().position(|r| *r == label).unwrap_or(0);
         let entry = cells
             .entry((order, label))
             .or_default()
-            .entry(t.system.clone())
+            .entry(t.system.to_string())
             .or_default();
         let (status, record) = sweep.status_with_record(i);
         let r = match (status, record) {
@@ -83,9 +83,9 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         };
         match (status, r) {
             (Status::Done | Status::Recorded, Some(r)) => {
-                first_done.entry(t.system.clone()).or_insert(t);
+                first_done.entry(t.system.to_string()).or_insert(t);
                 if let Some(f) = r.reference {
-                    references.entry(t.system.clone()).or_insert(f);
+                    references.entry(t.system.to_string()).or_insert(f);
                 }
                 entry.train.push(r.train_mse * 1e3);
                 entry.test.push(r.test_mse * 1e3);

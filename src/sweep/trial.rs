@@ -21,7 +21,12 @@ pub struct TrialRun {
 /// so is one the records folder holds, as the executors count it (delete
 /// its record, or leave out `--records`, to train it again). A failure is
 /// written to the trial's `error.txt` and returned.
-pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun> {
+pub fn run_trial(
+    sweep: &Sweep,
+    i: usize,
+    rerun: &RerunMode,
+    threads: Option<usize>,
+) -> Result<TrialRun> {
     let t = sweep.trials.get(i).ok_or_else(|| {
         Error::invalid(
             "--trial",
@@ -52,7 +57,10 @@ pub fn run_trial(sweep: &Sweep, i: usize, rerun: &RerunMode) -> Result<TrialRun>
     let error_file = t.dir.join("error.txt");
     let _ = std::fs::remove_file(&error_file);
     let result = (|| {
-        let cfg = t.load_config()?;
+        let mut cfg = t.load_config()?;
+        if let Some(n) = threads {
+            cfg.train.threads = n;
+        }
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
         if !trained_out(t) {
