@@ -53,6 +53,18 @@ impl std::str::FromStr for RerunMode {
     }
 }
 
+/// The form `FromStr` reads: `off`, `save`, `spawn`, `connect=HOST:PORT`.
+impl std::fmt::Display for RerunMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Off => f.write_str("off"),
+            Self::Save => f.write_str("save"),
+            Self::Spawn => f.write_str("spawn"),
+            Self::Connect(addr) => write!(f, "connect={addr}"),
+        }
+    }
+}
+
 /// Whether something accepts TCP connections at `addr` within `timeout`.
 pub fn probe(addr: &str, timeout: Duration) -> bool {
     let addrs: Vec<SocketAddr> = addr

@@ -187,7 +187,14 @@ fn a_slurm_sweep_writes_the_local_executors_report() {
         );
     }
     let local = sweep_file(dir.path(), "local", &body);
-    let failed = sweep::run_local(&local, &exe(), (2, 1), "off", &mut |_, _| {}).unwrap();
+    let failed = sweep::run_local(
+        &local,
+        &exe(),
+        (2, 1),
+        &lagvae::viewer::RerunMode::Off,
+        &mut |_, _| {},
+    )
+    .unwrap();
     assert!(failed.is_empty());
     sweep::write_report(&local).unwrap();
     assert_eq!(table(&on_slurm), table(&local));

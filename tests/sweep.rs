@@ -376,7 +376,7 @@ fn a_trial_held_by_a_live_process_is_not_started_twice() {
         &sw,
         Path::new(env!("CARGO_BIN_EXE_lagvae")),
         (1, 1),
-        "off",
+        &RerunMode::Off,
         &mut |i, _| panic!("trial {i} was started"),
     )
     .unwrap();

@@ -2,8 +2,8 @@
 //! the learned angle moves toward the truth for several seeds, and a resumed
 //! run (from an epoch's end or from inside one) retraces an uninterrupted
 //! one, and a fine-tuned run starts from its
-//! source's weights. One test function, so that no other
-//! training in this binary draws from burn's seeded generator meanwhile.
+//! source's weights. A model's initial weights come from its own seeded
+//! generator, so these trainings may run side by side.
 mod common;
 
 use burn::module::{Module, ModuleVisitor, Param};
@@ -63,7 +63,7 @@ impl ModuleVisitor for Weights {
 }
 
 #[test]
-fn short_trainings_learn_and_resume_exactly() {
+fn short_trainings_learn_and_a_fine_tuned_run_starts_where_its_source_ended() {
     let dir = tempfile::tempdir().unwrap();
     let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 16, 20, 5);
 
@@ -96,6 +96,42 @@ fn short_trainings_learn_and_resume_exactly() {
             "seed {seed}: angle error {before:.3} -> {after:.3} rad"
         );
     }
+
+    // Fine-tuning: a run started from seed 2's trained weights begins where
+    // that run ended, not where a fresh model does, and records the source in
+    // its saved config.
+    let source = RunDir::new(dir.path().join("run-2"));
+    let tuned = RunDir::new(dir.path().join("tuned"));
+    let mut cfg = config(&data_dir, 2, 1);
+    cfg.train.init_from = Some(source.best());
+    train(&cfg, &tuned, false, &mut |_| {}).unwrap();
+    let log = read_log(&tuned);
+    let mean = log.iter().map(|s| s.loss).sum::<f64>() / log.len() as f64;
+    assert!(
+        mean < 0.5 * first_epoch_loss,
+        "fine-tuned epoch 0 loss {mean:.2}, a fresh run's {first_epoch_loss:.2}"
+    );
+    assert_eq!(
+        tuned.load_config().unwrap().train.init_from,
+        Some(source.best())
+    );
+    // A missing folder, or weights of another shape, are refused by key.
+    for (from, width) in [(dir.path().join("nowhere"), 300), (source.best(), 16)] {
+        let mut cfg = config(&data_dir, 2, 1);
+        cfg.model.encoder_hidden = width;
+        cfg.train.init_from = Some(from.clone());
+        let out = RunDir::new(dir.path().join(format!("bad-{width}")));
+        let err = train(&cfg, &out, false, &mut |_| {})
+            .expect_err("a bad init_from must be refused")
+            .to_string();
+        assert!(err.contains("train.init_from"), "{}: {err}", from.display());
+    }
+}
+
+#[test]
+fn a_resumed_run_retraces_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 16, 20, 5);
 
     // Resume: 2 epochs straight vs 1 epoch, stop, then resume to 2.
     let straight = RunDir::new(dir.path().join("straight"));
@@ -189,6 +225,17 @@ fn short_trainings_learn_and_resume_exactly() {
     task.kp = vec![9.0];
     controlled.control = Some(task);
     train(&controlled, &split, true, &mut |_| {}).unwrap();
+    // A changed config cannot resume the run.
+    let mut other = config(&data_dir, 3, 3);
+    other.train.lr = 5e-4;
+    assert!(train(&other, &split, true, &mut |_| {}).is_err());
+}
+
+#[test]
+fn a_diverging_run_stops_and_its_last_checkpoint_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 16, 20, 5);
+
     // A diverging run stops with the step and the loss term, and its last
     // good checkpoint still loads.
     let wild = RunDir::new(dir.path().join("wild"));
@@ -208,38 +255,4 @@ fn short_trainings_learn_and_resume_exactly() {
     )
     .unwrap();
     assert!(st.epoch >= 1);
-    // A changed config cannot resume the run.
-    let mut other = config(&data_dir, 3, 3);
-    other.train.lr = 5e-4;
-    assert!(train(&other, &split, true, &mut |_| {}).is_err());
-
-    // Fine-tuning: a run started from seed 2's trained weights begins where
-    // that run ended, not where a fresh model does, and records the source in
-    // its saved config.
-    let source = RunDir::new(dir.path().join("run-2"));
-    let tuned = RunDir::new(dir.path().join("tuned"));
-    let mut cfg = config(&data_dir, 2, 1);
-    cfg.train.init_from = Some(source.best());
-    train(&cfg, &tuned, false, &mut |_| {}).unwrap();
-    let log = read_log(&tuned);
-    let mean = log.iter().map(|s| s.loss).sum::<f64>() / log.len() as f64;
-    assert!(
-        mean < 0.5 * first_epoch_loss,
-        "fine-tuned epoch 0 loss {mean:.2}, a fresh run's {first_epoch_loss:.2}"
-    );
-    assert_eq!(
-        tuned.load_config().unwrap().train.init_from,
-        Some(source.best())
-    );
-    // A missing folder, or weights of another shape, are refused by key.
-    for (from, width) in [(dir.path().join("nowhere"), 300), (source.best(), 16)] {
-        let mut cfg = config(&data_dir, 2, 1);
-        cfg.model.encoder_hidden = width;
-        cfg.train.init_from = Some(from.clone());
-        let out = RunDir::new(dir.path().join(format!("bad-{width}")));
-        let err = train(&cfg, &out, false, &mut |_| {})
-            .expect_err("a bad init_from must be refused")
-            .to_string();
-        assert!(err.contains("train.init_from"), "{}: {err}", from.display());
-    }
 }

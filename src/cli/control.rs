@@ -66,12 +66,12 @@ pub struct ControlArgs {
     /// rerun logging of the first episode (frames, coordinates, controls):
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
-    rerun: String,
+    rerun: RerunMode,
 }
 
 pub fn control(a: ControlArgs) -> Result<()> {
     let run = lagvae::run::RunDir::new(&a.run);
-    let mode: RerunMode = a.rerun.parse()?;
+    let mode = a.rerun.clone();
     let vector = |what: &str, v: &Option<String>| -> Result<Option<Vec<f64>>> {
         Ok(match v {
             Some(t) => Some(parse_vector(what, t)?),

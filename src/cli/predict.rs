@@ -23,12 +23,12 @@ pub struct PredictArgs {
     /// rerun logging of the frames and errors: off, save
     /// (RUN/predict/<name>.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
-    rerun: String,
+    rerun: RerunMode,
 }
 
 pub fn predict(a: PredictArgs) -> Result<()> {
     let run = lagvae::run::RunDir::new(&a.run);
-    let mode: RerunMode = a.rerun.parse()?;
+    let mode = a.rerun.clone();
     let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
     let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
     if let Some(n) = &log.note {

@@ -5,6 +5,15 @@ use clap::Args;
 use lagvae::viewer::RerunMode;
 use std::path::PathBuf;
 
+/// Where a sweep's trials run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Executor {
+    /// Child processes on this machine.
+    Local,
+    /// One Slurm job array, then a report job.
+    Slurm,
+}
+
 #[derive(Debug, Args)]
 pub struct SweepArgs {
     /// The sweep file (e.g. configs/sweeps/smoke.yaml).
@@ -45,11 +54,11 @@ pub struct SweepArgs {
     /// rerun logging of every trial: off, save (TRIAL/run.rrd), spawn or
     /// connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
-    rerun: String,
+    rerun: RerunMode,
     /// Where trials run: `local` (child processes here) or `slurm` (one job
     /// array, then a report job; returns after submitting).
-    #[arg(long, default_value = "local", value_name = "local|slurm")]
-    executor: String,
+    #[arg(long, value_enum, default_value_t = Executor::Local)]
+    executor: Executor,
     /// Show every trial's state (pending, queued, running, partial, done,
     /// failed) from its folder and Slurm; run nothing.
     #[arg(long)]
@@ -89,7 +98,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             .ok()
             .and_then(|v| v.parse::<usize>().ok())
             .filter(|&n| n > 0);
-        let run = sweep::run_trial(&sw, i, &a.rerun.parse()?, threads)?;
+        let run = sweep::run_trial(&sw, i, &a.rerun, threads)?;
         let r = run.report;
         say!(
             "trial {i} {}{}: per-pixel MSE x 1e-3 train {:.3} test {:.3}",
@@ -135,9 +144,9 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
         }
         return Ok(());
     }
-    match a.executor.as_str() {
-        "local" => {}
-        "slurm" if !a.dry_run && !a.report => {
+    match a.executor {
+        Executor::Local => {}
+        Executor::Slurm if !a.dry_run && !a.report => {
             let exe = std::env::current_exe().context("locating the lagvae binary")?;
             let opts = sweep::slurm::SlurmOptions {
                 partition: a.partition.clone(),
@@ -164,11 +173,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             say!("{}", serde_json::to_string(&sub)?);
             return Ok(());
         }
-        "slurm" => {}
-        other => anyhow::bail!(lagvae::Error::invalid(
-            "--executor",
-            format!("'{other}' is not local or slurm")
-        )),
+        Executor::Slurm => {}
     }
     if a.dry_run {
         for (i, t) in sw.trials.iter().enumerate() {
@@ -202,7 +207,6 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             total - todo,
             a.jobs.max(1)
         );
-        let _: RerunMode = a.rerun.parse()?;
         let failed = sweep::run_local(&sw, &exe, (a.jobs, threads), &a.rerun, &mut |i, ok| {
             let t = &sw.trials[i];
             if ok {

@@ -25,7 +25,7 @@ pub struct TrainArgs {
     /// rerun logging: off, save (RUN/run.rrd), spawn (a viewer, and the
     /// file) or connect[=HOST:PORT] (a running viewer, and the file).
     #[arg(long, default_value = "save", value_name = "MODE")]
-    rerun: String,
+    rerun: RerunMode,
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -56,7 +56,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let epochs = cfg.train.epochs as u64;
-    let mode: RerunMode = a.rerun.parse()?;
+    let mode = a.rerun.clone();
     let log = TrainingLog::open(&mode, &cfg, &out)?;
     let state = lagvae::train::train_observed(
         &cfg,

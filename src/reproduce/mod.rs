@@ -257,7 +257,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         &sweep,
         &opts.exe,
         (opts.jobs, threads),
-        "off",
+        &crate::viewer::RerunMode::Off,
         &mut |i, ok| {
             eprintln!(
                 "[reproduce]   trial {} {}",

@@ -1,6 +1,7 @@
 //! The local executor: trials as child processes, `--jobs` at a time.
 use super::Sweep;
 use crate::error::{Error, Result};
+use crate::viewer::RerunMode;
 use std::path::Path;
 
 /// Runs the unfinished trials as child processes of `exe` (`exe sweep FILE
@@ -11,7 +12,7 @@ pub fn run_local(
     sweep: &Sweep,
     exe: &Path,
     (jobs, threads): (usize, usize),
-    rerun: &str,
+    rerun: &RerunMode,
     on_done: &mut dyn FnMut(usize, bool),
 ) -> Result<Vec<usize>> {
     // A trial another process is writing is left to it.
@@ -35,7 +36,7 @@ pub fn run_local(
                 .arg("--trial")
                 .arg(i.to_string())
                 .arg("--rerun")
-                .arg(rerun)
+                .arg(rerun.to_string())
                 .args(sweep.child_args())
                 .env("RAYON_NUM_THREADS", threads.max(1).to_string())
                 .stdout(out)
