@@ -212,3 +212,54 @@ fn the_cycle_finder_finds_cycles() {
     e.entry("c".into()).or_default().insert("a".into());
     assert_eq!(find_cycle(&e).unwrap(), ["a", "b", "c", "a"]);
 }
+
+#[test]
+fn the_readme_map_names_every_module_and_only_real_paths() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let start = readme
+        .find("## Layout")
+        .expect("README has a Layout section");
+    let map = &readme[start..];
+    let map = &map[..map[3..].find("\n## ").map_or(map.len(), |i| i + 3)];
+    let mut missing = Vec::new();
+    for layer in LAYERS {
+        for m in *layer {
+            let (file, folder) = (format!("`src/{m}.rs`"), format!("`src/{m}/`"));
+            if !map.contains(&file) && !map.contains(&folder) {
+                missing.push(m.to_string());
+            }
+        }
+    }
+    assert!(missing.is_empty(), "the README's map lacks {missing:?}");
+    // Every `src/...` path the map names exists, and so does every file it
+    // names inside a folder's row.
+    let mut bad = Vec::new();
+    for row in map.lines().filter(|l| l.starts_with("| ")) {
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let Some(path) = cells.get(2).and_then(|c| c.strip_prefix('`')) else {
+            continue;
+        };
+        let path = path.split('`').next().unwrap();
+        if !path.starts_with("src/") {
+            continue;
+        }
+        if !root.join(path).exists() {
+            bad.push(path.to_string());
+        }
+        if path.ends_with('/') {
+            // The `name.rs` spans of the row's description.
+            let what = cells.get(3).copied().unwrap_or("");
+            for (k, span) in what.split('`').enumerate() {
+                let f = root.join(path).join(span);
+                if k % 2 == 1 && span.ends_with(".rs") && !f.exists() {
+                    bad.push(format!("{path}{span}"));
+                }
+            }
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "the README's map names missing paths: {bad:?}"
+    );
+}

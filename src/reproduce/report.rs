@@ -1,0 +1,229 @@
+//! `report/index.md`: the reproduction's results as a value and its Markdown.
+use super::ReproduceOptions;
+use crate::control::ControlSummary;
+use crate::eval::EvalReport;
+use crate::paper::paper_mse;
+use crate::run::RunDir;
+use crate::sweep::Sweep;
+use crate::system::SystemKind;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One success-rate measurement of the report.
+pub(crate) struct ControlRow {
+    /// With the config's tuned gains (else the paper's).
+    pub(crate) tuned: bool,
+    /// Its folder under the system's report folder.
+    pub(crate) dir: String,
+    pub(crate) steps: usize,
+    pub(crate) summary: ControlSummary,
+}
+
+/// What one system's reproduction produced.
+pub(crate) struct SystemResult {
+    pub(crate) system: SystemKind,
+    pub(crate) main: RunDir,
+    pub(crate) reused_pretrained: bool,
+    pub(crate) eval: EvalReport,
+    pub(crate) controls: Vec<ControlRow>,
+    /// The config's tuned gains, if any.
+    pub(crate) tuned: Option<crate::run::config::TunedGains>,
+    pub(crate) figures: Vec<(String, PathBuf)>,
+    pub(crate) stages: Vec<(String, f64)>,
+}
+
+/// A path relative to the report folder, for links.
+pub(crate) fn rel(out: &Path, p: &Path) -> String {
+    let (a, b) = (std::path::absolute(out), std::path::absolute(p));
+    match (a, b) {
+        (Ok(a), Ok(b)) => match b.strip_prefix(&a) {
+            Ok(r) => r.display().to_string(),
+            Err(_) => b.display().to_string(),
+        },
+        _ => p.display().to_string(),
+    }
+}
+
+/// What `report/index.md` is made of.
+pub(crate) struct Report<'a> {
+    pub(crate) opts: &'a ReproduceOptions,
+    pub(crate) results: &'a [SystemResult],
+    pub(crate) sweep: &'a Sweep,
+    pub(crate) sweep_md: &'a Path,
+    pub(crate) failed: &'a [usize],
+    pub(crate) sweep_s: f64,
+    pub(crate) total_s: f64,
+}
+
+impl Report<'_> {
+    /// The report as Markdown, its links relative to the report folder.
+    pub(crate) fn to_markdown(&self) -> String {
+        let Report {
+            opts,
+            results,
+            sweep,
+            sweep_md,
+            failed,
+            sweep_s,
+            total_s,
+        } = *self;
+        let mut md = String::new();
+        let _ = writeln!(
+            md,
+            "# lagvae: reproduction of Zhong & Leonard (NeurIPS 2020)\n"
+        );
+        let cmd = format!(
+            "lagvae reproduce{} --system {}",
+            if opts.quick { " --quick" } else { "" },
+            opts.systems
+                .iter()
+                .map(|s| s.name())
+                .collect::<Vec<_>>()
+                .join(" --system ")
+        );
+        let _ = writeln!(
+            md,
+            "Made by `{cmd}` in {:.1} min on {} cores.\n",
+            total_s / 60.0,
+            crate::data::generate::default_workers()
+        );
+        if opts.quick {
+            let _ = writeln!(
+            md,
+            "> **Quick mode: small budgets, not the paper's.** Data of 64 initial conditions (8 for the ablations), trainings of 10 epochs (1 for each ablation trial, one seed), 10 control starts, 4 trajectories per horizon curve. Models under `pretrained/` are reused as they are. The numbers below check that every stage runs; only those of pretrained models say anything about the method. The full run is `lagvae reproduce`.\n"
+        );
+        }
+        let _ = writeln!(
+            md,
+            "## Per-pixel MSE x 1e-3 of the main model (train / test, RK4, 5-frame windows)\n"
+        );
+        let _ = writeln!(md, "| system | model | ours | paper |\n|---|---|---|---|");
+        for r in results {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.3} / {:.3}{} | {} |",
+                r.system,
+                if r.reused_pretrained {
+                    format!("`{}` (pretrained)", r.main.root.display())
+                } else {
+                    format!("`{}`", r.main.root.display())
+                },
+                r.eval.train_mse * 1e3,
+                r.eval.test_mse * 1e3,
+                r.eval
+                    .diverged_note()
+                    .map(|n| format!(" ({n})"))
+                    .unwrap_or_default(),
+                paper_mse(r.system, "cavae").unwrap_or("-")
+            );
+        }
+        let _ = writeln!(md, "\n## Learned coordinates against the truth (test frames, after a sign/offset fit, scale for positions)\n");
+        let _ = writeln!(md, "| system | coordinate | median error | p90 error | corr(V learned, V true) |\n|---|---|---|---|---|");
+        for r in results {
+            for c in &r.eval.coordinates {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {:.4} | {:.4} | {} |",
+                    r.system,
+                    c.name,
+                    c.median_error,
+                    c.p90_error,
+                    r.eval
+                        .potential_corr
+                        .map_or("-".into(), |v| format!("{v:.4}"))
+                );
+            }
+        }
+        let _ = writeln!(md, "\n## Ablations (paper-facts section 5)\n");
+        let _ = writeln!(
+        md,
+        "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). Per-pixel MSE x 1e-3, train / test:\n",
+        rel(&opts.out, &sweep.path),
+        sweep.trials.len(),
+        sweep_s / 60.0,
+        sweep.out.display(),
+        rel(&opts.out, sweep_md),
+        rel(&opts.out, sweep_md)
+    );
+        if let Ok(text) = std::fs::read_to_string(sweep_md) {
+            // The table without its own title.
+            for line in text.lines().skip_while(|l| !l.starts_with('|')) {
+                let _ = writeln!(md, "{line}");
+            }
+        }
+        if !failed.is_empty() {
+            let names: Vec<&str> = failed
+                .iter()
+                .map(|&i| sweep.trials[i].name.as_str())
+                .collect();
+            let _ = writeln!(
+                md,
+                "\nFailed trials (their `error.txt` says why): {}.",
+                names.join(", ")
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\n## Energy-based control from images (paper-facts section 6)\n"
+        );
+        let _ = writeln!(
+        md,
+        "Random starts from the data distribution (seed 0), with the paper's gains and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+    );
+        let _ = writeln!(md, "| system | gains | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|---|");
+        for r in results {
+            for row in &r.controls {
+                let (steps, s) = (row.steps, &row.summary);
+                let clipped = s
+                    .results
+                    .iter()
+                    .map(|x| x.clipped_steps as f64)
+                    .sum::<f64>()
+                    / s.results.len() as f64;
+                let path = opts
+                    .out
+                    .join(r.system.name())
+                    .join(&row.dir)
+                    .join("summary.json");
+                let gains = format!(
+                    "{} (Kp {:?}, Kd {:?})",
+                    if row.tuned { "tuned" } else { "paper" },
+                    s.gains.kp,
+                    s.gains.kd
+                );
+                let _ = writeln!(
+                    md,
+                    "| {} | {gains} | {steps} | {} | {:.0} % | {clipped:.1} | [summary.json]({}) |",
+                    r.system,
+                    s.starts,
+                    100.0 * s.success_rate,
+                    rel(&opts.out, &path)
+                );
+            }
+        }
+        for r in results {
+            if let Some(t) = &r.tuned {
+                let _ = writeln!(md, "\nTuned gains of the {} model: {}", r.system, t.note);
+            }
+        }
+        for r in results {
+            let _ = writeln!(md, "\n## {}\n", r.system);
+            let stages: Vec<String> = r
+                .stages
+                .iter()
+                .map(|(n, s)| format!("{n} {s:.0} s"))
+                .collect();
+            let _ = writeln!(md, "Wall time: {}.\n", stages.join(", "));
+            for (caption, path) in &r.figures {
+                if path.is_file() {
+                    let _ = writeln!(
+                        md,
+                        "**{caption}**\n\n![{caption}]({})\n",
+                        rel(&opts.out, path)
+                    );
+                }
+            }
+        }
+        md
+    }
+}
