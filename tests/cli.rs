@@ -344,3 +344,25 @@ fn the_version_names_the_commit_built_from() {
         format!("lagvae {} (git {head})", env!("CARGO_PKG_VERSION"))
     );
 }
+
+#[test]
+fn the_eval_report_renders_as_the_markdown_lagvae_eval_prints() {
+    // The pretrained pendulum's committed report, rendered.
+    let text = std::fs::read_to_string("pretrained/pendulum/eval.json").unwrap();
+    let r: lagvae::eval::EvalReport = serde_json::from_str(&text).unwrap();
+    let md = r.to_markdown();
+    let lines: Vec<&str> = md.lines().collect();
+    assert_eq!(lines[0], "| pendulum (Rk4, 5 frames) | train | test |");
+    assert_eq!(lines[1], "|---|---|---|");
+    assert_eq!(lines[2], "| per-pixel MSE x 1e-3 | 0.391 | 0.403 |");
+    assert!(
+        lines.iter().any(|l| l.starts_with("phi: fit scale ")),
+        "{md}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("corr(V learned, V true) = 0.9999;")),
+        "{md}"
+    );
+}
