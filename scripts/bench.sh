@@ -37,7 +37,7 @@
 #
 #   scripts/bench.sh malloc [SYSTEM] [VARIANT] [THREADS] [STEPS] [ROUNDS] [BATCH]
 #     Times `lagvae bench train-step` (pendulum paig, 1 thread, 3 steps, batch
-#     512 unless given) with the allocator settings of src/malloc.rs and,
+#     512 unless given) with the allocator settings of src/platform/malloc.rs and,
 #     alternating in the same run, with them and one arena for every thread
 #     (LAGVAE_MALLOC=one-arena) and with glibc's defaults (LAGVAE_MALLOC=default),
 #     ROUNDS (2) times each; prints the medians, the CPU and kernel time and
@@ -95,7 +95,7 @@ Command: `{command}` ({res['date']}, {res['machine']}).
 
 Every convolution of the {r['system']} PAIG U-Net (`configs/{r['system']}/paig.yaml`) on the two
 encoded frames of {r['batch']} windows, {r['threads']} threads, median of {r['reps']} runs of each pass.
-Ours: `src/model/conv_fused.rs` (im2col tiles + `gemm`, bias and ReLU fused in the training
+Ours: `src/model/kernels/conv.rs` (im2col tiles + `gemm`, bias and ReLU fused in the training
 model; here without the ReLU). burn's: burn-flex's `conv2d` and burn's default backward
 (input gradient by `conv_transpose2d`, weight gradient by a convolution with batch and channels
 swapped). GFLOP/s count 2 per multiply-add; each pass does the forward's multiply-adds.
@@ -197,7 +197,7 @@ cmd = [bin, "bench", "train-step", "--system", system, "--variant", variant, "--
        "--batch", str(batch), "--steps", str(steps), "--warmup", "1", "--json"]
 # name -> (LAGVAE_MALLOC value, table label)
 modes = {
-    "kept": (None, "src/malloc.rs (kept)"),
+    "kept": (None, "src/platform/malloc.rs (kept)"),
     "one-arena": ("one-arena", "kept, and one arena (`LAGVAE_MALLOC=one-arena`)"),
     "default": ("default", "glibc defaults (`LAGVAE_MALLOC=default`)"),
 }

@@ -7,7 +7,7 @@
 #   scripts/slurm-local.sh env     # print the export line clients need
 # State lives in $LAGVAE_SLURM_DIR (default /tmp/lagvae-slurm): slurm.conf,
 # logs, pids. Clients need SLURM_CONF=$LAGVAE_SLURM_DIR/slurm.conf.
-# `start` never installs anything (the tests call it); see docs/slurm.md.
+# `start` never installs anything (the tests call it); see docs/sweeps.md.
 set -euo pipefail
 dir="${LAGVAE_SLURM_DIR:-/tmp/lagvae-slurm}"
 conf="$dir/slurm.conf"

@@ -14,7 +14,7 @@ fn main() {
     }
     // Mesa's llvmpipe spawns its own raster threads per context; our workers
     // already use every core, and measured single-context speed is best with
-    // none (notes/mujoco-egl.md). Set before any thread or EGL context exists.
+    // none (docs/performance.md). Set before any thread or EGL context exists.
     if std::env::var_os("LP_NUM_THREADS").is_none() {
         std::env::set_var("LP_NUM_THREADS", "0");
     }

@@ -1,4 +1,4 @@
-//! The reference equations of motion in closed form (paper-facts section 1):
+//! The reference equations of motion in closed form (docs/paper.md):
 //! mass matrix M(q), its derivatives, potential V(q) and input matrix g(q).
 //! The MJCF files must reproduce these; tests check it, and the controller and
 //! the 2-DOF Lagrangian tests use them as the "true model".
@@ -125,7 +125,7 @@ impl TrueModel {
     }
 
     /// qddot = M^-1 (g u - Mdot qdot + 1/2 d(qdot^T M qdot)/dq - dV/dq): the
-    /// corrected Lagrangian equation of paper-facts section 3.
+    /// corrected Lagrangian equation of docs/paper.md.
     pub fn acceleration(&self, state: &[f64], u: &[f64]) -> Vec<f64> {
         let n = state.len() / 2;
         let (q, qd) = state.split_at(n);

@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use std::fmt;
 use std::str::FromStr;
 
-/// Length of one frame in seconds (paper-facts section 1).
+/// Length of one frame in seconds (docs/paper.md).
 pub const DT: f64 = 0.05;
 
 /// Time of frame `i` in seconds; divides by the frame rate so that printed
@@ -132,7 +132,7 @@ pub struct SystemSpec {
     /// Rejection rule: a trajectory is dropped when some frame has
     /// |state[i]| >= bound[i] (the reference's rules).
     pub state_bounds: &'static [Option<f64>],
-    /// The paper's swing-up task and gains (paper-facts section 6).
+    /// The paper's swing-up task and gains (docs/paper.md).
     pub control: ControlDefaults,
 }
 

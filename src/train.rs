@@ -23,7 +23,9 @@ pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
 }
 
 /// Trains `cfg` in `run`, from scratch or (`resume`) from its latest
-/// checkpoint; calls `on_step` after every step. Returns the final state.
+/// checkpoint, starting afresh when `resume` finds none (what sweeps want;
+/// `lagvae train --resume` refuses that case itself); calls `on_step` after
+/// every step. Returns the final state.
 pub fn train(
     cfg: &Config,
     run: &RunDir,

@@ -214,9 +214,16 @@ fn bad_input_is_one_line_and_exit_code_2() {
             format!("inspect {ds}/absent.safetensors"),
             "absent.safetensors",
         ),
+        // --resume of a folder with nothing to resume (a typo) is refused
+        // before anything trains, naming the folder.
+        (
+            format!("train configs/pendulum/cavae.yaml --out {ds}/typo --resume --rerun off"),
+            "typo holds no checkpoint to resume",
+        ),
     ] {
         line_fails_with(&line, needle);
     }
+    assert!(!d.join("typo").exists(), "the refused run wrote nothing");
 
     // Truncated and foreign data set files.
     let good = d.join("good");

@@ -205,11 +205,11 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     );
     // A velocity filter is used and recorded; one outside its range is refused.
     for predict in [Prediction::Constant, Prediction::Learned] {
-        let filter = lagvae::control::VelocityFilter {
+        let filter = lagvae::control::VelocityFilter(lagvae::run::config::FilterConfig {
             alpha: 0.5,
             beta: 0.1,
             predict,
-        };
+        });
         let (s, eps) = control_run(
             &run,
             &ControlRequest {
@@ -224,11 +224,13 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
         assert!(observed.into_iter().all(|x| x.is_finite()), "{predict:?}");
     }
     let e = bad(ControlRequest {
-        filter: Some(lagvae::control::VelocityFilter {
-            alpha: 0.0,
-            beta: 0.1,
-            predict: Prediction::Constant,
-        }),
+        filter: Some(lagvae::control::VelocityFilter(
+            lagvae::run::config::FilterConfig {
+                alpha: 0.0,
+                beta: 0.1,
+                predict: Prediction::Constant,
+            },
+        )),
         ..Default::default()
     });
     assert!(e.contains("--filter"), "{e}");
@@ -266,12 +268,11 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
 
 #[test]
 fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
-    use lagvae::control::VelocityFilter;
-    let f = VelocityFilter {
+    let f = lagvae::control::VelocityFilter(lagvae::run::config::FilterConfig {
         alpha: 0.5,
         beta: 0.1,
         predict: lagvae::run::config::FilterPrediction::Constant,
-    };
+    });
     let dt = 0.05;
     // A cart at 0.6 m/s seen through a 0.075 m pixel grid (and a pole angle
     // at 2 rad/s): the plain difference jumps between 0 and 1.5 m/s.
@@ -311,11 +312,11 @@ fn the_velocity_filter_smooths_pixel_steps_and_tracks_through_the_angle_wrap() {
     );
     assert!(sf < sp / 3.0, "filtered sd {sf}, plain sd {sp}");
     // Outside the stable range it is refused, naming the key.
-    let e = VelocityFilter {
+    let e = lagvae::control::VelocityFilter(lagvae::run::config::FilterConfig {
         alpha: 0.9,
         beta: 2.5,
         predict: lagvae::run::config::FilterPrediction::Constant,
-    }
+    })
     .check("--filter")
     .unwrap_err()
     .to_string();

@@ -263,3 +263,97 @@ fn the_readme_map_names_every_module_and_only_real_paths() {
         "the README's map names missing paths: {bad:?}"
     );
 }
+
+/// The repository's text files a reader follows references in.
+fn text_files() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = vec![root.join("README.md"), root.join(".ci/run")];
+    for dir in [
+        "src", "configs", "tests", "results", "docs", "scripts", "benches",
+    ] {
+        let mut stack = vec![root.join(dir)];
+        while let Some(d) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&d) else {
+                continue;
+            };
+            for e in entries {
+                let p = e.unwrap().path();
+                let ext = p.extension().and_then(|x| x.to_str()).unwrap_or("");
+                if p.is_dir() {
+                    stack.push(p);
+                } else if matches!(ext, "rs" | "md" | "yaml" | "sh" | "py" | "toml") {
+                    files.push(p);
+                }
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn every_reference_points_into_the_repository() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // Spelled in pieces so this file does not name them itself.
+    let outside = [
+        ["paper", "-facts"].concat(),
+        ["../", "shared"].concat(),
+        ["notes", "/"].concat(),
+    ];
+    let roots = [
+        "src/",
+        "docs/",
+        "results/",
+        "configs/",
+        "tests/",
+        "scripts/",
+        "models/",
+        "pretrained/",
+        "benches/",
+    ];
+    let mut bad = Vec::new();
+    for f in text_files() {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        let rel = f.strip_prefix(root).unwrap().display().to_string();
+        for o in &outside {
+            if text.contains(o.as_str()) {
+                bad.push(format!("{rel}: names {o}"));
+            }
+        }
+        // Markdown links, relative to the file.
+        if rel.ends_with(".md") {
+            for part in text.split("](").skip(1) {
+                let target = part.split(')').next().unwrap_or("");
+                let target = target.split('#').next().unwrap_or("");
+                if target.is_empty() || target.contains("://") {
+                    continue;
+                }
+                if !f.parent().unwrap().join(target).exists() {
+                    bad.push(format!("{rel}: link to {target}"));
+                }
+            }
+        }
+        // Paths from the repository's root, in backticks.
+        for (k, span) in text.split('`').enumerate() {
+            let path = span
+                .split_whitespace()
+                .find(|w| roots.iter().any(|r| w.starts_with(r)));
+            let Some(path) = path.filter(|_| k % 2 == 1) else {
+                continue;
+            };
+            let path = path.trim_end_matches([',', ';', ':', ')', '.', ']']);
+            if path.contains(['<', '*', '{', '$', '[', '|']) || path.contains("...") {
+                continue;
+            }
+            if !root.join(path).exists() && !root.join(path.trim_end_matches('/')).exists() {
+                bad.push(format!("{rel}: `{path}`"));
+            }
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{} references lead nowhere:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}

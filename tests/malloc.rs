@@ -1,4 +1,4 @@
-//! The allocator settings of `src/malloc.rs`: a large buffer freed at the end
+//! The allocator settings of `src/platform/malloc.rs`: a large buffer freed at the end
 //! of one step is reused by the next without its pages faulting in again.
 
 /// Minor page faults of this process so far (`/proc/self/stat`, field 10).

@@ -12,7 +12,7 @@ use lagvae::physics::TrueModel;
 use lagvae::system::{CoordKind, SystemKind};
 use rand::{Rng, SeedableRng};
 
-/// The true pendulum (paper-facts section 1) as Lagrangian parts:
+/// The true pendulum (docs/paper.md) as Lagrangian parts:
 /// M = 1/3, V = 5 cos phi, g = 1.
 struct TruePendulum;
 

@@ -1,5 +1,5 @@
 //! MuJoCo's dynamics of our MJCF files equal the reference equations of
-//! paper-facts section 1.
+//! docs/paper.md.
 mod common;
 
 use lagvae::physics::TrueModel;

@@ -1,4 +1,4 @@
-# Lagrangian caVAE on the fully actuated acrobot (paper-facts section 3).
+# Lagrangian caVAE on the fully actuated acrobot (docs/paper.md).
 # Data: lagvae generate --system acrobot --out data/acrobot
 # Link 1: von Mises angle from the red channel; link 2: von Mises absolute
 # angle from the green channel read through an attention window centred on
@@ -33,7 +33,7 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
-control:                  # energy-based swing-up (paper-facts section 6)
+control:                  # energy-based swing-up (docs/paper.md)
   start: [0.0, 0.0, 0.0, 0.0]   # [phi1, phi2, phi1dot, phi2dot]: hanging down
   goal: [3.14, 0.0]             # upright
   kp: [35.0, 20.0]

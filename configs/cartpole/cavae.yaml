@@ -1,4 +1,4 @@
-# Lagrangian caVAE on the fully actuated cartpole (paper-facts section 3).
+# Lagrangian caVAE on the fully actuated cartpole (docs/paper.md).
 # Data: lagvae generate --system cartpole --out data/cartpole
 # Cart: Gaussian position r from the red channel; pole: von Mises angle phi
 # from the green channel read through an attention window centred on the cart.
@@ -29,7 +29,7 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
-control:                  # energy-based swing-up (paper-facts section 6)
+control:                  # energy-based swing-up (docs/paper.md)
   start: [0.9, 3.14, 0.0, 0.0]  # [r, phi, rdot, phidot]: pole hanging down
   goal: [0.0, 0.0]              # centred, upright
   kp: [5.0, 29.0]

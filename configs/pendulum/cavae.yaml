@@ -1,4 +1,4 @@
-# Lagrangian caVAE on the pendulum (paper-facts section 3).
+# Lagrangian caVAE on the pendulum (docs/paper.md).
 # Data: lagvae generate --system pendulum --out data/pendulum
 system: pendulum
 data: data/pendulum
@@ -25,7 +25,7 @@ train:
   threads: 0              # 0: all cores
 eval:
   integrator: rk4
-control:                  # energy-based swing-up (paper-facts section 6)
+control:                  # energy-based swing-up (docs/paper.md)
   start: [3.14, 0.0]      # [phi, phidot]: hanging down
   goal: [0.0]             # upright
   kp: [6.0]

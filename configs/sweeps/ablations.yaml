@@ -1,4 +1,4 @@
-# The paper's ablation table (paper-facts section 5) with 3 seeds: every
+# The paper's ablation table (docs/paper.md) with 3 seeds: every
 # variant on every system with the variant configs' full schedules. Long:
 # 11-90 hours a cartpole/acrobot trial on one CPU core, 490-1000 for PAIG;
 # about 110-127 days in all on 2 cores (results/reproduce_full_estimate.md).

@@ -89,14 +89,16 @@ pub fn control(a: ControlArgs) -> Result<()> {
         kd: vector("--kd", &a.kd)?,
         tuned: a.gains == GainSet::Tuned,
         filter: match vector("--filter", &a.filter)? {
-            Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter {
-                alpha: v[0],
-                beta: v[1],
-                predict: match a.filter_predict {
-                    FilterPredict::Constant => lagvae::run::config::FilterPrediction::Constant,
-                    FilterPredict::Learned => lagvae::run::config::FilterPrediction::Learned,
+            Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter(
+                lagvae::run::config::FilterConfig {
+                    alpha: v[0],
+                    beta: v[1],
+                    predict: match a.filter_predict {
+                        FilterPredict::Constant => lagvae::run::config::FilterPrediction::Constant,
+                        FilterPredict::Learned => lagvae::run::config::FilterPrediction::Learned,
+                    },
                 },
-            }),
+            )),
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
             None => None,
         },

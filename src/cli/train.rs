@@ -22,6 +22,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Like --resume, but start a fresh run when --out holds no checkpoint
+    /// yet (what sweeps and requeued jobs want).
+    #[arg(long, conflicts_with = "resume")]
+    resume_or_start: bool,
     /// rerun logging: off, save (RUN/run.rrd), spawn (a viewer, and the
     /// file) or connect[=HOST:PORT] (a running viewer, and the file).
     #[arg(long, default_value = "save", value_name = "MODE")]
@@ -45,6 +49,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
         PathBuf::from("runs").join(format!("{system}-{stem}"))
     });
     let run = lagvae::run::RunDir::new(&out);
+    if a.resume && !lagvae::run::checkpoint::exists(&run.latest()) {
+        // A mistyped folder would otherwise start the whole schedule afresh.
+        anyhow::bail!(lagvae::Error::invalid(
+            "--resume",
+            format!(
+                "{} holds no checkpoint to resume (--resume-or-start starts a fresh run there instead)",
+                out.display()
+            )
+        ));
+    }
     // Counted in steps, not epochs: a PAIG epoch is an hour here, and the
     // ETA should move within it. The length is known at the first step.
     let bar = indicatif::ProgressBar::new(0);
@@ -61,7 +75,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let state = lagvae::train::train_observed(
         &cfg,
         &run,
-        a.resume,
+        a.resume || a.resume_or_start,
         &mut |s| {
             log.step(s);
             let first = bar.length() == Some(0);

@@ -1,5 +1,5 @@
 //! The alpha-beta filter that turns successive encodings into velocities.
-use crate::run::config::{FilterConfig, FilterPrediction};
+use crate::run::config::FilterConfig;
 
 /// An alpha-beta filter of the encoded coordinates, for the velocities:
 /// each frame the track is predicted one step (at constant velocity, or by
@@ -9,36 +9,19 @@ use crate::run::config::{FilterConfig, FilterPrediction};
 /// moves in steps of 0.075 m) into velocity spikes of 1.5 m/s that the
 /// derivative gain amplifies; the filter trades them for a short lag.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VelocityFilter {
-    /// Position correction, in (0, 1].
-    pub alpha: f64,
-    /// Velocity correction, in (0, 4 - 2 alpha) (the filter's stable range).
-    pub beta: f64,
-    /// How the track is predicted one step.
-    #[serde(default)]
-    pub predict: FilterPrediction,
-}
+#[serde(transparent)]
+pub struct VelocityFilter(pub FilterConfig);
 
 impl From<FilterConfig> for VelocityFilter {
     fn from(c: FilterConfig) -> Self {
-        Self {
-            alpha: c.alpha,
-            beta: c.beta,
-            predict: c.predict,
-        }
+        Self(c)
     }
 }
 
 impl VelocityFilter {
     /// Refuses values outside the stable range, naming `key`.
     pub fn check(&self, key: &str) -> crate::error::Result<()> {
-        FilterConfig {
-            alpha: self.alpha,
-            beta: self.beta,
-            predict: self.predict,
-        }
-        .check(key)
+        self.0.check(key)
     }
 
     /// One update of the track (q, qdot) by a measurement of q taken `dt`
@@ -68,8 +51,8 @@ impl VelocityFilter {
         for j in 0..q.len() {
             let d = measured[j] - q[j];
             let r = if angle[j] { d.sin().atan2(d.cos()) } else { d };
-            q1.push(q[j] + self.alpha * r);
-            v1.push(v[j] + self.beta * r / dt);
+            q1.push(q[j] + self.0.alpha * r);
+            v1.push(v[j] + self.0.beta * r / dt);
         }
         (q1, v1)
     }

@@ -1,4 +1,4 @@
-//! Energy-based control from images (paper-facts section 6): the learned
+//! Energy-based control from images (docs/paper.md): the learned
 //! potential is cancelled and replaced by a quadratic-like one around the
 //! goal, with damping,
 //!

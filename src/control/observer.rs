@@ -143,7 +143,7 @@ impl<'a> ImageObserver<'a> {
             self.track = Some((measured, diff.clone()));
             return diff;
         };
-        let (q1, v1) = match f.predict {
+        let (q1, v1) = match f.0.predict {
             FilterPrediction::Learned if !self.last_u.is_empty() => {
                 let predicted = self.predict_learned(&q, &v);
                 f.correct((&predicted.0, &predicted.1), &measured, &angle, DT)

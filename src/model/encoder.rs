@@ -205,7 +205,7 @@ impl Code {
 }
 
 /// Velocity of a coordinate from the means of two successive frames: for an
-/// angle (-(cos1 - cos0) sin0 + (sin1 - sin0) cos0) / dt (paper-facts
+/// angle (-(cos1 - cos0) sin0 + (sin1 - sin0) cos0) / dt (docs/paper.md
 /// section 3), for a position (r1 - r0) / dt. [B, 1].
 pub fn velocity(c0: &Code, c1: &Code, dt: f64) -> Tensor<2> {
     let (m0, m1) = (c0.mean_embedding(), c1.mean_embedding());

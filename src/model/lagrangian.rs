@@ -1,6 +1,6 @@
 //! Lagrangian dynamics with control on the embedding e(q) of the coordinates
 //! (cos, sin for angles, r for positions), the corrected equation of
-//! paper-facts section 3:
+//! docs/paper.md:
 //!
 //!   qddot = M^-1 ( g(q) u - Mdot qdot + 1/2 d(qdot^T M qdot)/dq - dV/dq ).
 //!

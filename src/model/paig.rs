@@ -1,5 +1,5 @@
 //! The PAIG baseline's parts (Physics-as-Inverse-Graphics, Jaques et al.,
-//! ICLR 2020; paper-facts section 4): a U-Net gives one soft mask per object
+//! ICLR 2020; docs/paper.md): a U-Net gives one soft mask per object
 //! (plus the background), a small MLP reads each masked image and gives that
 //! object's 2-D Cartesian position; the decoder moves each object's learned
 //! content and mask there by translation only and composites them over a

@@ -1,5 +1,5 @@
 //! The paper's numbers and names that the harness reports against
-//! (paper-facts sections 4 and 5).
+//! (docs/paper.md).
 use crate::system::SystemKind;
 
 pub mod figures;
@@ -15,7 +15,7 @@ pub const VARIANTS: [(&str, &str); 7] = [
     ("paig", "PAIG"),
 ];
 
-/// The paper's train / test per-pixel MSE x 1e-3 (paper-facts section 5).
+/// The paper's train / test per-pixel MSE x 1e-3 (docs/paper.md).
 pub fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
     use SystemKind::*;
     Some(match (variant, system) {

@@ -192,7 +192,7 @@ fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
     let out = opts.work.join("runs").join(mode).join("ablations");
     let out = std::path::absolute(&out).map_err(|e| Error::io(&out, e))?;
     let yaml = format!(
-        "# Written by `lagvae reproduce{}`: the ablation table (paper-facts section 5).\nsystems: [{}]\nvariants: [{}]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [{}]\nset:\n{}",
+        "# Written by `lagvae reproduce{}`: the ablation table (docs/paper.md).\nsystems: [{}]\nvariants: [{}]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [{}]\nset:\n{}",
         if opts.quick { " --quick" } else { "" },
         systems.join(", "),
         variants.join(", "),

@@ -134,7 +134,7 @@ impl Report<'_> {
                 );
             }
         }
-        let _ = writeln!(md, "\n## Ablations (paper-facts section 5)\n");
+        let _ = writeln!(md, "\n## Ablations (docs/paper.md)\n");
         let _ = writeln!(
         md,
         "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). Per-pixel MSE x 1e-3, train / test:\n",
@@ -164,7 +164,7 @@ impl Report<'_> {
         }
         let _ = writeln!(
             md,
-            "\n## Energy-based control from images (paper-facts section 6)\n"
+            "\n## Energy-based control from images (docs/paper.md)\n"
         );
         let _ = writeln!(
         md,

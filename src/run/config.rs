@@ -27,7 +27,7 @@ pub struct Config {
     pub control: Option<ControlConfig>,
 }
 
-/// The swing-up task and gains of `lagvae control` (paper-facts section 6).
+/// The swing-up task and gains of `lagvae control` (docs/paper.md).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlConfig {
@@ -120,7 +120,7 @@ impl ControlConfig {
     }
 }
 
-/// Training hyper-parameters (paper-facts section 3).
+/// Training hyper-parameters (docs/paper.md).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {

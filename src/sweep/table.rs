@@ -108,7 +108,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
     }
     let mut md = format!(
-        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (paper-facts section 5).\n\n",
+        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (docs/paper.md).\n\n",
         sweep.path.display()
     );
     let mut csv = String::from(
@@ -254,7 +254,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         md.push_str(&format!("\nA record left out: {why}.\n"));
     }
     if !paper_rows.is_empty() {
-        md.push_str("\nThe paper's numbers for the same rows (paper-facts section 5; its training schedules, not this sweep's):\n\n");
+        md.push_str("\nThe paper's numbers for the same rows (docs/paper.md; its training schedules, not this sweep's):\n\n");
         md.push_str(&table_head(&systems));
         md.push_str(&paper_rows);
     }

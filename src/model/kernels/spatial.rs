@@ -2,7 +2,7 @@
 //! bilinear sampling fused into one kernel, with its own hand-written
 //! backward, registered as a custom autodiff operation of burn's flex
 //! backend. Built from generic tensor ops the same sampler costs ~40 ops and
-//! 4-9x the time (notes/burn.md); [`crate::model::spatial::sample_shared`] picks
+//! 4-9x the time (docs/performance.md); [`crate::model::spatial::sample_shared`] picks
 //! this path on flex devices and keeps the generic one elsewhere.
 use super::flex_data::{on_floats, tensor, Real};
 use burn::backend::autodiff::{
