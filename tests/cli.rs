@@ -373,3 +373,26 @@ fn the_eval_report_renders_as_the_markdown_lagvae_eval_prints() {
         "{md}"
     );
 }
+
+#[test]
+fn docs_cli_md_is_the_binarys_current_help() {
+    let out = lagvae(&["cli-doc"]);
+    assert!(out.status.success());
+    let now = String::from_utf8(out.stdout).unwrap();
+    let committed = std::fs::read_to_string("docs/cli.md").unwrap();
+    assert!(
+        now == committed,
+        "docs/cli.md is stale: run `target/release/lagvae cli-doc > docs/cli.md`"
+    );
+    for cmd in [
+        "generate",
+        "train",
+        "eval",
+        "predict",
+        "control",
+        "sweep",
+        "reproduce",
+    ] {
+        assert!(now.contains(&format!("## lagvae {cmd}\n")), "{cmd}");
+    }
+}

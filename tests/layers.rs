@@ -218,8 +218,8 @@ fn the_readme_map_names_every_module_and_only_real_paths() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
     let start = readme
-        .find("## Layout")
-        .expect("README has a Layout section");
+        .find("## How the code is laid out")
+        .expect("README has its module map");
     let map = &readme[start..];
     let map = &map[..map[3..].find("\n## ").map_or(map.len(), |i| i + 3)];
     let mut missing = Vec::new();

@@ -151,7 +151,7 @@ fn cli_markdown() -> String {
     ));
     let names: Vec<String> = top
         .get_subcommands()
-        .filter(|c| !c.is_hide_set())
+        .filter(|c| !c.is_hide_set() && c.get_name() != "help")
         .map(|c| c.get_name().to_string())
         .collect();
     for name in names {

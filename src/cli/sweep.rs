@@ -44,7 +44,7 @@ pub struct SweepArgs {
     /// Run trial I alone in this process (what the executors call).
     #[arg(long, value_name = "I")]
     trial: Option<usize>,
-    /// A records folder (e.g. results/sweeps/NAME, to commit): each trial
+    /// A records folder (e.g. results/sweeps/<name>, to commit): each trial
     /// finished here writes its record there (a few kB: identity, resolved
     /// config, budget, eval.json), and a trial recorded there counts as
     /// finished, so sessions or machines without a shared disk make one
