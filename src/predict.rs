@@ -1,7 +1,7 @@
 //! Long-horizon prediction: from the first two frames of a test trajectory,
 //! an RK4 rollout of the learned dynamics, decoded frame by frame, against
 //! the simulator's own continuation of the same true state.
-use crate::data::DataSet;
+use crate::data::{true_frames, DataSet};
 use crate::error::{Error, Result};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
@@ -118,19 +118,9 @@ pub fn rollout_against_truth(
     (sim, renderer): (&mut Simulator, &mut FrameRenderer),
     device: &Device,
 ) -> Result<Rollout> {
-    let (traj, control) = which;
+    let control = which.1;
     let spec = ds.spec();
-    let s0: Vec<f64> = ds
-        .state(control, traj, 0)
-        .iter()
-        .map(|&x| x as f64)
-        .collect();
-    let u: Vec<f64> = ds.control(control).iter().map(|&x| x as f64).collect();
-    let states = sim.rollout(&s0, &u, steps + 1)?;
-    let truth: Vec<Vec<u8>> = states
-        .iter()
-        .map(|s| renderer.render_state(sim, s))
-        .collect::<Result<_>>()?;
+    let (states, truth) = true_frames(ds, which, steps, (sim, renderer))?;
     // The model sees only the first two frames.
     let px = spec.image.len();
     let frame = |f: &[u8]| {

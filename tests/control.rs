@@ -22,14 +22,8 @@ fn the_true_model_on_true_states_swings_every_system_up() {
         // gains with the control held for 0.05 s limit-cycle against the
         // actuator range, so this test gives it gains for the true scale.
         let gains = match kind {
-            SystemKind::Cartpole => Gains {
-                kp: vec![5.0, 10.0],
-                kd: vec![3.0, 2.0],
-            },
-            _ => Gains {
-                kp: task.kp.clone(),
-                kd: task.kd.clone(),
-            },
+            SystemKind::Cartpole => Gains::diagonal(vec![5.0, 10.0], vec![3.0, 2.0]),
+            _ => Gains::diagonal(task.kp.clone(), task.kd.clone()),
         };
         // From exactly hanging down the loop first has to leave an
         // equilibrium of the shaped potential, slowly: 200 steps.
@@ -74,6 +68,107 @@ impl<F: Fn(&TrueModel, &[f64]) -> nalgebra::DVector<f64>> lagvae::control::Contr
     fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
         lagvae::control::ControlModel::input_matrix(&self.0, e)
     }
+    fn mass_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+        lagvae::control::ControlModel::mass_matrix(&self.0, e)
+    }
+}
+
+/// The true model with M, V and g all multiplied by `c`: the same motion,
+/// which is all images can tell a learned model (it is learned up to this).
+struct Scaled(TrueModel, f64);
+
+impl lagvae::control::ControlModel for Scaled {
+    fn kinds(&self) -> Vec<lagvae::system::CoordKind> {
+        lagvae::control::ControlModel::kinds(&self.0)
+    }
+    fn potential_grad(&self, e: &[f64]) -> nalgebra::DVector<f64> {
+        lagvae::control::ControlModel::potential_grad(&self.0, e) * self.1
+    }
+    fn input_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+        lagvae::control::ControlModel::input_matrix(&self.0, e) * self.1
+    }
+    fn mass_matrix(&self, e: &[f64]) -> nalgebra::DMatrix<f64> {
+        lagvae::control::ControlModel::mass_matrix(&self.0, e) * self.1
+    }
+}
+
+#[test]
+fn auto_gains_give_the_same_controls_at_any_learned_scale() {
+    // Fixed gains act divided by the scale M, V and g were learned at;
+    // gains derived from M(q*) do not.
+    for kind in [
+        SystemKind::Pendulum,
+        SystemKind::Cartpole,
+        SystemKind::Acrobot,
+    ] {
+        let task = ControlConfig::paper(kind);
+        let n = kind.spec().nq();
+        let obs = lagvae::control::Observation {
+            embedding: lagvae::control::embed(
+                &lagvae::control::ControlModel::kinds(&TrueModel::new(kind)),
+                &vec![0.7; n],
+            ),
+            velocity: vec![-0.4; n],
+        };
+        let law = |c: f64, auto: bool| {
+            let model = Scaled(TrueModel::new(kind), c);
+            let gains = if auto {
+                Gains::auto(&model, &task.goal, 3.0, 0.8)
+            } else {
+                Gains::diagonal(task.kp.clone(), task.kd.clone())
+            };
+            lagvae::control::control_law(&model, &obs, &task.goal, &gains)
+        };
+        let (a, b) = (law(1.0, true), law(7.5, true));
+        for (x, y) in a.iter().zip(&b) {
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+                "{kind}: {a:?} {b:?}"
+            );
+        }
+        // The paper's fixed gains do depend on it (so the check above can fail).
+        let (p, q) = (law(1.0, false), law(7.5, false));
+        assert!(
+            p.iter().zip(&q).any(|(x, y)| (x - y).abs() > 1e-3),
+            "{kind}: {p:?} {q:?}"
+        );
+    }
+}
+
+#[test]
+fn auto_gains_swing_every_true_system_up() {
+    // The default frequency and damping, on true states and the
+    // closed-form model: one setting for all three systems.
+    for kind in [
+        SystemKind::Pendulum,
+        SystemKind::Cartpole,
+        SystemKind::Acrobot,
+    ] {
+        let task = ControlConfig::paper(kind);
+        let model = TrueModel::new(kind);
+        let gains = Gains::auto(
+            &model,
+            &task.goal,
+            lagvae::control::AUTO_OMEGA,
+            lagvae::control::AUTO_ZETA,
+        );
+        let mut sim = Simulator::new(kind.spec()).unwrap();
+        let ep = run_episode(
+            &mut sim,
+            &mut TrueStates,
+            &model,
+            &task.start,
+            &task.goal,
+            &gains,
+            200,
+        )
+        .unwrap();
+        assert!(
+            ep.success,
+            "{kind}: final error {:?}, settle error {}, settle velocity {}, clipped {}",
+            ep.final_error, ep.settle_error, ep.settle_velocity, ep.clipped_steps
+        );
+    }
 }
 
 #[test]
@@ -91,10 +186,7 @@ fn without_control_nothing_swings_up() {
         }),
         &task.start,
         &task.goal,
-        &Gains {
-            kp: vec![0.0],
-            kd: vec![0.0],
-        },
+        &Gains::diagonal(vec![0.0], vec![0.0]),
         200,
     )
     .unwrap();
@@ -238,7 +330,7 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     // run's config has them; then used, and --kp still overrides them.
     let tuned = |kp: Option<Vec<f64>>| ControlRequest {
         steps: Some(2),
-        tuned: true,
+        gains: lagvae::control::GainChoice::Tuned,
         kp,
         ..Default::default()
     };
@@ -345,10 +437,7 @@ fn an_episode_whose_control_turns_non_finite_ends_as_a_failure_at_that_step() {
         }),
         &task.start,
         &task.goal,
-        &Gains {
-            kp: task.kp.clone(),
-            kd: task.kd.clone(),
-        },
+        &Gains::diagonal(task.kp.clone(), task.kd.clone()),
         200,
     )
     .unwrap();
@@ -390,6 +479,7 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
                 det_true: Some(1.0),
             }),
             reference: None,
+            horizon: None,
         };
         std::fs::write(
             dir.path().join("eval.json"),

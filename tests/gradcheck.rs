@@ -699,7 +699,9 @@ fn the_translation_kernel_equals_the_spatial_transformer_and_finite_differences(
     let content: Vec<f64> = (0..h * w).map(|_| rng.random_range(0.0..1.0)).collect();
     // Shifts inside, across the edges, exactly on pixel steps, and far off.
     let mut shifts: Vec<f64> = (0..12).map(|_| rng.random_range(-1.4..1.4)).collect();
+    // Off in one axis only (a diverged rollout's): nothing drawn.
     shifts.extend([0.0, 0.0, 2.0 / 7.0, -1.0 / 3.0, 3.0, -3.0, -1.1, 0.9]);
+    shifts.extend([-12.0, 0.1, 0.2, 15.0, 40.0, -0.3, -0.4, -25.0]);
     let n = shifts.len() / 2;
     let weights: Vec<f64> = (0..n * h * w)
         .map(|_| rng.random_range(-1.0..1.0))

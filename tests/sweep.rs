@@ -236,9 +236,16 @@ fn a_small_sweep_completes_writes_its_table_and_skips_finished_trials() {
         .expect(&md);
     assert!(row.contains(&want), "{row}");
     let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
+    let column = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "test_windows_diverged")
+        .expect(&csv);
     let last = |variant: &str| {
         let line = csv.lines().find(|l| l.starts_with(variant)).expect(&csv);
-        line.rsplit(',').next().unwrap().to_string()
+        line.split(',').nth(column).unwrap().to_string()
     };
     assert_eq!(
         (last("caae,"), last("cavae,")),

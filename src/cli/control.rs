@@ -1,6 +1,7 @@
 //! `lagvae control`.
 use anyhow::Result;
 use clap::Args;
+use lagvae::control::GainChoice;
 use lagvae::system::parse_vector;
 use lagvae::viewer::{RerunMode, RunLog};
 use std::path::PathBuf;
@@ -21,6 +22,9 @@ enum GainSet {
     Paper,
     /// Tuned for this model (control.tuned).
     Tuned,
+    /// Derived from the learned mass matrix at the encoded goal:
+    /// Kp = M(q*) omega^2, Kd = M(q*) 2 zeta omega (no tuning; scale-free).
+    Auto,
 }
 
 #[derive(Debug, Args)]
@@ -51,10 +55,17 @@ pub struct ControlArgs {
     /// Derivative gains, one per coordinate (default: the config's control.kd).
     #[arg(long, value_name = "K1,K2", allow_hyphen_values = true)]
     kd: Option<String>,
-    /// Which gains --kp / --kd default to: the paper's (control.kp, control.kd)
-    /// or those tuned for this model (control.tuned).
+    /// Which gains --kp / --kd default to: the paper's (control.kp, control.kd),
+    /// those tuned for this model (control.tuned), or derived from the learned
+    /// model at the goal (auto).
     #[arg(long, value_enum, default_value = "paper")]
     gains: GainSet,
+    /// Closed-loop natural frequency of --gains auto, rad/s.
+    #[arg(long, default_value_t = lagvae::control::AUTO_OMEGA)]
+    omega: f64,
+    /// Closed-loop damping ratio of --gains auto.
+    #[arg(long, default_value_t = lagvae::control::AUTO_ZETA)]
+    zeta: f64,
     /// Velocities from an alpha-beta filter of the encodings (the paper's:
     /// their plain difference; default: control.tuned.filter with --gains tuned).
     #[arg(long, value_name = "ALPHA,BETA")]
@@ -87,7 +98,14 @@ pub fn control(a: ControlArgs) -> Result<()> {
         dir: None,
         kp: vector("--kp", &a.kp)?,
         kd: vector("--kd", &a.kd)?,
-        tuned: a.gains == GainSet::Tuned,
+        gains: match a.gains {
+            GainSet::Paper => GainChoice::Paper,
+            GainSet::Tuned => GainChoice::Tuned,
+            GainSet::Auto => GainChoice::Auto {
+                omega: a.omega,
+                zeta: a.zeta,
+            },
+        },
         filter: match vector("--filter", &a.filter)? {
             Some(v) if v.len() == 2 => Some(lagvae::control::VelocityFilter(
                 lagvae::run::config::FilterConfig {
@@ -113,13 +131,15 @@ pub fn control(a: ControlArgs) -> Result<()> {
         lagvae::viewer::log_control(&log, spec, ep)?;
     }
     log.finish()?;
-    for (i, r) in summary.results.iter().enumerate().take(10) {
-        eprintln!(
-            "start {i}: final error {:?}, clipped {} of {} steps, {}",
+    // A few episodes, then the rate; every episode is in summary.json.
+    for (i, r) in summary.results.iter().enumerate().take(5) {
+        say!(
+            "start {i}: final error {}, clipped {} of {} steps, {}",
             r.final_error
                 .iter()
                 .map(|e| format!("{e:.3}"))
-                .collect::<Vec<_>>(),
+                .collect::<Vec<_>>()
+                .join(" "),
             r.clipped_steps,
             summary.steps,
             match (r.success, r.diverged_at) {
@@ -129,16 +149,37 @@ pub fn control(a: ControlArgs) -> Result<()> {
             }
         );
     }
+    if summary.results.len() > 5 {
+        say!("... {} more", summary.results.len() - 5);
+    }
     if let Some(w) = lagvae::eval::orientation_warning(&run.root, &summary.goal) {
         eprintln!("warning: {w}");
     }
-    eprintln!(
-        "{}: success rate {:.1} % of {} start(s) ({})",
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.3}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    say!(
+        "{}: success rate {:.1} % of {} start(s), {} steps, {} gains (kp {}, kd {}{}); {}",
         summary.system,
         100.0 * summary.success_rate,
         summary.starts,
+        summary.steps,
+        summary.gain_set,
+        fmt(&summary.gains.kp),
+        fmt(&summary.gains.kd),
+        if summary.gains.mass.is_some() {
+            ", times the learned M(q*)"
+        } else {
+            ""
+        },
         summary.criterion
     );
-    say!("{}", serde_json::to_string(&summary)?);
+    say!(
+        "every episode: {}",
+        run.root.join("control").join("summary.json").display()
+    );
     Ok(())
 }

@@ -8,14 +8,47 @@ use crate::system::CoordKind;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
 
-/// The controller's diagonal gains.
+/// The controller's gains: diagonal, or diagonal rates shaped by a
+/// mass matrix (`--gains auto`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Gains {
     /// Proportional gains, one per coordinate.
     pub kp: Vec<f64>,
     /// Derivative gains, one per coordinate.
     pub kd: Vec<f64>,
+    /// M(q*) row by row, multiplying the gain terms: with kp = w^2 and
+    /// kd = 2 z w, every coordinate then settles like a damped oscillator
+    /// of frequency w and damping ratio z near the goal, whatever common
+    /// scale M, V and g were learned at. None: the plain diagonal gains.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<Vec<f64>>,
 }
+
+impl Gains {
+    /// Diagonal gains.
+    pub fn diagonal(kp: Vec<f64>, kd: Vec<f64>) -> Self {
+        Self { kp, kd, mass: None }
+    }
+
+    /// Gains derived from the model at the goal (`--gains auto`): rates
+    /// w^2 and 2 z w shaped by M(q*), so that near q* the closed loop is
+    /// M(q*) (qddot + 2 z w qdot + w^2 e) = 0 for every coordinate.
+    pub fn auto(model: &dyn ControlModel, goal: &[f64], omega: f64, zeta: f64) -> Self {
+        let kinds = model.kinds();
+        let n = kinds.len();
+        let m = model.mass_matrix(&embed(&kinds, goal));
+        Self {
+            kp: vec![omega * omega; n],
+            kd: vec![2.0 * zeta * omega; n],
+            mass: Some(m.transpose().iter().copied().collect()),
+        }
+    }
+}
+
+/// The closed-loop natural frequency (rad/s) of `--gains auto` unless given.
+pub const AUTO_OMEGA: f64 = 4.0;
+/// The closed-loop damping ratio of `--gains auto` unless given.
+pub const AUTO_ZETA: f64 = 1.0;
 
 /// What the controller knows at one step, in the model's coordinates:
 /// the embedding (cos, sin per angle, the value per position) and qdot.
@@ -36,6 +69,8 @@ pub trait ControlModel {
     fn potential_grad(&self, e: &[f64]) -> DVector<f64>;
     /// g(q) [n, m].
     fn input_matrix(&self, e: &[f64]) -> DMatrix<f64>;
+    /// M(q) [n, n].
+    fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64>;
 }
 
 /// Coordinates from an embedding (atan2 for angles).
@@ -85,6 +120,10 @@ impl ControlModel for TrueModel {
 
     fn input_matrix(&self, e: &[f64]) -> DMatrix<f64> {
         TrueModel::input_matrix(self, &coordinates(&self.kinds(), e))
+    }
+
+    fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
+        TrueModel::mass(self, &coordinates(&self.kinds(), e))
     }
 }
 
@@ -143,9 +182,20 @@ impl ControlModel for LearnedControl<'_> {
         let v: Vec<f32> = g.try_into_vec_as::<f32>().expect("float tensor");
         DMatrix::from_row_iterator(n, m, v.into_iter().map(f64::from))
     }
+
+    fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
+        let parts = self.model.parts().expect("checked in new");
+        let et = self.tensor(e);
+        let t = self.model.embedding().tangents(et.clone());
+        let (m, _) = parts.mass_jvp(et, t);
+        let [_, n, _] = m.dims();
+        let v: Vec<f32> = m.try_into_vec_as::<f32>().expect("float tensor");
+        DMatrix::from_row_iterator(n, n, v.into_iter().map(f64::from))
+    }
 }
 
-/// The control law, unclipped: g^T (g g^T)^-1 (dV/dq - Kp e - Kd qdot),
+/// The control law, unclipped: g^T (g g^T)^-1 (dV/dq - Kp e - Kd qdot)
+/// (with `gains.mass`, dV/dq - M(q*) (kp e + kd qdot)),
 /// computed as the pseudo-inverse of g (the same for the fully actuated
 /// systems here, where g has full row rank, and still defined where a
 /// learned g is near singular).
@@ -167,10 +217,15 @@ pub fn control_law(
         })
         .collect();
     let dv = model.potential_grad(&obs.embedding);
-    let tau = DVector::from_iterator(
+    let pd = DVector::from_iterator(
         n,
-        (0..n).map(|j| dv[j] - gains.kp[j] * err[j] - gains.kd[j] * obs.velocity[j]),
+        (0..n).map(|j| gains.kp[j] * err[j] + gains.kd[j] * obs.velocity[j]),
     );
+    let pd = match &gains.mass {
+        Some(m) => DMatrix::from_row_slice(n, n, m) * pd,
+        None => pd,
+    };
+    let tau = dv - pd;
     let g = model.input_matrix(&obs.embedding);
     let pinv = g
         .clone()

@@ -18,12 +18,52 @@ pub use episode::{
     goal_error, run_episode, Episode, GOAL_TOLERANCE, SETTLE_STEPS, VELOCITY_TOLERANCE,
 };
 pub use filter::VelocityFilter;
-pub use law::{control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation};
+pub use law::{
+    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation, AUTO_OMEGA,
+    AUTO_ZETA,
+};
 pub use observer::{ImageObserver, Observer, TrueStates};
 
 use crate::error::{Error, Result};
 use crate::sim::Simulator;
 use crate::system::SystemSpec;
+
+/// Which gains an episode runs with.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum GainChoice {
+    /// The config's control.kp and control.kd (the paper's).
+    #[default]
+    Paper,
+    /// The config's control.tuned gains and filter, tuned for one model.
+    Tuned,
+    /// Derived from the learned M at the encoded goal ([`Gains::auto`]):
+    /// closed-loop natural frequency omega (rad/s) and damping ratio zeta.
+    Auto {
+        /// Natural frequency, rad/s.
+        omega: f64,
+        /// Damping ratio.
+        zeta: f64,
+    },
+}
+
+impl GainChoice {
+    /// `paper`, `tuned` or `auto`, as the CLI and the report name them.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Tuned => "tuned",
+            Self::Auto { .. } => "auto",
+        }
+    }
+
+    /// Auto gains with the default frequency and damping.
+    pub fn auto() -> Self {
+        Self::Auto {
+            omega: AUTO_OMEGA,
+            zeta: AUTO_ZETA,
+        }
+    }
+}
 
 /// What `lagvae control` was asked for (None: the config's value).
 #[derive(Debug, Clone, Default)]
@@ -40,13 +80,13 @@ pub struct ControlRequest {
     pub seed: u64,
     /// Output folder (default: RUN/control).
     pub dir: Option<std::path::PathBuf>,
-    /// Proportional gains (default: the config's control.kp).
+    /// Proportional gains (default: those of `gains`).
     pub kp: Option<Vec<f64>>,
-    /// Derivative gains (default: the config's control.kd).
+    /// Derivative gains (default: those of `gains`).
     pub kd: Option<Vec<f64>>,
-    /// Start from the config's `control.tuned` gains (and its filter)
-    /// instead of the paper's (`kp` / `kd` / `filter` still override them).
-    pub tuned: bool,
+    /// The gains `kp` / `kd` default to (`kp` / `kd` / `filter` still
+    /// override them).
+    pub gains: GainChoice,
     /// Velocities from an alpha-beta filter of the encodings instead of
     /// their plain difference.
     pub filter: Option<VelocityFilter>,
@@ -79,6 +119,9 @@ pub struct ControlSummary {
     pub system: String,
     /// Goal configuration q*.
     pub goal: Vec<f64>,
+    /// Which gains: `paper`, `tuned` or `auto`.
+    #[serde(default = "paper_name")]
+    pub gain_set: String,
     /// Gains used.
     pub gains: Gains,
     /// The velocity filter used (None: the plain difference of encodings).
@@ -100,6 +143,10 @@ pub struct ControlSummary {
     pub results: Vec<StartResult>,
     /// Files written (strips, GIFs, JSON of the episodes kept in full).
     pub files: Vec<std::path::PathBuf>,
+}
+
+fn paper_name() -> String {
+    "paper".into()
 }
 
 /// Random starting states from the data set's initial distribution (the
@@ -158,24 +205,41 @@ pub fn control_run(
     if req.starts == Some(0) {
         return Err(Error::invalid("--starts", "must be at least 1"));
     }
-    let (kp, kd, filter) = if req.tuned {
-        let t = settings.tuned.clone().ok_or_else(|| {
-            Error::invalid(
-                "--gains",
-                format!(
-                    "tuned: {} has no control.tuned section (kp, kd, note)",
-                    run.config().display()
-                ),
-            )
-        })?;
-        (t.kp, t.kd, t.filter)
-    } else {
-        (settings.kp, settings.kd, None)
+    let learned = LearnedControl::new(&model, &device)?;
+    let mut sim = Simulator::new(spec)?;
+    let mut observer = ImageObserver::new(&model, &sim, &device, None)?;
+    let (mut gains, filter) = match req.gains {
+        GainChoice::Paper => (Gains::diagonal(settings.kp, settings.kd), None),
+        GainChoice::Tuned => {
+            let t = settings.tuned.clone().ok_or_else(|| {
+                Error::invalid(
+                    "--gains",
+                    format!(
+                        "tuned: {} has no control.tuned section (kp, kd, note)",
+                        run.config().display()
+                    ),
+                )
+            })?;
+            (Gains::diagonal(t.kp, t.kd), t.filter)
+        }
+        GainChoice::Auto { omega, zeta } => {
+            if !(omega.is_finite() && omega > 0.0 && zeta.is_finite() && zeta >= 0.0) {
+                return Err(Error::invalid(
+                    "--omega",
+                    format!("auto gains need omega > 0 and zeta >= 0, got {omega} and {zeta}"),
+                ));
+            }
+            // M at the goal as the controller sees it: the encoded goal image.
+            let q_goal = observer.goal(&mut sim, &goal)?;
+            (Gains::auto(&learned, &q_goal, omega, zeta), None)
+        }
     };
-    let gains = Gains {
-        kp: req.kp.clone().unwrap_or(kp),
-        kd: req.kd.clone().unwrap_or(kd),
-    };
+    if let Some(kp) = &req.kp {
+        gains.kp = kp.clone();
+    }
+    if let Some(kd) = &req.kd {
+        gains.kd = kd.clone();
+    }
     // Checked here too, so the error names the flag rather than the config.
     spec.check_per_coordinate("--kp", &gains.kp, "gains")?;
     spec.check_per_coordinate("--kd", &gains.kd, "gains")?;
@@ -183,13 +247,11 @@ pub fn control_run(
     if let Some(f) = &req.filter {
         f.check("--filter")?;
     }
+    observer.set_filter(filter);
     let starts = match req.starts {
         Some(k) => random_starts(spec, k, req.seed),
         None => vec![start],
     };
-    let learned = LearnedControl::new(&model, &device)?;
-    let mut sim = Simulator::new(spec)?;
-    let mut observer = ImageObserver::new(&model, &sim, &device, filter)?;
     let dir = req.dir.clone().unwrap_or_else(|| run.root.join("control"));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let (mut episodes, mut results, mut files) = (Vec::new(), Vec::new(), Vec::new());
@@ -218,6 +280,10 @@ pub fn control_run(
     let summary = ControlSummary {
         system: spec.name.to_string(),
         goal,
+        gain_set: match req.gains {
+            GainChoice::Auto { omega, zeta } => format!("auto (omega {omega}, zeta {zeta})"),
+            g => g.name().to_string(),
+        },
         gains,
         velocity_filter: filter,
         steps,

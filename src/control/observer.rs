@@ -89,6 +89,11 @@ impl<'a> ImageObserver<'a> {
         })
     }
 
+    /// Sets the velocity filter of the episodes to come.
+    pub fn set_filter(&mut self, filter: Option<VelocityFilter>) {
+        self.filter = filter;
+    }
+
     /// Forgets the previous frame (a new episode).
     pub fn reset(&mut self) {
         self.previous = None;

@@ -368,3 +368,29 @@ pub fn generate(opts: &GenerateOptions, progress: &(dyn Fn(u64) + Sync)) -> Resu
 pub fn total_frames(opts: &GenerateOptions) -> u64 {
     (opts.trajectories * opts.frames * opts.controls().len()) as u64
 }
+
+/// A trajectory's states and its rendered frames.
+pub type StatesAndFrames = (Vec<Vec<f64>>, Vec<Vec<u8>>);
+
+/// The true states and frames of trajectory `which = (traj, control)` of
+/// `ds` over `steps` steps: its stored initial state continued by the
+/// simulator (the data keeps only 20 frames).
+pub fn true_frames(
+    ds: &DataSet,
+    (traj, control): (usize, usize),
+    steps: usize,
+    (sim, renderer): (&mut Simulator, &mut FrameRenderer),
+) -> Result<StatesAndFrames> {
+    let s0: Vec<f64> = ds
+        .state(control, traj, 0)
+        .iter()
+        .map(|&x| x as f64)
+        .collect();
+    let u: Vec<f64> = ds.control(control).iter().map(|&x| x as f64).collect();
+    let states = sim.rollout(&s0, &u, steps + 1)?;
+    let frames = states
+        .iter()
+        .map(|s| renderer.render_state(sim, s))
+        .collect::<Result<_>>()?;
+    Ok((states, frames))
+}

@@ -3,5 +3,5 @@ pub mod generate;
 pub mod store;
 pub mod windows;
 
-pub use generate::{generate, GenerateOptions, Generated};
+pub use generate::{generate, true_frames, GenerateOptions, Generated};
 pub use store::{load_dataset, save_dataset, save_datasets, DataMeta, DataSet};

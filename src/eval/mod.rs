@@ -1,13 +1,15 @@
 //! Evaluation of a trained run: the paper's per-pixel MSE on train and test
 //! windows (RK4 rollouts), and how interpretable the learned coordinates are
 //! (errors after an offset/sign fit per angle and an offset/scale fit per
-//! position, learned V against the true V).
+//! position, learned V against the true V), and how far it predicts (VPT).
 pub mod fits;
+pub mod horizon;
 pub mod mse;
 pub mod physics;
 pub mod report;
 
 pub use fits::*;
+pub use horizon::*;
 pub use mse::*;
 pub use physics::*;
 pub use report::*;
@@ -43,6 +45,16 @@ pub fn evaluate_with(
     let method = cfg.eval.integrator;
     let on_train = mse_breakdown(&model, &train, len, method, &device);
     let on_test = mse_breakdown(&model, &test, len, method, &device);
+    // eval.horizon.steps = 0 turns the long rollouts off.
+    let horizon = match cfg.eval.horizon.steps {
+        0 => None,
+        _ => {
+            // The mean training frame against every training frame (windows of one).
+            let epsilon = reference_mse(&train, &train, 1).mean_frame.0;
+            let h = (cfg.eval.horizon, epsilon);
+            Some(horizon(&model, method, &test, h, &device)?)
+        }
+    };
     let spec = train.spec();
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one: they are fitted to where each object is
@@ -94,6 +106,7 @@ pub fn evaluate_with(
         link_length_m,
         input_response,
         reference: Some(reference_mse(&train, &test, len)),
+        horizon,
     })
 }
 

@@ -55,6 +55,10 @@ pub struct EvalReport {
     /// in an eval.json from before this field).
     #[serde(default)]
     pub reference: Option<ReferenceMse>,
+    /// Valid prediction time and the error of long rollouts (None in an
+    /// eval.json from before this field).
+    #[serde(default)]
+    pub horizon: Option<super::horizon::HorizonReport>,
 }
 
 /// Per-pixel MSE, over the same windows and with the same normalisation as
@@ -138,6 +142,11 @@ impl EvalReport {
                 "test per-pixel MSE x 1e-3 by channel (sums to the total): {}",
                 fmt(&b.by_channel)
             );
+        }
+        if let Some(h) = &self.horizon {
+            for line in h.to_markdown_lines() {
+                line!(out, "{line}");
+            }
         }
         for c in &self.coordinates {
             let unit = match c.kind {

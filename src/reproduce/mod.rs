@@ -6,7 +6,7 @@
 //! interrupted reproduction continues where it stopped.
 pub mod report;
 
-use crate::control::{control_run, ControlRequest};
+use crate::control::{control_run, ControlRequest, GainChoice};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
 use crate::eval::evaluate;
@@ -271,14 +271,14 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         stages.push(("eval".to_string(), t.elapsed().as_secs_f64()));
         let t = Instant::now();
         let mut controls = Vec::new();
-        // The paper's gains, and those tuned for the model where its config has them.
+        // The paper's gains, those derived from the model (auto), and those
+        // tuned for the model where its config has them.
         let tuned = main.load_config()?.control_settings()?.tuned;
-        let sets: &[(bool, &str)] = if tuned.is_some() {
-            &[(false, ""), (true, "-tuned")]
-        } else {
-            &[(false, "")]
-        };
-        for &(use_tuned, tag) in sets {
+        let mut sets = vec![(GainChoice::Paper, ""), (GainChoice::auto(), "-auto")];
+        if tuned.is_some() {
+            sets.push((GainChoice::Tuned, "-tuned"));
+        }
+        for &(gains, tag) in &sets {
             for steps in [100, 200] {
                 let (summary, _) = control_run(
                     &main,
@@ -287,12 +287,11 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
                         starts: Some(budget.control_starts),
                         seed: 0,
                         dir: Some(dir.join(format!("control{tag}-{steps}"))),
-                        tuned: use_tuned,
+                        gains,
                         ..Default::default()
                     },
                 )?;
                 controls.push(ControlRow {
-                    tuned: use_tuned,
                     dir: format!("control{tag}-{steps}"),
                     steps,
                     summary,

@@ -11,8 +11,6 @@ use std::path::{Path, PathBuf};
 
 /// One success-rate measurement of the report.
 pub(crate) struct ControlRow {
-    /// With the config's tuned gains (else the paper's).
-    pub(crate) tuned: bool,
     /// Its folder under the system's report folder.
     pub(crate) dir: String,
     pub(crate) steps: usize,
@@ -134,6 +132,38 @@ impl Report<'_> {
                 );
             }
         }
+        let _ = writeln!(
+            md,
+            "\n## How far the main model predicts (valid prediction time, docs/training.md)\n"
+        );
+        let _ = writeln!(md, "| system | rollouts | median VPT (steps) | mean | 10-90 % | per-pixel MSE x 1e-3 at steps |\n|---|---|---|---|---|---|");
+        for r in results {
+            match &r.eval.horizon {
+                Some(h) => {
+                    let a = &h.all;
+                    let at: Vec<String> = a
+                        .mse_at
+                        .iter()
+                        .map(|(k, e)| format!("{k}: {:.2}", e * 1e3))
+                        .collect();
+                    let _ = writeln!(
+                        md,
+                        "| {} | {} of {} steps | {:.1} | {:.1} | {:.0}-{:.0} | {} |",
+                        r.system,
+                        a.rollouts,
+                        h.steps,
+                        a.vpt_median,
+                        a.vpt_mean,
+                        a.vpt_p10,
+                        a.vpt_p90,
+                        at.join(", ")
+                    );
+                }
+                None => {
+                    let _ = writeln!(md, "| {} | not measured | | | | |", r.system);
+                }
+            }
+        }
         let _ = writeln!(md, "\n## Ablations (docs/paper.md)\n");
         let _ = writeln!(
         md,
@@ -168,7 +198,7 @@ impl Report<'_> {
         );
         let _ = writeln!(
         md,
-        "Random starts from the data distribution (seed 0), with the paper's gains and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+        "Random starts from the data distribution (seed 0), with the paper's gains, with gains derived from the learned mass matrix at the goal (`--gains auto`, docs/control.md) and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
     );
         let _ = writeln!(md, "| system | gains | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|---|");
         for r in results {
@@ -186,10 +216,15 @@ impl Report<'_> {
                     .join(&row.dir)
                     .join("summary.json");
                 let gains = format!(
-                    "{} (Kp {:?}, Kd {:?})",
-                    if row.tuned { "tuned" } else { "paper" },
+                    "{} (Kp {:?}, Kd {:?}{})",
+                    s.gain_set,
                     s.gains.kp,
-                    s.gains.kd
+                    s.gains.kd,
+                    if s.gains.mass.is_some() {
+                        ", x M(q*)"
+                    } else {
+                        ""
+                    }
                 );
                 let _ = writeln!(
                     md,

@@ -174,6 +174,39 @@ fn default_checkpoint_minutes() -> Option<f64> {
 pub struct EvalConfig {
     /// Integrator of the latent dynamics at evaluation.
     pub integrator: Integrator,
+    /// The long rollouts of the valid prediction time.
+    #[serde(default)]
+    pub horizon: HorizonConfig,
+}
+
+/// How many steps, over how many test trajectories per control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HorizonConfig {
+    /// Steps of each rollout after the initial frame.
+    #[serde(default = "default_horizon_steps")]
+    pub steps: usize,
+    /// The first this many test trajectories under every constant control
+    /// (0: every one).
+    #[serde(default = "default_horizon_trajectories")]
+    pub trajectories: usize,
+}
+
+fn default_horizon_steps() -> usize {
+    60
+}
+
+fn default_horizon_trajectories() -> usize {
+    32
+}
+
+impl Default for HorizonConfig {
+    fn default() -> Self {
+        Self {
+            steps: default_horizon_steps(),
+            trajectories: default_horizon_trajectories(),
+        }
+    }
 }
 
 impl Config {

@@ -91,6 +91,9 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                 entry.test.push(r.test_mse * 1e3);
                 entry.diverged.0 += r.diverged.1;
                 entry.diverged.1 += r.windows.1;
+                if let Some(h) = &r.horizon {
+                    entry.vpt.push((h.all.vpt_median, h.steps));
+                }
                 entry.coords.push(
                     r.coordinates
                         .iter()
@@ -112,10 +115,11 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         sweep.path.display()
     );
     let mut csv = String::from(
-        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors,test_windows_diverged\n",
+        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors,test_windows_diverged,vpt_median_mean\n",
     );
     md.push_str(&table_head(&systems));
     let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
+    let mut vpt_rows = String::new();
     for ((_, label), by_system) in &cells {
         let named = crate::paper::VARIANTS.iter().find(|(v, _)| v == label);
         let shown = match named {
@@ -128,6 +132,12 @@ pub fn report(sweep: &Sweep) -> (String, String) {
             coord_rows.push_str(&format!(" {} |", cell.unwrap_or_else(|| "-".into())));
         }
         coord_rows.push('\n');
+        vpt_rows.push_str(&format!("| {shown} |"));
+        for s in &systems {
+            let cell = by_system.get(s).map(vpt_cell);
+            vpt_rows.push_str(&format!(" {} |", cell.unwrap_or_else(|| "-".into())));
+        }
+        vpt_rows.push('\n');
         md.push_str(&format!("| {shown} |"));
         if let Some((v, _)) = named {
             paper_rows.push_str(&format!("| {shown} |"));
@@ -162,8 +172,12 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                         .iter()
                         .map(|(name, mean, _, _)| format!("{name}={mean}"))
                         .collect();
+                    let vpt = match cell.vpt.as_slice() {
+                        [] => String::new(),
+                        v => (v.iter().map(|x| x.0).sum::<f64>() / v.len() as f64).to_string(),
+                    };
                     csv.push_str(&format!(
-                        "{label},{s},{n},{a},{b},{c},{d},{},{}\n",
+                        "{label},{s},{n},{a},{b},{c},{d},{},{},{vpt}\n",
                         errs.join(";"),
                         cell.diverged.0
                     ));
@@ -261,6 +275,9 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&coord_rows);
+    md.push_str("\nValid prediction time: median steps of an RK4 rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/method.md), mean +- std over the seeds whose eval has it:\n\n");
+    md.push_str(&table_head(&systems));
+    md.push_str(&vpt_rows);
     (md, csv)
 }
 
@@ -391,6 +408,27 @@ struct Cell {
     /// Test windows whose rollout diverged, and test windows, summed over
     /// the seeds.
     diverged: (usize, usize),
+    /// Per seed whose eval.json has it, the median valid prediction time
+    /// in steps, and the rollouts' steps.
+    vpt: Vec<(f64, usize)>,
+}
+
+/// One cell of the valid-prediction-time table: the median VPT, mean over
+/// the seeds that have it (their count).
+fn vpt_cell(cell: &Cell) -> String {
+    match cell.vpt.as_slice() {
+        [] if cell.train.is_empty() => "not finished".into(),
+        [] => "not evaluated".into(),
+        v => {
+            let (m, s) = mean_std(&v.iter().map(|x| x.0).collect::<Vec<_>>());
+            let of = v[0].1;
+            if v.len() > 1 {
+                format!("{m:.1} +- {s:.1} of {of} (n={})", v.len())
+            } else {
+                format!("{m:.1} of {of} (n=1)")
+            }
+        }
+    }
 }
 
 /// The learned-nothing reference ([`crate::eval::reference_mse`]) of a trial's

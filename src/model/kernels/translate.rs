@@ -67,8 +67,15 @@ impl<T: Real> Shift<T> {
     /// The shift of the sample points by (tx, ty) on an h x w image.
     fn new(tx: T, ty: T, h: usize, w: usize) -> Self {
         let half = |n: usize| T::from(n as f64 / 2.0).expect("finite");
-        let (cols, x, fx) = axis(tx * half(w), w);
-        let (rows, y, fy) = axis(ty * half(h), h);
+        let (mut cols, x, fx) = axis(tx * half(w), w);
+        let (mut rows, y, fy) = axis(ty * half(h), h);
+        // Shifted wholly out of view along one axis: nothing is drawn, and
+        // the other axis's rows must not be visited (their corner index
+        // would fall before the padded image).
+        if cols.0 == cols.1 || rows.0 == rows.1 {
+            cols = (0, 0);
+            rows = (0, 0);
+        }
         Self {
             x,
             y,
