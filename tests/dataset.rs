@@ -377,3 +377,42 @@ fn bad_options_are_refused() {
         );
     }
 }
+
+#[test]
+fn the_batch_count_without_data_is_that_of_an_epoch() {
+    use lagvae::data::windows::{batches_per_epoch, epoch_batches};
+    // The pendulum's controls include zero, the others' too; a subset
+    // without it and one with only it cover the other branches.
+    let (train, _) = gen(&small(SystemKind::Pendulum, 1));
+    let zero = (0..train.n_controls).any(|u| train.control(u).iter().all(|&x| x == 0.0));
+    assert!(zero);
+    for (len, batch, homogeneous) in [(5, 7, true), (5, 7, false), (2, 64, true), (9, 1, true)] {
+        let want = epoch_batches(&train, len, batch, homogeneous, 0, 0).len();
+        let got = batches_per_epoch(
+            (train.n_traj, train.n_frames, train.n_controls),
+            zero,
+            len,
+            batch,
+            homogeneous,
+        );
+        assert_eq!(
+            got, want,
+            "len {len}, batch {batch}, homogeneous {homogeneous}"
+        );
+    }
+    for controls in [vec![vec![1.0], vec![-1.0]], vec![vec![0.0]]] {
+        let mut opts = small(SystemKind::Pendulum, 1);
+        opts.controls = Some(controls.clone());
+        let (train, _) = gen(&opts);
+        let zero = controls.iter().any(|u| u.iter().all(|&x| x == 0.0));
+        let want = epoch_batches(&train, 5, 3, true, 0, 0).len();
+        let got = batches_per_epoch(
+            (train.n_traj, train.n_frames, train.n_controls),
+            zero,
+            5,
+            3,
+            true,
+        );
+        assert_eq!(got, want, "controls {controls:?}");
+    }
+}

@@ -11,7 +11,7 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
     let out = dir.path().join("report");
     let opts = ReproduceOptions {
         systems: vec![SystemKind::Pendulum],
-        quick: true,
+        mode: lagvae::reproduce::Mode::Quick,
         out: out.clone(),
         exe: PathBuf::from(env!("CARGO_BIN_EXE_lagvae")),
         jobs: 2,
@@ -19,10 +19,38 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
         work: dir.path().to_path_buf(),
         // No pretrained models here: the quick budget trains one.
         pretrained: dir.path().join("no-pretrained"),
+        records: None,
+        // The repository's committed records: their table is in the report.
+        committed: Some(PathBuf::from("results/sweeps")),
     };
     let index = reproduce(&opts).unwrap();
     let md = std::fs::read_to_string(&index).unwrap();
     assert!(md.contains("Quick mode"), "the report says it is quick");
+    // The real (budget) ablation table comes from the committed records,
+    // above this run's one-epoch check, and says where it comes from.
+    let committed = md
+        .find("from the committed records")
+        .expect("the committed table");
+    let own = md.find("## This run's ablation sweep").expect(&md);
+    assert!(committed < own);
+    assert!(md.contains("`results/sweeps/pendulum_ablations`"), "{md}");
+    assert!(md.contains("(n=3)"), "three seeds per row: {md}");
+    // The same numbers for scripts.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let sys = &summary["systems"][0];
+    assert_eq!(sys["system"], "pendulum");
+    assert!(sys["test_mse"].as_f64().unwrap() > 0.0);
+    assert!(sys["horizon"]["all"]["vpt_median"].as_f64().is_some());
+    assert!(!summary["ablations"]["rows"].as_array().unwrap().is_empty());
+    let rows = summary["committed_ablations"][0]["rows"]
+        .as_array()
+        .unwrap();
+    let cavae = rows
+        .iter()
+        .find(|r| r["variant"] == "cavae" && r["system"] == "pendulum")
+        .expect("the committed caVAE row");
+    assert_eq!(cavae["n"], "3");
     let mut links = 0;
     for part in md.split("](").skip(1) {
         let target = &part[..part.find(')').unwrap()];

@@ -2,6 +2,7 @@
 use super::{own_binary, system};
 use anyhow::Result;
 use clap::Args;
+use lagvae::reproduce::Mode;
 use lagvae::system::SystemKind;
 use std::path::PathBuf;
 
@@ -11,8 +12,22 @@ pub struct ReproduceArgs {
     #[arg(long = "system", value_name = "SYSTEM")]
     systems: Vec<String>,
     /// Small budgets: minutes instead of days; the report says so.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "budget")]
     quick: bool,
+    /// The ablation trials at a budget between quick and full:
+    /// `epochs=N` on the full data sets, 3 seeds, one thread each (the
+    /// committed tables are epochs=20 for the pendulum, 10 for the others).
+    #[arg(long, value_name = "epochs=N")]
+    budget: Option<String>,
+    /// Print the stages and trials with an estimate of each on this machine
+    /// (from a short measured step) and the commands for a cluster or a GPU;
+    /// train nothing.
+    #[arg(long)]
+    plan: bool,
+    /// A records folder for the ablation sweep (as `lagvae sweep --records`):
+    /// recorded trials are not trained again, finished ones are recorded.
+    #[arg(long, value_name = "DIR")]
+    records: Option<PathBuf>,
     /// Report folder.
     #[arg(long, default_value = "report")]
     out: PathBuf,
@@ -30,16 +45,36 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
             .map(|s| system(s))
             .collect::<Result<Vec<_>>>()?
     };
+    let mode = match (a.quick, &a.budget) {
+        (true, _) => Mode::Quick,
+        (false, None) => Mode::Full,
+        (false, Some(b)) => match b.strip_prefix("epochs=").map(str::parse::<usize>) {
+            Some(Ok(n)) if n > 0 => Mode::Epochs(n),
+            _ => {
+                return Err(lagvae::error::Error::invalid(
+                    "--budget",
+                    format!("'{b}': expected epochs=N with N at least 1"),
+                )
+                .into())
+            }
+        },
+    };
     let opts = lagvae::reproduce::ReproduceOptions {
         systems,
-        quick: a.quick,
+        mode,
         out: a.out,
         exe: own_binary()?,
         jobs: a.jobs,
         configs: PathBuf::from("configs"),
         work: PathBuf::from("."),
         pretrained: PathBuf::from("pretrained"),
+        records: a.records,
+        committed: Some(PathBuf::from("results/sweeps")),
     };
+    if a.plan {
+        print!("{}", lagvae::reproduce::plan(&opts)?);
+        return Ok(());
+    }
     let index = lagvae::reproduce::reproduce(&opts)?;
     say!("{}", index.display());
     Ok(())

@@ -46,9 +46,9 @@ impl Gains {
 }
 
 /// The closed-loop natural frequency (rad/s) of `--gains auto` unless given.
-pub const AUTO_OMEGA: f64 = 4.0;
+pub const AUTO_OMEGA: f64 = 5.0;
 /// The closed-loop damping ratio of `--gains auto` unless given.
-pub const AUTO_ZETA: f64 = 1.0;
+pub const AUTO_ZETA: f64 = 0.7;
 
 /// What the controller knows at one step, in the model's coordinates:
 /// the embedding (cos, sin per angle, the value per position) and qdot.

@@ -28,6 +28,29 @@ pub fn all_windows(ds: &DataSet, len: usize) -> Vec<Window> {
         .collect()
 }
 
+/// How many batches [`epoch_batches`] makes of `n_traj` trajectories of
+/// `n_frames` frames under `n_controls` controls, one of them zero when
+/// `zero_control` (known without the data: for estimates).
+pub fn batches_per_epoch(
+    (n_traj, n_frames, n_controls): (usize, usize, usize),
+    zero_control: bool,
+    len: usize,
+    batch: usize,
+    homogeneous: bool,
+) -> usize {
+    let per_control = n_traj * (n_frames + 1).saturating_sub(len);
+    if !homogeneous {
+        return (per_control * n_controls).div_ceil(batch);
+    }
+    let each = per_control.div_ceil(batch);
+    let others = n_controls - usize::from(zero_control);
+    match (zero_control, others) {
+        (_, 0) => each * n_controls,
+        (false, _) => each * others,
+        (true, _) => 2 * each * others,
+    }
+}
+
 /// The batches of one epoch, a pure function of (seed, epoch): resuming
 /// mid-epoch replays the same order.
 pub fn epoch_batches(

@@ -5,7 +5,10 @@
 //! VPT counts the predicted steps before the per-pixel MSE of a frame first
 //! exceeds epsilon, epsilon being what the mean training frame scores
 //! against the training frames: a prediction past it is no better than one
-//! that learned nothing about where things are (docs/method.md).
+//! that learned nothing about where things are (docs/training.md). A
+//! rollout is judged only while its true frame shows something: once the
+//! truth is blank (a cart driven out of the view) an empty prediction would
+//! score zero without predicting anything, so the rollout ends there.
 use crate::data::{true_frames, DataSet};
 use crate::error::Result;
 use crate::model::integrate::Integrator;
@@ -32,9 +35,12 @@ pub struct HorizonStats {
     pub vpt_p10: f64,
     /// 90th percentile.
     pub vpt_p90: f64,
-    /// Median per-pixel MSE over the rollouts at each step of [`HORIZONS`]
-    /// within them (step, MSE); the median, so that one diverged rollout
-    /// (its error non-finite) does not stand for all.
+    /// Rollouts ended early because their true frame went blank.
+    #[serde(default)]
+    pub left_view: usize,
+    /// Median per-pixel MSE at each step of [`HORIZONS`] over the rollouts
+    /// still judged there (step, MSE); the median, so that one diverged
+    /// rollout (its error non-finite) does not stand for all.
     pub mse_at: Vec<(usize, f64)>,
 }
 
@@ -65,8 +71,12 @@ impl HorizonReport {
                 .iter()
                 .map(|(h, e)| format!("{h}: {:.3}", e * 1e3))
                 .collect();
+            let left = match s.left_view {
+                0 => String::new(),
+                k => format!(", {k} ended where the truth left the view"),
+            };
             format!(
-                "median {:.1}, mean {:.1}, 10-90 % {:.0}-{:.0} of {} steps ({} rollouts); MSE x 1e-3 at step {}",
+                "median {:.1}, mean {:.1}, 10-90 % {:.0}-{:.0} of {} steps ({} rollouts{left}); MSE x 1e-3 at step {}",
                 s.vpt_median,
                 s.vpt_mean,
                 s.vpt_p10,
@@ -112,22 +122,27 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (at - lo as f64)
 }
 
-/// Statistics of rollouts' per-step errors.
-pub fn horizon_stats(control: Vec<f64>, errors: &[Vec<f64>], epsilon: f64) -> HorizonStats {
+/// Statistics of rollouts' per-step errors, each over the steps it is
+/// judged (shorter than `steps + 1` where its truth went blank).
+pub fn horizon_stats(
+    control: Vec<f64>,
+    errors: &[Vec<f64>],
+    steps: usize,
+    epsilon: f64,
+) -> HorizonStats {
     let mut vpt: Vec<f64> = errors
         .iter()
         .map(|e| valid_steps(e, epsilon) as f64)
         .collect();
     vpt.sort_by(f64::total_cmp);
     let n = errors.len();
-    let steps = errors.first().map_or(0, |e| e.len().saturating_sub(1));
     let mse_at = HORIZONS
         .iter()
         .filter(|&&h| h <= steps)
-        .map(|&h| {
-            let mut at: Vec<f64> = errors.iter().map(|e| e[h]).collect();
+        .filter_map(|&h| {
+            let mut at: Vec<f64> = errors.iter().filter_map(|e| e.get(h).copied()).collect();
             at.sort_by(f64::total_cmp);
-            (h, quantile(&at, 0.5))
+            (!at.is_empty()).then(|| (h, quantile(&at, 0.5)))
         })
         .collect();
     HorizonStats {
@@ -137,6 +152,7 @@ pub fn horizon_stats(control: Vec<f64>, errors: &[Vec<f64>], epsilon: f64) -> Ho
         vpt_median: quantile(&vpt, 0.5),
         vpt_p10: quantile(&vpt, 0.1),
         vpt_p90: quantile(&vpt, 0.9),
+        left_view: errors.iter().filter(|e| e.len() <= steps).count(),
         mse_at,
     }
 }
@@ -145,7 +161,8 @@ pub fn horizon_stats(control: Vec<f64>, errors: &[Vec<f64>], epsilon: f64) -> Ho
 const CHUNK: usize = 32;
 
 /// Per-pixel MSE of every step of `steps`-step rollouts from the first two
-/// frames of test trajectories `trajs` under control index `control`.
+/// frames of test trajectories `trajs` under control index `control`, each
+/// up to (not including) its first blank true frame.
 fn rollout_errors(
     model: &CaVae,
     method: Integrator,
@@ -183,7 +200,11 @@ fn rollout_errors(
             .try_into_vec_as::<f32>()
             .expect("float tensor");
         for (i, frames) in truth.iter().enumerate() {
-            let errors = (0..=steps)
+            let judged = frames
+                .iter()
+                .position(|f| f.iter().all(|&x| x == 0))
+                .unwrap_or(steps + 1);
+            let errors = (0..judged)
                 .map(|t| {
                     let p = &pred[(t * b + i) * px..(t * b + i + 1) * px];
                     let sq: f64 = frames[t]
@@ -231,7 +252,7 @@ pub fn horizon(
             device,
         )?;
         let u = test.control(c).iter().map(|&x| x as f64).collect();
-        by_control.push(horizon_stats(u, &errors, epsilon));
+        by_control.push(horizon_stats(u, &errors, cfg.steps, epsilon));
         all.extend(errors);
     }
     Ok(HorizonReport {
@@ -239,7 +260,7 @@ pub fn horizon(
         dt: test.meta.dt,
         epsilon,
         integrator: method,
-        all: horizon_stats(Vec::new(), &all, epsilon),
+        all: horizon_stats(Vec::new(), &all, cfg.steps, epsilon),
         by_control,
     })
 }
@@ -267,8 +288,9 @@ mod tests {
             vec![0.0, 0.1, 0.9],
             vec![0.0, 0.2, 0.2],
         ];
-        let s = horizon_stats(vec![1.0], &e, 0.5);
+        let s = horizon_stats(vec![1.0], &e, 2, 0.5);
         assert_eq!(s.rollouts, 4);
+        assert_eq!(s.left_view, 0);
         assert_eq!(s.vpt_mean, 1.25);
         assert_eq!(s.vpt_median, 1.5);
         // Sorted 0 1 2 2: the 10th percentile at 0.3 between 0 and 1.
@@ -276,5 +298,19 @@ mod tests {
         assert_eq!(s.vpt_p90, 2.0);
         // No horizon of HORIZONS within 2 steps.
         assert!(s.mse_at.is_empty());
+    }
+
+    #[test]
+    fn a_rollout_whose_truth_went_blank_is_judged_up_to_there() {
+        // 12 steps; the second rollout's truth blank from step 11 on, the
+        // third from step 3: their VPT ends there, the MSE at step 10 is
+        // over those still in view.
+        let good = vec![0.01; 13];
+        let e = vec![good.clone(), good[..11].to_vec(), good[..3].to_vec()];
+        let s = horizon_stats(Vec::new(), &e, 12, 0.5);
+        assert_eq!(s.left_view, 2);
+        assert_eq!(s.vpt_median, 10.0);
+        assert!((s.vpt_p90 - 11.6).abs() < 1e-12);
+        assert_eq!(s.mse_at, vec![(10, 0.01)]);
     }
 }

@@ -4,6 +4,7 @@
 //! Markdown report, `report/index.md`, next to its images. Every stage skips
 //! what is already done (data, finished trainings and trials), so an
 //! interrupted reproduction continues where it stopped.
+pub mod plan;
 pub mod report;
 
 use crate::control::{control_run, ControlRequest, GainChoice};
@@ -15,17 +16,60 @@ use crate::run::config::Config;
 use crate::run::{load_split, RunDir};
 use crate::sweep::Sweep;
 use crate::system::SystemKind;
+pub use plan::plan;
 use report::{ControlRow, Report, SystemResult};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// How much compute a reproduction spends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// Small budgets, minutes in all: a check that every stage runs.
+    Quick,
+    /// The ablation trials at this many epochs on the full data sets (3
+    /// seeds, one thread each): the budget of the committed tables.
+    Epochs(usize),
+    /// The configs' schedules (the paper's).
+    #[default]
+    Full,
+}
+
+impl Mode {
+    /// The flag that asks for it (empty for the full run).
+    pub fn flag(&self) -> String {
+        match self {
+            Self::Quick => " --quick".into(),
+            Self::Epochs(n) => format!(" --budget epochs={n}"),
+            Self::Full => String::new(),
+        }
+    }
+
+    /// The folder name under runs/ of its trainings.
+    fn runs(&self) -> String {
+        match self {
+            Self::Quick => "reproduce-quick".into(),
+            Self::Epochs(n) => format!("reproduce-epochs{n}"),
+            Self::Full => "reproduce".into(),
+        }
+    }
+}
+
+/// The sweeps whose committed records make the report's budget ablation
+/// table: (sweep file stem under `configs/sweeps/`, records folder under
+/// `ReproduceOptions::committed`).
+pub const COMMITTED: &[(&str, &str)] = &[
+    ("pendulum_ablations", "pendulum_ablations"),
+    ("two_dof_ablations", "two_dof_ablations"),
+    ("two_dof_paig", "two_dof_paig_burn_ops"),
+];
 
 /// What to reproduce and how much compute to spend.
 #[derive(Debug, Clone)]
 pub struct ReproduceOptions {
     /// Systems, in order.
     pub systems: Vec<SystemKind>,
-    /// Small budgets (minutes in all) instead of the paper's.
-    pub quick: bool,
+    /// Quick, a budget of epochs, or the paper's schedules.
+    pub mode: Mode,
     /// Report folder.
     pub out: PathBuf,
     /// The lagvae executable (sweep trials run as its child processes).
@@ -38,15 +82,20 @@ pub struct ReproduceOptions {
     pub work: PathBuf,
     /// Pretrained models, `<this>/<system>` (reused when present).
     pub pretrained: PathBuf,
+    /// A records folder for this run's ablation sweep (`lagvae sweep
+    /// --records`): recorded trials count as done and are not trained.
+    pub records: Option<PathBuf>,
+    /// Where the committed sweep records are ([`COMMITTED`]; None: leave
+    /// that table out).
+    pub committed: Option<PathBuf>,
 }
 
 impl ReproduceOptions {
     /// The main data folder of `system`.
     fn data(&self, system: SystemKind) -> PathBuf {
-        let name = if self.quick {
-            format!("quick-{system}")
-        } else {
-            system.name().to_string()
+        let name = match self.mode {
+            Mode::Quick => format!("quick-{system}"),
+            _ => system.name().to_string(),
         };
         self.work.join("data").join(name)
     }
@@ -71,8 +120,16 @@ struct Budget {
 }
 
 impl Budget {
-    fn new(quick: bool) -> Self {
-        if quick {
+    fn new(mode: Mode) -> Self {
+        if let Mode::Epochs(n) = mode {
+            // The committed budget sweeps' overrides, so that their records
+            // stand for these trials.
+            return Self {
+                sweep_sets: vec![format!("train.epochs={n}"), "train.threads=1".into()],
+                ..Self::new(Mode::Full)
+            };
+        }
+        if mode == Mode::Quick {
             Self {
                 data_trajectories: 64,
                 sweep_trajectories: 8,
@@ -139,15 +196,10 @@ fn main_run(
     if pretrained.config().is_file() {
         return Ok((pretrained, true));
     }
-    let mode = if opts.quick {
-        "reproduce-quick"
-    } else {
-        "reproduce"
-    };
     let run = RunDir::new(
         opts.work
             .join("runs")
-            .join(mode)
+            .join(opts.mode.runs())
             .join(format!("{system}-cavae")),
     );
     let mut sets = vec![format!("data={}", data.display())];
@@ -173,27 +225,31 @@ fn main_run(
 fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
     let systems: Vec<&str> = opts.systems.iter().map(|s| s.name()).collect();
     let variants: Vec<&str> = VARIANTS.iter().map(|v| v.0).collect();
-    let data = opts.work.join("data").join(if opts.quick {
+    let data = opts.work.join("data").join(if opts.mode == Mode::Quick {
         "quick-sweep-{system}"
     } else {
         "{system}"
     });
-    let data = std::path::absolute(&data).map_err(|e| Error::io(&data, e))?;
-    let mut sets = vec![format!("data={}", data.display())];
+    // The configs' own data paths are data/<system> of the working folder:
+    // no override then, so trials match the committed records' overrides.
+    let mut sets = Vec::new();
+    if opts.mode == Mode::Quick || opts.work != Path::new(".") {
+        let data = std::path::absolute(&data).map_err(|e| Error::io(&data, e))?;
+        sets.push(format!("data={}", data.display()));
+    }
     sets.extend(budget.sweep_sets.iter().cloned());
     let configs = std::fs::canonicalize(&opts.configs).map_err(|e| Error::io(&opts.configs, e))?;
     // Trial folders (checkpoints: gigabytes) live with the other runs; the
     // report keeps a copy of the table.
-    let mode = if opts.quick {
-        "reproduce-quick"
-    } else {
-        "reproduce"
-    };
-    let out = opts.work.join("runs").join(mode).join("ablations");
+    let out = opts
+        .work
+        .join("runs")
+        .join(opts.mode.runs())
+        .join("ablations");
     let out = std::path::absolute(&out).map_err(|e| Error::io(&out, e))?;
     let yaml = format!(
         "# Written by `lagvae reproduce{}`: the ablation table (docs/paper.md).\nsystems: [{}]\nvariants: [{}]\nconfigs: {}\nout: {}\ngrid:\n  train.seed: [{}]\nset:\n{}",
-        if opts.quick { " --quick" } else { "" },
+        opts.mode.flag(),
         systems.join(", "),
         variants.join(", "),
         configs.display(),
@@ -203,7 +259,49 @@ fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
     );
     let path = opts.out.join("ablations.yaml");
     write_text(&path, &yaml)?;
-    Sweep::load(&path)
+    let mut sweep = Sweep::load(&path)?;
+    sweep.records = opts.records.clone();
+    Ok(sweep)
+}
+
+/// One budget ablation table made from committed sweep records.
+pub(crate) struct CommittedTable {
+    /// The sweep file.
+    pub(crate) sweep: PathBuf,
+    /// Its records folder.
+    pub(crate) records: PathBuf,
+    /// The sweep's report ([`crate::sweep::report`]): Markdown and CSV.
+    pub(crate) md: String,
+    pub(crate) csv: String,
+}
+
+/// The tables of [`COMMITTED`] that cover one of the chosen systems and
+/// whose sweep file and records folder are both there.
+fn committed_tables(opts: &ReproduceOptions) -> Result<Vec<CommittedTable>> {
+    let Some(root) = &opts.committed else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for (stem, dir) in COMMITTED {
+        let sweep = opts.configs.join("sweeps").join(format!("{stem}.yaml"));
+        let records = root.join(dir);
+        if !sweep.is_file() || !records.is_dir() {
+            continue;
+        }
+        let mut sw = Sweep::load(&sweep)?;
+        if !sw.trials.iter().any(|t| opts.systems.contains(&t.system)) {
+            continue;
+        }
+        sw.records = Some(records.clone());
+        let (md, csv) = crate::sweep::report(&sw);
+        out.push(CommittedTable {
+            sweep,
+            records,
+            md,
+            csv,
+        });
+    }
+    Ok(out)
 }
 
 /// Runs the whole reproduction; returns the report's path.
@@ -212,14 +310,14 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         return Err(Error::invalid("--system", "name at least one system"));
     }
     let start = Instant::now();
-    let budget = Budget::new(opts.quick);
+    let budget = Budget::new(opts.mode);
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
     let device = crate::run::eval_device();
     let mut results = Vec::new();
     // Data first for everything, so the sweep's children find theirs.
     for &system in &opts.systems {
         ensure_data(system, &opts.data(system), budget.data_trajectories)?;
-        if opts.quick {
+        if opts.mode == Mode::Quick {
             let sweep_data = opts.work.join("data").join(format!("quick-sweep-{system}"));
             ensure_data(system, &sweep_data, budget.sweep_trajectories)?;
         }
@@ -330,18 +428,21 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             stages,
         });
     }
+    let committed = committed_tables(opts)?;
     let index = opts.out.join("index.md");
-    let md = Report {
+    let report = Report {
         opts,
         results: &results,
         sweep: &sweep,
         sweep_md: &sweep_md,
+        sweep_csv: &std::fs::read_to_string(&csv).map_err(|e| Error::io(&csv, e))?,
+        committed: &committed,
         failed: &failed,
         sweep_s,
         total_s: start.elapsed().as_secs_f64(),
-    }
-    .to_markdown();
-    write_text(&index, &md)?;
+    };
+    write_text(&index, &report.to_markdown())?;
+    write_text(&opts.out.join("summary.json"), &report.to_summary_json())?;
     log_figures(&opts.out, &results);
     Ok(index)
 }

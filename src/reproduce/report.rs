@@ -1,5 +1,5 @@
 //! `report/index.md`: the reproduction's results as a value and its Markdown.
-use super::ReproduceOptions;
+use super::{CommittedTable, Mode, ReproduceOptions};
 use crate::control::ControlSummary;
 use crate::eval::EvalReport;
 use crate::paper::paper_mse;
@@ -48,6 +48,10 @@ pub(crate) struct Report<'a> {
     pub(crate) results: &'a [SystemResult],
     pub(crate) sweep: &'a Sweep,
     pub(crate) sweep_md: &'a Path,
+    /// This run's sweep table as CSV.
+    pub(crate) sweep_csv: &'a str,
+    /// The budget tables of the committed records.
+    pub(crate) committed: &'a [CommittedTable],
     pub(crate) failed: &'a [usize],
     pub(crate) sweep_s: f64,
     pub(crate) total_s: f64,
@@ -61,31 +65,25 @@ impl Report<'_> {
             results,
             sweep,
             sweep_md,
+            committed,
             failed,
             sweep_s,
             total_s,
+            ..
         } = *self;
         let mut md = String::new();
         let _ = writeln!(
             md,
             "# lagvae: reproduction of Zhong & Leonard (NeurIPS 2020)\n"
         );
-        let cmd = format!(
-            "lagvae reproduce{} --system {}",
-            if opts.quick { " --quick" } else { "" },
-            opts.systems
-                .iter()
-                .map(|s| s.name())
-                .collect::<Vec<_>>()
-                .join(" --system ")
-        );
+        let cmd = self.command();
         let _ = writeln!(
             md,
             "Made by `{cmd}` in {:.1} min on {} cores.\n",
             total_s / 60.0,
             crate::data::generate::default_workers()
         );
-        if opts.quick {
+        if opts.mode == Mode::Quick {
             let _ = writeln!(
             md,
             "> **Quick mode: small budgets, not the paper's.** Data of 64 initial conditions (8 for the ablations), trainings of 10 epochs (1 for each ablation trial, one seed), 10 control starts, 4 trajectories per horizon curve. Models under `pretrained/` are reused as they are. The numbers below check that every stage runs; only those of pretrained models say anything about the method. The full run is `lagvae reproduce`.\n"
@@ -164,7 +162,41 @@ impl Report<'_> {
                 }
             }
         }
-        let _ = writeln!(md, "\n## Ablations (docs/paper.md)\n");
+        if !committed.is_empty() {
+            let _ = writeln!(
+                md,
+                "\n## The ablation table at a budget, from the committed records (docs/paper.md)\n"
+            );
+            let _ = writeln!(md, "Every variant, 3 seeds, the same budget of epochs for all, trained on the machines each table names and kept as records (a few kB per trial: config, budget, commit, eval); the paper's numbers, from its full schedules, below each. Regenerate one with `lagvae sweep FILE --report --records DIR`, or train it again with `lagvae reproduce --budget epochs=N` (docs/sweeps.md).\n");
+            for t in committed {
+                let _ = writeln!(
+                    md,
+                    "From `{}` with the records in `{}`:\n",
+                    t.sweep.display(),
+                    t.records.display()
+                );
+                for line in t.md.lines() {
+                    // Its headings below this section's.
+                    match line.strip_prefix("# ") {
+                        Some(title) => {
+                            let _ = writeln!(md, "### {title}");
+                        }
+                        None => {
+                            let _ = writeln!(md, "{line}");
+                        }
+                    }
+                }
+            }
+        }
+        let _ = writeln!(
+            md,
+            "\n## This run's ablation sweep{}\n",
+            match opts.mode {
+                Mode::Quick =>
+                    " (a pipeline check: 1 epoch on 8 initial conditions, not a comparison)",
+                _ => "",
+            }
+        );
         let _ = writeln!(
         md,
         "From the sweep `{}` ({} trials, {:.1} min, run folders in `{}`; table in [{}]({}) and `ablations.csv`). Per-pixel MSE x 1e-3, train / test:\n",
@@ -261,4 +293,92 @@ impl Report<'_> {
         }
         md
     }
+
+    /// The command that made the report.
+    fn command(&self) -> String {
+        format!(
+            "lagvae reproduce{} --system {}",
+            self.opts.mode.flag(),
+            self.opts
+                .systems
+                .iter()
+                .map(|s| s.name())
+                .collect::<Vec<_>>()
+                .join(" --system ")
+        )
+    }
+
+    /// The report's numbers as JSON (`report/summary.json`), for scripts.
+    pub(crate) fn to_summary_json(&self) -> String {
+        let systems: Vec<serde_json::Value> = self
+            .results
+            .iter()
+            .map(|r| {
+                let e = &r.eval;
+                serde_json::json!({
+                    "system": r.system.name(),
+                    "model": r.main.root.display().to_string(),
+                    "reused_pretrained": r.reused_pretrained,
+                    "train_mse": e.train_mse,
+                    "test_mse": e.test_mse,
+                    "paper_mse_x1e3": paper_mse(r.system, "cavae"),
+                    "coordinates": e.coordinates.iter().map(|c| serde_json::json!({
+                        "name": c.name,
+                        "median_error": c.median_error,
+                        "p90_error": c.p90_error,
+                    })).collect::<Vec<_>>(),
+                    "potential_corr": e.potential_corr,
+                    "horizon": e.horizon,
+                    "control": r.controls.iter().map(|c| serde_json::json!({
+                        "dir": c.dir,
+                        "gain_set": c.summary.gain_set,
+                        "gains": c.summary.gains,
+                        "steps": c.steps,
+                        "starts": c.summary.starts,
+                        "success_rate": c.summary.success_rate,
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let committed: Vec<serde_json::Value> = self
+            .committed
+            .iter()
+            .map(|t| {
+                serde_json::json!({
+                    "sweep": t.sweep.display().to_string(),
+                    "records": t.records.display().to_string(),
+                    "rows": csv_rows(&t.csv),
+                })
+            })
+            .collect();
+        let v = serde_json::json!({
+            "command": self.command(),
+            "minutes": self.total_s / 60.0,
+            "systems": systems,
+            "ablations": {
+                "sweep": self.sweep.path.display().to_string(),
+                "failed": self.failed.iter().map(|&i| self.sweep.trials[i].name.clone()).collect::<Vec<_>>(),
+                "rows": csv_rows(self.sweep_csv),
+            },
+            "committed_ablations": committed,
+        });
+        serde_json::to_string_pretty(&v).expect("serialises")
+    }
+}
+
+/// A sweep report's CSV as one object per row, keyed by its header (no
+/// field holds a comma).
+fn csv_rows(csv: &str) -> Vec<serde_json::Map<String, serde_json::Value>> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    lines
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            header
+                .iter()
+                .zip(l.split(','))
+                .map(|(k, v)| (k.to_string(), serde_json::Value::String(v.to_string())))
+                .collect()
+        })
+        .collect()
 }

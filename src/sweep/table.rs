@@ -275,7 +275,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&coord_rows);
-    md.push_str("\nValid prediction time: median steps of an RK4 rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/method.md), mean +- std over the seeds whose eval has it:\n\n");
+    md.push_str("\nValid prediction time: median steps of an RK4 rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/training.md), mean +- std over the seeds whose eval has it:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&vpt_rows);
     (md, csv)
