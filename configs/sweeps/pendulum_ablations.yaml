@@ -3,7 +3,7 @@
 # PAIG's U-Net dominates: about 6 s of CPU per batch of 512
 # (`lagvae bench train-step --variant paig --threads 1`), so about 6.5 min
 # an epoch and 2 hours a trial, against 2.5 min for the caVAE (2026-12-17:
-# 5.4-5.9 s a batch once resumed with src/malloc.rs at epoch 4, 136 min of
+# 5.4-5.9 s a batch once resumed with src/platform/malloc.rs at epoch 4, 136 min of
 # training in all, 3 min of eval).
 #   lagvae sweep configs/sweeps/pendulum_ablations.yaml --jobs 1
 systems: [pendulum]
