@@ -185,6 +185,14 @@ fn bad_input_is_one_line_and_exit_code_2() {
         ),
         ("simulate --system pendulum --state 0,inf".into(), "finite"),
         (
+            "reproduce --plan --budget epochs=zero".into(),
+            "--budget: 'epochs=zero'",
+        ),
+        (
+            "reproduce --plan --budget steps=3".into(),
+            "expected epochs=N",
+        ),
+        (
             "simulate --system pendulum --state 0,0 --control 1,2".into(),
             "expects 1 values",
         ),
@@ -395,4 +403,44 @@ fn docs_cli_md_is_the_binarys_current_help() {
     ] {
         assert!(now.contains(&format!("## lagvae {cmd}\n")), "{cmd}");
     }
+}
+
+#[test]
+fn reproduce_plan_lists_every_trial_with_an_estimate_and_trains_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("report");
+    let o = lagvae(&[
+        "reproduce",
+        "--plan",
+        "--system",
+        "pendulum",
+        "--budget",
+        "epochs=3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = String::from_utf8(o.stdout).unwrap();
+    // 7 variants x 3 seeds, each with its epochs and a measured step.
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("| pendulum-"))
+        .collect();
+    assert_eq!(rows.len(), 21, "{md}");
+    for r in &rows {
+        let cells: Vec<&str> = r.split('|').map(str::trim).collect();
+        // | trial | batch | steps an epoch | epochs | threads | s a step | training |
+        assert_eq!(cells[3], "64", "the pendulum's 64 steps an epoch: {r}");
+        assert_eq!(cells[4], "3", "{r}");
+        assert_eq!(cells[5], "1", "one thread a trial: {r}");
+        assert!(cells[6].parse::<f64>().unwrap() > 0.0, "{r}");
+    }
+    assert!(md.contains("--executor slurm"), "{md}");
+    // The sweep file the Slurm command names is all it wrote.
+    assert_eq!(files_in(&out), vec!["ablations.yaml".to_string()]);
+    let sweep = std::fs::read_to_string(out.join("ablations.yaml")).unwrap();
+    assert!(
+        sweep.contains("train.epochs=3") && sweep.contains("train.threads=1"),
+        "{sweep}"
+    );
 }
