@@ -498,3 +498,54 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
     write(0.5);
     assert_eq!(orientation_warning(dir.path(), &[0.0, 0.0]), None);
 }
+
+#[test]
+fn the_truth_read_off_mujoco_controls_like_the_closed_form_one() {
+    // Any MJCF system's true model: the same controls, and the auto-gain
+    // swing-up of every paper system on true states with it.
+    use lagvae::control::{ControlModel, MujocoModel};
+    for kind in [
+        SystemKind::Pendulum,
+        SystemKind::Cartpole,
+        SystemKind::Acrobot,
+    ] {
+        let task = ControlConfig::paper(kind);
+        let closed = TrueModel::new(kind);
+        let mujoco = MujocoModel::new(kind.spec()).unwrap();
+        let n = kind.spec().nq();
+        for k in 0..5 {
+            let q: Vec<f64> = (0..n).map(|i| 0.3 * (k + i) as f64 - 0.6).collect();
+            let obs = lagvae::control::Observation {
+                embedding: lagvae::control::embed(&closed.kinds(), &q),
+                velocity: vec![0.2; n],
+            };
+            let gains = |m: &dyn ControlModel| Gains::auto(m, &task.goal, 5.0, 0.7);
+            let a = lagvae::control::control_law(&closed, &obs, &task.goal, &gains(&closed));
+            let b = lagvae::control::control_law(&mujoco, &obs, &task.goal, &gains(&mujoco));
+            for (x, y) in a.iter().zip(&b) {
+                assert!(
+                    (x - y).abs() < 1e-6 * (1.0 + x.abs()),
+                    "{kind}: {a:?} vs {b:?}"
+                );
+            }
+        }
+        let gains = Gains::auto(
+            &mujoco,
+            &task.goal,
+            lagvae::control::AUTO_OMEGA,
+            lagvae::control::AUTO_ZETA,
+        );
+        let mut sim = Simulator::new(kind.spec()).unwrap();
+        let ep = run_episode(
+            &mut sim,
+            &mut TrueStates,
+            &mujoco,
+            &task.start,
+            &task.goal,
+            &gains,
+            200,
+        )
+        .unwrap();
+        assert!(ep.success, "{kind}: final error {:?}", ep.final_error);
+    }
+}

@@ -138,3 +138,46 @@ fn bad_states_and_controls_are_refused() {
     );
     assert!(sim.set(&[0.0, 0.0], &[0.0, 0.0]).is_err());
 }
+
+#[test]
+fn mujocos_own_mass_potential_and_input_matrix_equal_the_reference_equations() {
+    // What lets a system without closed-form equations be evaluated and
+    // controlled: M, V, dV/dq and g read off MuJoCo (src/sim/truth.rs).
+    let mut rng = common::rng(5);
+    for kind in SystemKind::ALL {
+        let spec = kind.spec();
+        let truth = TrueModel::new(kind);
+        let mut sim = Simulator::new(spec).unwrap();
+        let close = |what: &str, q: &[f64], got: &[f64], want: &[f64]| {
+            for (g, w) in got.iter().zip(want) {
+                assert!(
+                    (g - w).abs() < 1e-6 * (1.0 + w.abs()),
+                    "{kind} {what} at q {q:?}: MuJoCo {got:?} vs reference {want:?}"
+                );
+            }
+        };
+        let origin = vec![0.0; spec.nq()];
+        let v0 = (sim.potential(&origin).unwrap(), truth.potential(&origin));
+        for _ in 0..100 {
+            let q = common::uniform(&mut rng, spec.nq(), 3.0);
+            let m = sim.mass_matrix(&q).unwrap();
+            close("M", &q, m.as_slice(), truth.mass(&q).as_slice());
+            // V up to its constant: MuJoCo's zero is not the reference's.
+            let dv = sim.potential(&q).unwrap() - v0.0;
+            close("V - V(0)", &q, &[dv], &[truth.potential(&q) - v0.1]);
+            let grad = sim.potential_grad(&q).unwrap();
+            close(
+                "dV/dq",
+                &q,
+                grad.as_slice(),
+                truth.potential_grad(&q).as_slice(),
+            );
+            let g = sim.input_matrix(&q).unwrap();
+            close("g", &q, g.as_slice(), truth.input_matrix(&q).as_slice());
+        }
+        assert!(
+            sim.mass_matrix(&[0.0; 7]).is_err(),
+            "a wrong-length q is refused"
+        );
+    }
+}

@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 use crate::model::lagrangian::LagrangianParts;
 use crate::model::CaVae;
 use crate::physics::TrueModel;
+use crate::sim::Simulator;
 use crate::system::CoordKind;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
@@ -124,6 +125,60 @@ impl ControlModel for TrueModel {
 
     fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
         TrueModel::mass(self, &coordinates(&self.kinds(), e))
+    }
+}
+
+/// The true model of any MJCF system, read off MuJoCo
+/// ([`crate::sim::truth`]): what a system without closed-form equations is
+/// controlled with on true states.
+pub struct MujocoModel(std::cell::RefCell<Simulator>);
+
+impl MujocoModel {
+    /// A model over its own simulator (the episode's is busy stepping).
+    pub fn new(spec: &'static crate::system::SystemSpec) -> Result<Self> {
+        Ok(Self(std::cell::RefCell::new(Simulator::new(spec)?)))
+    }
+
+    fn q(&self, e: &[f64]) -> Vec<f64> {
+        coordinates(&self.kinds(), e)
+    }
+}
+
+impl ControlModel for MujocoModel {
+    fn kinds(&self) -> Vec<CoordKind> {
+        self.0
+            .borrow()
+            .spec()
+            .coordinates
+            .iter()
+            .map(|c| c.kind)
+            .collect()
+    }
+
+    // An embedding from `embed` has the system's length, which is all
+    // these can refuse.
+    fn potential_grad(&self, e: &[f64]) -> DVector<f64> {
+        let q = self.q(e);
+        self.0
+            .borrow_mut()
+            .potential_grad(&q)
+            .expect("q of the system's length")
+    }
+
+    fn input_matrix(&self, e: &[f64]) -> DMatrix<f64> {
+        let q = self.q(e);
+        self.0
+            .borrow_mut()
+            .input_matrix(&q)
+            .expect("q of the system's length")
+    }
+
+    fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
+        let q = self.q(e);
+        self.0
+            .borrow_mut()
+            .mass_matrix(&q)
+            .expect("q of the system's length")
     }
 }
 

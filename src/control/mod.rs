@@ -19,8 +19,8 @@ pub use episode::{
 };
 pub use filter::VelocityFilter;
 pub use law::{
-    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation, AUTO_OMEGA,
-    AUTO_ZETA,
+    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, MujocoModel, Observation,
+    AUTO_OMEGA, AUTO_ZETA,
 };
 pub use observer::{ImageObserver, Observer, TrueStates};
 
