@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
 # One-time (idempotent) set-up of a fresh machine for lagvae:
-#   1. Debian packages for off-screen EGL rendering (Mesa), the build (mold,
-#      the linker scripts/link-gcc prefers), and a
+#   1. Debian packages for off-screen EGL rendering (Mesa), the build, and a
 #      single-node Slurm for the Slurm executor's tests (scripts/slurm-local.sh),
 #   2. MuJoCo 3.17.0 shared library + headers from the PyPI wheel into third_party/,
 #   3. the release build of the `lagvae` binary.
@@ -16,7 +15,7 @@ say() { printf '[setup] %s\n' "$*"; }
 
 # --- 1. system packages ------------------------------------------------------
 pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri ca-certificates fonts-dejavu-core
-      mold slurmctld slurmd slurm-client munge)
+      slurmctld slurmd slurm-client munge)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -59,6 +59,7 @@ impl Mode {
 /// `ReproduceOptions::committed`).
 pub const COMMITTED: &[(&str, &str)] = &[
     ("pendulum_ablations", "pendulum_ablations"),
+    ("pendulum_ablations_vpt", "pendulum_ablations_vpt"),
     ("two_dof_ablations", "two_dof_ablations"),
     ("two_dof_paig", "two_dof_paig_burn_ops"),
 ];
@@ -123,8 +124,10 @@ impl Budget {
     fn new(mode: Mode) -> Self {
         if let Mode::Epochs(n) = mode {
             // The committed budget sweeps' overrides, so that their records
-            // stand for these trials.
+            // stand for these trials; a main model not in pretrained/ gets
+            // the same epochs.
             return Self {
+                train_sets: vec![format!("train.epochs={n}")],
                 sweep_sets: vec![format!("train.epochs={n}"), "train.threads=1".into()],
                 ..Self::new(Mode::Full)
             };
