@@ -371,6 +371,11 @@ impl SystemSpec {
         self.coordinates.len()
     }
 
+    /// The kind of each coordinate, in order.
+    pub fn kinds(&self) -> Vec<CoordKind> {
+        self.coordinates.iter().map(|c| c.kind).collect()
+    }
+
     /// Length of the state [q, qdot].
     pub fn state_dim(&self) -> usize {
         2 * self.nq()

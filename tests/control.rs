@@ -135,6 +135,32 @@ fn auto_gains_give_the_same_controls_at_any_learned_scale() {
     }
 }
 
+/// The paper's swing-up of `kind` on true states, 200 steps, with the
+/// default auto gains derived from `model`.
+fn auto_swing_up(
+    kind: SystemKind,
+    model: &dyn lagvae::control::ControlModel,
+) -> lagvae::control::Episode {
+    let task = ControlConfig::paper(kind);
+    let gains = Gains::auto(
+        model,
+        &task.goal,
+        lagvae::control::AUTO_OMEGA,
+        lagvae::control::AUTO_ZETA,
+    );
+    let mut sim = Simulator::new(kind.spec()).unwrap();
+    run_episode(
+        &mut sim,
+        &mut TrueStates,
+        model,
+        &task.start,
+        &task.goal,
+        &gains,
+        200,
+    )
+    .unwrap()
+}
+
 #[test]
 fn auto_gains_swing_every_true_system_up() {
     // The default frequency and damping, on true states and the
@@ -144,25 +170,7 @@ fn auto_gains_swing_every_true_system_up() {
         SystemKind::Cartpole,
         SystemKind::Acrobot,
     ] {
-        let task = ControlConfig::paper(kind);
-        let model = TrueModel::new(kind);
-        let gains = Gains::auto(
-            &model,
-            &task.goal,
-            lagvae::control::AUTO_OMEGA,
-            lagvae::control::AUTO_ZETA,
-        );
-        let mut sim = Simulator::new(kind.spec()).unwrap();
-        let ep = run_episode(
-            &mut sim,
-            &mut TrueStates,
-            &model,
-            &task.start,
-            &task.goal,
-            &gains,
-            200,
-        )
-        .unwrap();
+        let ep = auto_swing_up(kind, &TrueModel::new(kind));
         assert!(
             ep.success,
             "{kind}: final error {:?}, settle error {}, settle velocity {}, clipped {}",
@@ -529,23 +537,7 @@ fn the_truth_read_off_mujoco_controls_like_the_closed_form_one() {
                 );
             }
         }
-        let gains = Gains::auto(
-            &mujoco,
-            &task.goal,
-            lagvae::control::AUTO_OMEGA,
-            lagvae::control::AUTO_ZETA,
-        );
-        let mut sim = Simulator::new(kind.spec()).unwrap();
-        let ep = run_episode(
-            &mut sim,
-            &mut TrueStates,
-            &mujoco,
-            &task.start,
-            &task.goal,
-            &gains,
-            200,
-        )
-        .unwrap();
+        let ep = auto_swing_up(kind, &mujoco);
         assert!(ep.success, "{kind}: final error {:?}", ep.final_error);
     }
 }

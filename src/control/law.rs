@@ -107,12 +107,7 @@ pub fn embed(kinds: &[CoordKind], q: &[f64]) -> Vec<f64> {
 /// The closed-form model on true coordinates.
 impl ControlModel for TrueModel {
     fn kinds(&self) -> Vec<CoordKind> {
-        self.kind()
-            .spec()
-            .coordinates
-            .iter()
-            .map(|c| c.kind)
-            .collect()
+        self.kind().spec().kinds()
     }
 
     fn potential_grad(&self, e: &[f64]) -> DVector<f64> {
@@ -139,46 +134,29 @@ impl MujocoModel {
         Ok(Self(std::cell::RefCell::new(Simulator::new(spec)?)))
     }
 
-    fn q(&self, e: &[f64]) -> Vec<f64> {
-        coordinates(&self.kinds(), e)
+    /// `read` at the coordinates of embedding `e`. An embedding from
+    /// `embed` has the system's length, which is all `read` can refuse.
+    fn at<T>(&self, e: &[f64], read: impl FnOnce(&mut Simulator, &[f64]) -> Result<T>) -> T {
+        let q = coordinates(&self.kinds(), e);
+        read(&mut self.0.borrow_mut(), &q).expect("q of the system's length")
     }
 }
 
 impl ControlModel for MujocoModel {
     fn kinds(&self) -> Vec<CoordKind> {
-        self.0
-            .borrow()
-            .spec()
-            .coordinates
-            .iter()
-            .map(|c| c.kind)
-            .collect()
+        self.0.borrow().spec().kinds()
     }
 
-    // An embedding from `embed` has the system's length, which is all
-    // these can refuse.
     fn potential_grad(&self, e: &[f64]) -> DVector<f64> {
-        let q = self.q(e);
-        self.0
-            .borrow_mut()
-            .potential_grad(&q)
-            .expect("q of the system's length")
+        self.at(e, Simulator::potential_grad)
     }
 
     fn input_matrix(&self, e: &[f64]) -> DMatrix<f64> {
-        let q = self.q(e);
-        self.0
-            .borrow_mut()
-            .input_matrix(&q)
-            .expect("q of the system's length")
+        self.at(e, Simulator::input_matrix)
     }
 
     fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
-        let q = self.q(e);
-        self.0
-            .borrow_mut()
-            .mass_matrix(&q)
-            .expect("q of the system's length")
+        self.at(e, Simulator::mass_matrix)
     }
 }
 

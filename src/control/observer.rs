@@ -41,10 +41,9 @@ impl Observer for TrueStates {
     ) -> Result<(Observation, Option<Vec<u8>>)> {
         let spec = sim.spec();
         let n = spec.nq();
-        let kinds: Vec<CoordKind> = spec.coordinates.iter().map(|c| c.kind).collect();
         Ok((
             Observation {
-                embedding: embed(&kinds, &state[..n]),
+                embedding: embed(&spec.kinds(), &state[..n]),
                 velocity: state[n..].to_vec(),
             },
             None,

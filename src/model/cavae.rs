@@ -194,7 +194,7 @@ impl CaVae {
         let kinds: Vec<CoordKind> = if cfg.cartesian() {
             vec![CoordKind::Position; 2 * spec.objects.len()]
         } else {
-            spec.coordinates.iter().map(|c| c.kind).collect()
+            spec.kinds()
         };
         let emb = Embedding::new(&kinds);
         let hw = spec.image.height * spec.image.width;

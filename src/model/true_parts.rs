@@ -17,10 +17,9 @@ pub struct TrueParts {
 impl TrueParts {
     /// The parts of `kind` (coordinates as in the state layout).
     pub fn new(kind: SystemKind) -> Self {
-        let kinds: Vec<CoordKind> = kind.spec().coordinates.iter().map(|c| c.kind).collect();
         Self {
             model: TrueModel::new(kind),
-            emb: Embedding::new(&kinds),
+            emb: Embedding::new(&kind.spec().kinds()),
         }
     }
 

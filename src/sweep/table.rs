@@ -174,7 +174,9 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                         .collect();
                     let vpt = match cell.vpt.as_slice() {
                         [] => String::new(),
-                        v => (v.iter().map(|x| x.0).sum::<f64>() / v.len() as f64).to_string(),
+                        v => mean_std(&v.iter().map(|x| x.0).collect::<Vec<_>>())
+                            .0
+                            .to_string(),
                     };
                     csv.push_str(&format!(
                         "{label},{s},{n},{a},{b},{c},{d},{},{},{vpt}\n",
