@@ -5,7 +5,19 @@
 #   2. MuJoCo 3.17.0 shared library + headers from the PyPI wheel into third_party/,
 #   3. the release build of the `lagvae` binary.
 # Re-running it skips whatever is already in place.
+#
+#   scripts/setup.sh          the CPU build
+#   scripts/setup.sh --gpu    the build with the `gpu` feature (burn's wgpu
+#                             backend; `--device gpu`), as CI runs it: its
+#                             tests run on Mesa's lavapipe where there is no GPU
 set -euo pipefail
+
+features=()
+case "${1:-}" in
+  "") ;;
+  --gpu) features=(--features gpu) ;;
+  *) echo "scripts/setup.sh: unknown argument '$1' (expected nothing or --gpu)" >&2; exit 2 ;;
+esac
 
 MUJOCO_VERSION=3.17.0
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,8 +26,10 @@ dest="$root/third_party/mujoco"
 say() { printf '[setup] %s\n' "$*"; }
 
 # --- 1. system packages ------------------------------------------------------
+# mesa-vulkan-drivers + libvulkan1: lavapipe (Vulkan on the CPU), for the
+# GPU build's tests on a machine without a GPU.
 pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri ca-certificates fonts-dejavu-core
-      slurmctld slurmd slurm-client munge)
+      slurmctld slurmd slurm-client munge mesa-vulkan-drivers libvulkan1)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -63,7 +77,7 @@ if ! command -v cargo >/dev/null 2>&1; then
   echo "[setup] cargo not found: install Rust (https://rustup.rs) and re-run" >&2
   exit 1
 fi
-say "building the release binary"
+say "building the release binary ${features[*]}"
 cd "$root"
-cargo build --release --locked
+cargo build --release --locked "${features[@]}"
 say "done: $root/target/release/lagvae"

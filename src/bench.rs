@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::model::flops::{Counting, Flops};
 use crate::model::kernels::gemm::{matmul, View};
 use crate::run::config::Config;
-use crate::run::{new_model, training_device};
+use crate::run::new_model;
 use crate::system::SystemKind;
 use crate::train::step_rng;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -28,6 +28,8 @@ pub struct StepTiming {
     pub threads: usize,
     /// Timed steps.
     pub steps: usize,
+    /// The device: `cpu (burn flex)` or the GPU adapter.
+    pub device: String,
     /// Median milliseconds per step.
     pub median_ms: f64,
     /// Fastest step.
@@ -107,7 +109,7 @@ pub fn train_step(
         ));
     }
     let spec = system.spec();
-    let device = training_device();
+    let device = cfg.train.device.training()?;
     let mut model = new_model(&cfg, &device)?;
     let mut optim = AdamConfig::new()
         .with_epsilon(cfg.train.adam_epsilon as f32)
@@ -164,6 +166,7 @@ pub fn train_step(
         fraction_of_peak: gflops / peak_gflops,
         system: system.name().to_string(),
         variant: variant.to_string(),
+        device: cfg.train.device.describe()?,
         batch,
         threads,
         steps,

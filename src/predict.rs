@@ -5,7 +5,7 @@ use crate::data::{true_frames, DataSet};
 use crate::error::{Error, Result};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
-use crate::run::{eval_device, load_model};
+use crate::run::load_model;
 use crate::run::{load_split_or_generate, RunDir};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::viz::frames::{save_gif, save_grid_png, to_u8};
@@ -37,8 +37,9 @@ pub fn predict(
     traj: usize,
     control: usize,
     every: usize,
+    device: &burn::tensor::Device,
 ) -> Result<Prediction> {
-    let device = eval_device();
+    let device = device.clone();
     let (cfg, model, _) = load_model(run, &device)?;
     let test = load_split_or_generate(&cfg, "test")?;
     if traj >= test.n_traj {

@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::model::CaVae;
 use crate::run::checkpoint::{self, TrainState};
 use crate::run::config::Config;
-use crate::run::{load_split, new_model, training_device, RunDir, StepLog};
+use crate::run::{load_split, new_model, RunDir, StepLog};
 use burn::optim::{AdamConfig, GradientsParams};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -116,13 +116,14 @@ fn train_here(
             c.train.lr = 0.0;
             c.train.threads = 0;
             c.train.checkpoint_minutes = None;
+            c.train.device = Default::default();
             c.control = None;
         }
         if a != b || past(&saved) != past(cfg) {
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs, train.threads, train.checkpoint_minutes, control and the learning rates of epochs not yet begun may change)",
+                    "the config differs from the one saved in {} (only train.epochs, train.threads, train.checkpoint_minutes, train.device, control and the learning rates of epochs not yet begun may change)",
                     run.config().display()
                 ),
             ));
@@ -130,7 +131,7 @@ fn train_here(
     }
     crate::files::write_atomically(&run.config(), |f| f.write_all(cfg.to_yaml().as_bytes()))?;
 
-    let device = training_device();
+    let device = cfg.train.device.training()?;
     let mut model = new_model(cfg, &device)?;
     let mut optim = AdamConfig::new()
         .with_epsilon(cfg.train.adam_epsilon as f32)

@@ -18,6 +18,14 @@ use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// The rerun SDK and the archetypes we log, under the names the `rerun`
+/// umbrella crate gives them (we depend on its two parts only).
+pub mod rerun {
+    pub use re_sdk::*;
+    pub use re_sdk_types::archetypes::{EncodedImage, Image, LineStrips2D, Scalars};
+    pub use re_sdk_types::components::Color;
+}
+
 /// The viewer's default gRPC address.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:9876";
 
@@ -542,7 +550,8 @@ impl TrainingLog {
         Ok(Self {
             log,
             probe,
-            device: crate::run::training_device(),
+            // The model's device: the probe's frames go to it.
+            device: cfg.train.device.training()?,
         })
     }
 

@@ -800,3 +800,45 @@ fn fused_convolutions_give_the_same_bits_on_any_thread_count() {
         assert_eq!(on(1), on(3), "n = {n}");
     }
 }
+
+/// The whole model's loss and gradients with the fused flex kernels against
+/// the generic tensor ops (what a GPU runs), in f64: equal to `tol` of each
+/// parameter's largest gradient.
+fn fused_matches_generic(system: lagvae::system::SystemKind, variant: &str, tol: f64) {
+    let cfg = common::variant_config(system, variant);
+    let data = common::rendered_split(system);
+    let ad = device().autodiff();
+    let (lf, _, gf) = common::model_loss_and_grads(&cfg, &data, &ad);
+    lagvae::model::use_fused_kernels(false);
+    let (lg, _, gg) = common::model_loss_and_grads(&cfg, &data, &ad);
+    lagvae::model::use_fused_kernels(true);
+    for (k, (a, b)) in lf.iter().zip(&lg).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+            "{system} {variant}: loss term {k}: fused {a} generic {b}"
+        );
+    }
+    let (gaps, (p, worst)) = common::gradient_gaps(&gf, &gg);
+    eprintln!("{system} {variant}: worst gradient gap {worst:.2e} (parameter {p})");
+    for (p, g) in gaps.iter().enumerate() {
+        assert!(
+            *g <= tol,
+            "{system} {variant}: parameter {p}: gradients differ by {g:.2e} of its largest; all: {:?}",
+            gaps.iter().map(|g| format!("{g:.1e}")).collect::<Vec<_>>()
+        );
+    }
+}
+
+#[test]
+fn the_fused_kernels_give_the_generic_gradients_of_the_whole_model() {
+    use lagvae::system::SystemKind;
+    for (system, variant) in [
+        (SystemKind::Pendulum, "cavae"),
+        (SystemKind::Cartpole, "cavae"),
+        (SystemKind::Acrobot, "cavae"),
+        (SystemKind::Cartpole, "paig"),
+    ] {
+        // Measured: 1e-10 at most.
+        fused_matches_generic(system, variant, 1e-8);
+    }
+}

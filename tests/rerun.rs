@@ -12,13 +12,13 @@ use std::time::{Duration, Instant};
 
 /// Rows per entity path in the recording (not the blueprint) of an .rrd file.
 fn rows(path: &Path) -> BTreeMap<String, usize> {
-    use rerun::external::re_log_encoding::DecoderApp;
-    use rerun::log::{Chunk, LogMsg};
+    use re_sdk::external::re_log_encoding::DecoderApp;
+    use re_sdk::log::{Chunk, LogMsg};
     let file = std::fs::File::open(path).unwrap();
     let mut out = BTreeMap::new();
     for msg in DecoderApp::decode_eager(BufReader::new(file)).unwrap() {
         if let LogMsg::ArrowMsg(store, m) = msg.unwrap() {
-            if store.kind() != rerun::StoreKind::Recording {
+            if store.kind() != re_sdk::StoreKind::Recording {
                 continue;
             }
             let c = Chunk::from_arrow_msg(&m).unwrap();

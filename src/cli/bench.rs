@@ -35,6 +35,9 @@ enum BenchWhat {
         /// --set model.conv=burn.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Where the step computes: cpu or gpu (sets train.device).
+        #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+        device: lagvae::run::DeviceChoice,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -77,19 +80,21 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             steps,
             warmup,
             threads,
-            sets,
+            mut sets,
+            device,
             json,
         } => {
             let kind = system(&s)?;
             let threads = bench_threads(threads);
+            sets.push(format!("train.device={device}"));
             let t =
                 lagvae::bench::train_step(kind, &variant, &sets, batch, steps, warmup, threads)?;
             if json {
                 say!("{}", serde_json::to_string(&t)?);
             } else {
                 say!(
-                    "{} {} train step, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
-                    t.system, t.variant, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
+                    "{} {} train step on {}, batch {}, {} threads: median {:.1} ms (min {:.1}, max {:.1}) over {} steps",
+                    t.system, t.variant, t.device, t.batch, t.threads, t.median_ms, t.min_ms, t.max_ms, t.steps
                 );
                 say!(
                     "{:.2} GFLOP a step (products, forward + backward): {:.1} GFLOP/s, {:.1} % of the {:.1} GFLOP/s f32 matmul peak of these threads",

@@ -78,6 +78,10 @@ pub struct ControlArgs {
     /// off, save (RUN/control/run.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
     rerun: RerunMode,
+    /// Where the model computes (encoding the frames, the learned M, V, g):
+    /// cpu or gpu.
+    #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+    device: lagvae::run::DeviceChoice,
 }
 
 pub fn control(a: ControlArgs) -> Result<()> {
@@ -120,6 +124,7 @@ pub fn control(a: ControlArgs) -> Result<()> {
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
             None => None,
         },
+        device: a.device,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
     let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;

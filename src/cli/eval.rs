@@ -16,6 +16,9 @@ pub struct EvalArgs {
     /// Where to write the report (default: RUN/eval.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Where the model computes: cpu or gpu.
+    #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+    device: lagvae::run::DeviceChoice,
 }
 
 /// The rollout integrators `lagvae eval --integrator` offers.
@@ -33,7 +36,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         EvalIntegrator::Rk4 => lagvae::model::integrate::Integrator::Rk4,
         EvalIntegrator::Euler => lagvae::model::integrate::Integrator::Euler,
     });
-    let r = lagvae::eval::evaluate_with(&run, a.data.as_deref(), integrator)?;
+    let r = lagvae::eval::evaluate_with(&run, a.data.as_deref(), integrator, &a.device.plain()?)?;
     let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));
     let json = serde_json::to_string_pretty(&r)?;
     lagvae::files::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;

@@ -24,12 +24,16 @@ pub struct PredictArgs {
     /// (RUN/predict/<name>.rrd), spawn or connect[=HOST:PORT].
     #[arg(long, default_value = "save", value_name = "MODE")]
     rerun: RerunMode,
+    /// Where the model computes: cpu or gpu.
+    #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+    device: lagvae::run::DeviceChoice,
 }
 
 pub fn predict(a: PredictArgs) -> Result<()> {
     let run = lagvae::run::RunDir::new(&a.run);
     let mode = a.rerun.clone();
-    let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every)?;
+    let device = a.device.plain()?;
+    let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every, &device)?;
     let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
     if let Some(n) = &log.note {
         eprintln!("{n}");

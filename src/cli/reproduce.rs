@@ -34,6 +34,9 @@ pub struct ReproduceArgs {
     /// Ablation trials at once.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Where training, evaluation and control compute: cpu or gpu.
+    #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+    device: lagvae::run::DeviceChoice,
 }
 
 pub fn reproduce(a: ReproduceArgs) -> Result<()> {
@@ -70,6 +73,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         pretrained: PathBuf::from("pretrained"),
         records: a.records,
         committed: Some(PathBuf::from("results/sweeps")),
+        device: a.device,
     };
     if a.plan {
         print!("{}", lagvae::reproduce::plan(&opts)?);

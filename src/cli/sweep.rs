@@ -72,9 +72,15 @@ pub struct SweepArgs {
     /// CPUs per trial (Slurm's --cpus-per-task; also its compute threads).
     #[arg(long, default_value_t = 1)]
     cpus_per_trial: usize,
-    /// GPUs per trial (--gres=gpu:N).
+    /// GPUs per trial (--gres=gpu:N); the trials then train and evaluate
+    /// with --device gpu.
     #[arg(long, default_value_t = 0)]
     gpus_per_trial: usize,
+    /// Where the trials train and are evaluated: cpu or gpu, over their
+    /// configs' train.device (default: the configs'; gpu with
+    /// --gpus-per-trial).
+    #[arg(long, value_name = "DEVICE")]
+    device: Option<lagvae::run::DeviceChoice>,
     /// At most K trials at once (--array=...%K).
     #[arg(long, value_name = "K")]
     max_parallel: Option<usize>,
@@ -88,6 +94,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     use lagvae::sweep::{self, Sweep};
     let mut sw = Sweep::load(&a.file)?;
     sw.records = a.records.clone();
+    sw.device = a.device;
     if let Some(out) = &a.out {
         sw.set_out(out);
     }
@@ -259,7 +266,7 @@ fn report_and_figures(sw: &lagvae::sweep::Sweep, a: &SweepArgs) -> Result<()> {
             "must be at least 1"
         ));
     }
-    let device = lagvae::run::eval_device();
+    let device = a.device.unwrap_or_default().plain()?;
     let p = lagvae::sweep::figures::write_figures(sw, (60, trajectories), &device)?;
     eprintln!("wrote {}", p.display());
     Ok(())

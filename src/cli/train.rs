@@ -30,6 +30,10 @@ pub struct TrainArgs {
     /// file) or connect[=HOST:PORT] (a running viewer, and the file).
     #[arg(long, default_value = "save", value_name = "MODE")]
     rerun: RerunMode,
+    /// Where the training computes: cpu or gpu (default: the config's
+    /// train.device, itself cpu by default). A resumed run may change it.
+    #[arg(long, value_name = "DEVICE")]
+    device: Option<lagvae::run::DeviceChoice>,
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -37,7 +41,14 @@ pub fn train(a: TrainArgs) -> Result<()> {
         Some(v) => lagvae::run::config::Config::variant_of(&a.config, v)?,
         None => vec![a.config.clone()],
     };
-    let cfg = lagvae::run::config::Config::load_layers(&layers, &a.sets)?;
+    let mut sets = a.sets.clone();
+    if let Some(d) = a.device {
+        sets.push(format!("train.device={d}"));
+    }
+    let cfg = lagvae::run::config::Config::load_layers(&layers, &sets)?;
+    if cfg.train.device != lagvae::run::DeviceChoice::Cpu {
+        eprintln!("training on {}", cfg.train.device.describe()?);
+    }
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = a.variant.clone().unwrap_or_else(|| {
             a.config

@@ -90,6 +90,8 @@ pub struct ControlRequest {
     /// Velocities from an alpha-beta filter of the encodings instead of
     /// their plain difference.
     pub filter: Option<VelocityFilter>,
+    /// Where the model computes (encodings and the learned M, V, g).
+    pub device: crate::run::DeviceChoice,
 }
 
 /// One episode's result, as `summary.json` lists it.
@@ -178,7 +180,7 @@ pub fn control_run(
     run: &crate::run::RunDir,
     req: &ControlRequest,
 ) -> Result<(ControlSummary, Vec<Episode>)> {
-    let device = crate::run::eval_device();
+    let device = req.device.plain()?;
     let (cfg, model, _) = crate::run::load_model(run, &device)?;
     let settings = cfg.control_settings()?;
     let spec = cfg.system.spec();

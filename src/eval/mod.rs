@@ -21,17 +21,18 @@ use std::path::Path;
 
 /// Evaluates a run (on the data folder of its config, or `data`).
 pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
-    evaluate_with(run, data, None)
+    evaluate_with(run, data, None, &eval_device())
 }
 
-/// [`evaluate`] with the rollouts' integrator chosen (default: the config's
-/// `eval.integrator`).
+/// [`evaluate`] on `device`, with the rollouts' integrator chosen (default:
+/// the config's `eval.integrator`).
 pub fn evaluate_with(
     run: &RunDir,
     data: Option<&Path>,
     integrator: Option<Integrator>,
+    device: &burn::tensor::Device,
 ) -> Result<EvalReport> {
-    let device = eval_device();
+    let device = device.clone();
     let (mut cfg, model, ckpt) = load_model(run, &device)?;
     if let Some(d) = data {
         cfg.data = d.to_path_buf();

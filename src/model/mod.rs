@@ -24,10 +24,22 @@ use burn::tensor::Device;
 pub use cavae::{CaVae, Forward};
 use lagrangian::PartsHidden;
 
+thread_local! {
+    static FUSED: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+}
+
+/// Turns the fused CPU kernels off (or back on) for the calling thread: the
+/// generic tensor-op versions then run on flex too, as on a GPU. For tests
+/// that compare the two; the model's ops run on the thread that calls them.
+pub fn use_fused_kernels(on: bool) {
+    FUSED.with(|f| f.set(on));
+}
+
 /// Whether `device` is burn's flex CPU backend, where the fused kernels of
 /// [`kernels`] apply.
 pub(crate) fn is_flex(device: &Device) -> bool {
-    matches!(
+    FUSED.with(std::cell::Cell::get)
+        && matches!(
         device.clone().without_autodiff().as_dispatch(),
         burn::backend::DispatchDevice::Flex(_)
     )

@@ -10,7 +10,7 @@ pub mod report;
 use crate::control::{control_run, ControlRequest, GainChoice};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
-use crate::eval::evaluate;
+use crate::eval::evaluate_with;
 use crate::paper::VARIANTS;
 use crate::run::config::Config;
 use crate::run::{load_split, RunDir};
@@ -89,6 +89,8 @@ pub struct ReproduceOptions {
     /// Where the committed sweep records are ([`COMMITTED`]; None: leave
     /// that table out).
     pub committed: Option<PathBuf>,
+    /// Where training, evaluation and control compute.
+    pub device: crate::run::DeviceChoice,
 }
 
 impl ReproduceOptions {
@@ -205,7 +207,10 @@ fn main_run(
             .join(opts.mode.runs())
             .join(format!("{system}-cavae")),
     );
-    let mut sets = vec![format!("data={}", data.display())];
+    let mut sets = vec![
+        format!("data={}", data.display()),
+        format!("train.device={}", opts.device),
+    ];
     sets.extend(budget.train_sets.iter().cloned());
     let cfg = Config::load(&opts.configs.join(system.name()).join("cavae.yaml"), &sets)?;
     let resume = crate::run::checkpoint::exists(&run.latest());
@@ -264,6 +269,7 @@ fn ablation_sweep(opts: &ReproduceOptions, budget: &Budget) -> Result<Sweep> {
     write_text(&path, &yaml)?;
     let mut sweep = Sweep::load(&path)?;
     sweep.records = opts.records.clone();
+    sweep.device = Some(opts.device);
     Ok(sweep)
 }
 
@@ -315,7 +321,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
     let start = Instant::now();
     let budget = Budget::new(opts.mode);
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
-    let device = crate::run::eval_device();
+    let device = opts.device.plain()?;
     let mut results = Vec::new();
     // Data first for everything, so the sweep's children find theirs.
     for &system in &opts.systems {
@@ -363,7 +369,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         let (main, reused) = main_run(opts, &budget, system, &data)?;
         stages.push(("train".to_string(), t.elapsed().as_secs_f64()));
         let t = Instant::now();
-        let eval = evaluate(&main, Some(&data))?;
+        let eval = evaluate_with(&main, Some(&data), None, &device)?;
         let dir = opts.out.join(system.name());
         write_text(
             &dir.join("eval.json"),
@@ -389,6 +395,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
                         seed: 0,
                         dir: Some(dir.join(format!("control{tag}-{steps}"))),
                         gains,
+                        device: opts.device,
                         ..Default::default()
                     },
                 )?;
@@ -405,6 +412,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             &ControlRequest {
                 steps: Some(200),
                 dir: Some(dir.join("control-paper-start")),
+                device: opts.device,
                 ..Default::default()
             },
         )?;
@@ -545,7 +553,7 @@ fn log_figures(out: &Path, results: &[SystemResult]) {
                     .file_stem()
                     .map(|s| s.to_string_lossy().into_owned())
                     .unwrap_or_default();
-                if let Ok(img) = rerun::EncodedImage::from_file(path) {
+                if let Ok(img) = crate::viewer::rerun::EncodedImage::from_file(path) {
                     let _ = rec.log(format!("figures/{}/{k:02}_{name}", r.system), &img);
                 }
             }

@@ -179,7 +179,7 @@ pub fn plan(opts: &ReproduceOptions) -> Result<String> {
         duration(rows.iter().map(Row::hours).fold(0.0, f64::max)),
         opts.mode.flag()
     );
-    let _ = writeln!(md, "- **A GPU**: `cargo build --release --features gpu`, then `LAGVAE_DEVICE=gpu lagvae reproduce{}` (burn's wgpu backend, docs/training.md); no GPU timing is measured here.", opts.mode.flag());
+    let _ = writeln!(md, "- **A GPU**: `cargo build --release --features gpu`, then `lagvae reproduce{} --device gpu` (burn's wgpu backend, docs/gpu.md); no GPU timing is measured here.", opts.mode.flag());
     if opts.mode == Mode::Full {
         let _ = writeln!(md, "- **A budget**: `lagvae reproduce --budget epochs=10` trains every ablation trial 10 epochs on the full data (3 seeds), the budget of the committed tables.");
     }

@@ -162,6 +162,11 @@ pub struct TrainConfig {
     /// uninterrupted one.
     #[serde(default = "default_checkpoint_minutes")]
     pub checkpoint_minutes: Option<f64>,
+    /// Where the training computes: `cpu` (the default) or `gpu` (a binary
+    /// built with `--features gpu`); `--device` overrides it, and a resumed
+    /// run may change it (the checkpoint holds no device).
+    #[serde(default)]
+    pub device: crate::run::DeviceChoice,
 }
 
 fn default_checkpoint_minutes() -> Option<f64> {

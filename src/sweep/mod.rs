@@ -125,6 +125,10 @@ pub struct Sweep {
     /// written there, and a trial recorded there counts as finished. None
     /// (the default) reads and writes no records.
     pub records: Option<PathBuf>,
+    /// Where the trials train and are evaluated, over their configs'
+    /// `train.device` (`--device`; None: the configs'). Not part of a
+    /// trial's identity: a trial may resume on the other device.
+    pub device: Option<crate::run::DeviceChoice>,
     /// Whether `out` came from the command line ([`Sweep::set_out`]).
     out_given: bool,
 }
@@ -308,6 +312,7 @@ impl Sweep {
             out,
             trials,
             records: None,
+            device: None,
             out_given: false,
         })
     }
@@ -356,6 +361,9 @@ impl Sweep {
         }
         if self.out_given {
             args.extend(["--out".into(), self.out.display().to_string()]);
+        }
+        if let Some(d) = self.device {
+            args.extend(["--device".into(), d.to_string()]);
         }
         args
     }

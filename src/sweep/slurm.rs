@@ -252,12 +252,13 @@ fn write_and_submit(
         .map(|a| quote(a))
         .collect::<Vec<_>>()
         .join(" ");
-    // The sweep's command-line settings (its records folder) reach the jobs.
-    let passed: String = sweep
-        .child_args()
-        .iter()
-        .map(|a| format!(" {}", quote(a)))
-        .collect();
+    // The sweep's command-line settings (its records folder) reach the jobs,
+    // and trials given GPUs compute on one.
+    let mut args = sweep.child_args();
+    if opts.gpus_per_trial > 0 && sweep.device.is_none() {
+        args.extend(["--device".into(), "gpu".into()]);
+    }
+    let passed: String = args.iter().map(|a| format!(" {}", quote(a))).collect();
     let script = dir.join("trials.sbatch");
     let array_job = if trials.is_empty() {
         None
@@ -368,6 +369,15 @@ pub fn submit(sweep: &Sweep, exe: &Path, opts: &SlurmOptions) -> Result<Submissi
     }
     if opts.cpus_per_trial == 0 {
         return Err(slurm_err("--cpus-per-trial", "must be at least 1"));
+    }
+    if opts.gpus_per_trial > 0 && sweep.device == Some(crate::run::DeviceChoice::Cpu) {
+        return Err(slurm_err(
+            "--device",
+            format!(
+                "cpu would leave the {} GPU(s) of --gpus-per-trial unused",
+                opts.gpus_per_trial
+            ),
+        ));
     }
     let live: Vec<usize> = status(sweep)
         .into_iter()

@@ -61,6 +61,9 @@ pub fn run_trial(
         if let Some(n) = threads {
             cfg.train.threads = n;
         }
+        if let Some(d) = sweep.device {
+            cfg.train.device = d;
+        }
         let run = RunDir::new(&t.dir);
         let resume = checkpoint::exists(&run.latest());
         if !trained_out(t) {
@@ -74,7 +77,8 @@ pub fn run_trial(
             )?;
             log.finish()?;
         }
-        let report = crate::eval::evaluate(&run, None)?;
+        let device = cfg.train.device.plain()?;
+        let report = crate::eval::evaluate_with(&run, None, None, &device)?;
         let json = serde_json::to_string_pretty(&report).expect("report serialises");
         crate::files::write_atomically(&t.dir.join("eval.json"), |f| f.write_all(json.as_bytes()))?;
         records::write(sweep, i, &report)?;

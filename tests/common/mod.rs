@@ -141,3 +141,116 @@ pub fn runs_with_its_reader_gone(args: &[&str]) {
     assert!(out.status.success(), "{args:?}: {err}");
     assert!(!err.contains("panicked"), "{args:?}: {err}");
 }
+
+/// A small rendered training split of `system` (4 trajectories of 12 frames
+/// under every control), for batches of real frames.
+pub fn rendered_split(system: lagvae::system::SystemKind) -> lagvae::data::DataSet {
+    use lagvae::data::{self, GenerateOptions};
+    let opts = GenerateOptions {
+        trajectories: 4,
+        frames: 12,
+        seed: 11,
+        ..GenerateOptions::paper(system)
+    };
+    data::generate(&opts, &|_| {}).unwrap().train
+}
+
+/// One model's training loss terms [recon, kl, norm penalty, total] on the
+/// first batch (4 windows) of `data`, and its float parameters' values and
+/// gradients (in visiting order), on `device` (with autodiff). The weights
+/// come from the model's own generator, so two devices or kernel paths see
+/// the same model.
+pub fn model_loss_and_grads(
+    cfg: &lagvae::run::config::Config,
+    data: &lagvae::data::DataSet,
+    device: &burn::tensor::Device,
+) -> (Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::tensor::{Gradients, Tensor};
+    use lagvae::data::windows::{batch_tensors, epoch_batches};
+
+    /// Every float parameter's values (`grads: None`) or gradients.
+    struct Collect<'a> {
+        grads: Option<&'a Gradients>,
+        out: Vec<Vec<f64>>,
+    }
+    impl ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let t = match self.grads {
+                None => Some(param.val().into_data()),
+                Some(g) => param.grad(g).map(|t| t.into_data()),
+            };
+            let v = t.map_or(vec![], |t| t.convert::<f64>().try_to_vec::<f64>().unwrap());
+            self.out.push(v);
+        }
+    }
+
+    let model = lagvae::run::new_model(cfg, device).unwrap();
+    let len = cfg.train.t_pred + 1;
+    let batch = &epoch_batches(data, len, 4, false, 0, 0)[0];
+    let (x, u) = batch_tensors(data, batch, len, device);
+    let out = model.forward(
+        x,
+        u,
+        cfg.train.integrator,
+        &mut lagvae::train::step_rng(7, 0),
+    );
+    let loss = out.recon.clone() + out.kl.clone() + out.norm_penalty.clone().mul_scalar(0.5);
+    let v = |t: &Tensor<1>| t.clone().into_scalar::<f64>();
+    let terms = vec![v(&out.recon), v(&out.kl), v(&out.norm_penalty), v(&loss)];
+    let grads = loss.backward();
+    let mut w = Collect {
+        grads: None,
+        out: vec![],
+    };
+    model.visit(&mut w);
+    let mut g = Collect {
+        grads: Some(&grads),
+        out: vec![],
+    };
+    model.visit(&mut g);
+    (terms, w.out, g.out)
+}
+
+/// The config of `variant` of `system` (configs/<system>/<variant>.yaml or
+/// configs/variants/<variant>.yaml composed onto the system's caVAE).
+pub fn variant_config(
+    system: lagvae::system::SystemKind,
+    variant: &str,
+) -> lagvae::run::config::Config {
+    use lagvae::run::config::Config;
+    let layers =
+        Config::variant_layers(std::path::Path::new("configs"), system.name(), variant).unwrap();
+    Config::load_layers(&layers, &[]).unwrap()
+}
+
+/// The largest difference between two models' gradients, per parameter, as
+/// a fraction of that parameter's largest gradient (0 where it has none),
+/// and the worst of them with its parameter index.
+pub fn gradient_gaps(a: &[Vec<f64>], b: &[Vec<f64>]) -> (Vec<f64>, (usize, f64)) {
+    assert_eq!(a.len(), b.len(), "parameter count");
+    let gaps: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .enumerate()
+        .map(|(p, (x, y))| {
+            assert_eq!(x.len(), y.len(), "parameter {p}: gradient size");
+            let scale = x.iter().fold(0f64, |m, v| m.max(v.abs()));
+            let diff = x
+                .iter()
+                .zip(y)
+                .fold(0f64, |m, (u, v)| m.max((u - v).abs()));
+            if scale > 0.0 {
+                diff / scale
+            } else {
+                diff
+            }
+        })
+        .collect();
+    let worst = gaps
+        .iter()
+        .copied()
+        .enumerate()
+        .fold((0, 0.0), |w, (i, g)| if g > w.1 { (i, g) } else { w });
+    (gaps, worst)
+}
