@@ -444,3 +444,57 @@ fn reproduce_plan_lists_every_trial_with_an_estimate_and_trains_nothing() {
         "{sweep}"
     );
 }
+
+#[test]
+fn a_gpu_that_is_not_there_is_one_line_and_exit_code_2() {
+    // Every command that computes takes --device.
+    let run = ["pretrained/pendulum"];
+    let cases: [&[&str]; 5] = [
+        &[
+            "eval",
+            run[0],
+            "--device",
+            "gpu",
+            "--out",
+            "/nonexistent/eval.json",
+        ],
+        &["predict", run[0], "--device", "gpu", "--rerun", "off"],
+        &["control", run[0], "--device", "gpu", "--rerun", "off"],
+        &["bench", "train-step", "--device", "gpu", "--steps", "1"],
+        &[
+            "train",
+            "configs/pendulum/cavae.yaml",
+            "--device",
+            "gpu",
+            "--out",
+            "/nonexistent/run",
+        ],
+    ];
+    if cfg!(feature = "gpu") {
+        // A kind of adapter this machine may lack: refused in one line (or,
+        // where it has one, the eval runs and fails on its --out only).
+        let out = lagvae_with(
+            cases[0],
+            &[("CUBECL_WGPU_DEFAULT_DEVICE", "DiscreteGpu(0)")],
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(
+            err.contains("--device: gpu: no usable wgpu adapter") || err.contains("/nonexistent"),
+            "{err}"
+        );
+    } else {
+        for args in cases {
+            fails_with(
+                args,
+                "--device: gpu: this lagvae was built without the `gpu` feature",
+            );
+        }
+    }
+    // clap's own message for a bad value (with its --help hint).
+    let out = lagvae(&["eval", run[0], "--device", "tpu"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("'tpu' is not a device (cpu or gpu)"), "{err}");
+}

@@ -22,6 +22,7 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
         records: None,
         // The repository's committed records: their table is in the report.
         committed: Some(PathBuf::from("results/sweeps")),
+        device: lagvae::run::DeviceChoice::Cpu,
     };
     let index = reproduce(&opts).unwrap();
     let md = std::fs::read_to_string(&index).unwrap();

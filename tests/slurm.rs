@@ -304,3 +304,42 @@ fn bad_slurm_options_are_refused() {
         slurm::check_time(t).unwrap();
     }
 }
+
+#[test]
+fn trials_given_gpus_ask_slurm_for_them_and_compute_on_one() {
+    let Some((_one, dir, data)) = setup() else {
+        return;
+    };
+    let body = format!(
+        "systems: [pendulum]\nvariants: [cavae]\nset:\n  - data={}\n  - train.epochs=1\n",
+        data.display()
+    );
+    let mut sweep = sweep_file(dir.path(), "gpus", &body);
+    let gpus = slurm::SlurmOptions {
+        gpus_per_trial: 1,
+        sbatch_args: vec!["--hold".into()],
+        ..opts(None)
+    };
+    // The local cluster has no GPUs: sbatch may refuse the array, which is
+    // Slurm's answer, not ours; the script is written first either way.
+    let submitted = slurm::submit(&sweep, &exe(), &gpus);
+    let script = std::fs::read_to_string(sweep.out.join("slurm").join("trials.sbatch")).unwrap();
+    assert!(
+        script.contains("#SBATCH --gres=gpu:1\n") && script.contains("--device gpu"),
+        "{script}"
+    );
+    if let Ok(sub) = &submitted {
+        let ids = jobs(sub);
+        let _ = std::process::Command::new("scancel").args(&ids).status();
+        wait_gone(&ids);
+    }
+    // Asking for GPUs and the CPU at once is refused before anything is submitted.
+    sweep.device = Some(lagvae::run::DeviceChoice::Cpu);
+    let e = slurm::submit(&sweep, &exe(), &gpus)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("--device") && e.contains("--gpus-per-trial"),
+        "{e}"
+    );
+}

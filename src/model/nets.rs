@@ -315,11 +315,11 @@ impl MassNet {
             .unsqueeze::<4>()
             .expand([k as i64, b as i64, n as i64, n as i64])
             .reshape([k * b, n, n]);
-        let dm = dl
-            .clone()
-            .matmul(lk.clone().swap_dims(1, 2))
-            .add(lk.matmul(dl.swap_dims(1, 2)))
-            .reshape([k, b, n, n]);
+        // dM = dL L^T + L dL^T = A^T + A with A = L dL^T: one product, and
+        // never the transpose of the broadcast L as a matmul operand, whose
+        // backward burn's wgpu backend gets wrong (tests/gpu.rs).
+        let a = lk.matmul(dl.swap_dims(1, 2));
+        let dm = a.clone().swap_dims(1, 2).add(a).reshape([k, b, n, n]);
         (m, dm)
     }
 }

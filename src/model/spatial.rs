@@ -164,16 +164,17 @@ fn sample_generic(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor
         images == 1 || images == n,
         "spatial transformer: {images} content images for {n} poses"
     );
-    // Row offsets into the flattened content: 0 when shared.
-    let base: Tensor<2> = if images == 1 {
-        Tensor::<2>::zeros([n, 1], &device)
+    // One row of content per pose, a broadcast view when shared. Gathered
+    // along the rows: the backward is a scatter-add with one GPU thread per
+    // row. (A `select` on the flattened content would do the same on the
+    // CPU, but burn's GPU backward of it runs one thread over all indices,
+    // and on lavapipe it loses most of the gradient from 64 x 64 x 64
+    // samples on: tests/gpu.rs.)
+    let content = if images == 1 {
+        content.expand([n as i64, hw as i64])
     } else {
-        Tensor::<1, Int>::arange(0..n as i64, &device)
-            .float()
-            .mul_scalar(hw as f64)
-            .reshape([n, 1])
+        content
     };
-    let content = content.reshape([images * hw]);
     let xs = pose
         .cos
         .clone()
@@ -213,13 +214,8 @@ fn sample_generic(content: Tensor<2>, pose: &Pose, h: usize, w: usize) -> Tensor
             .bool_and(yc.clone().lower_elem(h as f64));
         let xi = xc.clamp(0.0, (w - 1) as f64);
         let yi = yc.clamp(0.0, (h - 1) as f64);
-        let idx: Tensor<1, Int> = yi
-            .mul_scalar(w as f64)
-            .add(xi)
-            .add(base.clone())
-            .reshape([n * hw])
-            .int();
-        let v = content.clone().select(0, idx).reshape([n, hw]);
+        let idx: Tensor<2, Int> = yi.mul_scalar(w as f64).add(xi).int();
+        let v = content.clone().gather(1, idx);
         v.mask_fill(inside.bool_not(), 0.0)
     };
     let x1 = x0.clone().add_scalar(1.0);

@@ -165,25 +165,8 @@ pub fn model_loss_and_grads(
     data: &lagvae::data::DataSet,
     device: &burn::tensor::Device,
 ) -> (Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    use burn::module::{Module, ModuleVisitor, Param};
-    use burn::tensor::{Gradients, Tensor};
+    use burn::tensor::Tensor;
     use lagvae::data::windows::{batch_tensors, epoch_batches};
-
-    /// Every float parameter's values (`grads: None`) or gradients.
-    struct Collect<'a> {
-        grads: Option<&'a Gradients>,
-        out: Vec<Vec<f64>>,
-    }
-    impl ModuleVisitor for Collect<'_> {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            let t = match self.grads {
-                None => Some(param.val().into_data()),
-                Some(g) => param.grad(g).map(|t| t.into_data()),
-            };
-            let v = t.map_or(vec![], |t| t.convert::<f64>().try_to_vec::<f64>().unwrap());
-            self.out.push(v);
-        }
-    }
 
     let model = lagvae::run::new_model(cfg, device).unwrap();
     let len = cfg.train.t_pred + 1;
@@ -199,17 +182,38 @@ pub fn model_loss_and_grads(
     let v = |t: &Tensor<1>| t.clone().into_scalar::<f64>();
     let terms = vec![v(&out.recon), v(&out.kl), v(&out.norm_penalty), v(&loss)];
     let grads = loss.backward();
-    let mut w = Collect {
-        grads: None,
-        out: vec![],
-    };
-    model.visit(&mut w);
-    let mut g = Collect {
-        grads: Some(&grads),
-        out: vec![],
-    };
-    model.visit(&mut g);
-    (terms, w.out, g.out)
+    (
+        terms,
+        parameters(&model, None),
+        parameters(&model, Some(&grads)),
+    )
+}
+
+/// Every float parameter of `module`, in visiting order: its values
+/// (`grads: None`) or its gradients (empty where it has none).
+pub fn parameters<M: burn::module::Module>(
+    module: &M,
+    grads: Option<&burn::tensor::Gradients>,
+) -> Vec<Vec<f64>> {
+    use burn::module::{ModuleVisitor, Param};
+    use burn::tensor::{Gradients, Tensor};
+    struct Collect<'a> {
+        grads: Option<&'a Gradients>,
+        out: Vec<Vec<f64>>,
+    }
+    impl ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let t = match self.grads {
+                None => Some(param.val().into_data()),
+                Some(g) => param.grad(g).map(|t| t.into_data()),
+            };
+            let v = t.map_or(vec![], |t| t.convert::<f64>().try_to_vec::<f64>().unwrap());
+            self.out.push(v);
+        }
+    }
+    let mut c = Collect { grads, out: vec![] };
+    module.visit(&mut c);
+    c.out
 }
 
 /// The config of `variant` of `system` (configs/<system>/<variant>.yaml or
@@ -236,10 +240,7 @@ pub fn gradient_gaps(a: &[Vec<f64>], b: &[Vec<f64>]) -> (Vec<f64>, (usize, f64))
         .map(|(p, (x, y))| {
             assert_eq!(x.len(), y.len(), "parameter {p}: gradient size");
             let scale = x.iter().fold(0f64, |m, v| m.max(v.abs()));
-            let diff = x
-                .iter()
-                .zip(y)
-                .fold(0f64, |m, (u, v)| m.max((u - v).abs()));
+            let diff = x.iter().zip(y).fold(0f64, |m, (u, v)| m.max((u - v).abs()));
             if scale > 0.0 {
                 diff / scale
             } else {
