@@ -307,7 +307,7 @@ fn every_reference_points_into_the_repository() {
         "configs/",
         "tests/",
         "scripts/",
-        "models/",
+        "systems/",
         "pretrained/",
         "benches/",
     ];

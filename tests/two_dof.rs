@@ -4,7 +4,7 @@
 mod common;
 
 use burn::tensor::{Device, Tensor, TensorData};
-use lagvae::model::cavae::{attention_window, check_layout};
+use lagvae::model::cavae::attention_window;
 use lagvae::model::lagrangian::derivative;
 use lagvae::model::true_parts::TrueParts;
 use lagvae::physics::TrueModel;
@@ -190,7 +190,9 @@ fn attention_windows_centre_the_pole_on_its_cart_and_link_2_on_the_elbow() {
 #[test]
 fn every_system_has_a_buildable_layout_and_bad_layouts_are_named() {
     for kind in SystemKind::ALL {
-        check_layout(kind.spec()).unwrap_or_else(|e| panic!("{kind}: {e}"));
+        kind.spec()
+            .check_objects()
+            .unwrap_or_else(|e| panic!("{kind}: {e}"));
     }
     let base = SystemKind::Acrobot.spec();
     let with = |objects: Vec<ObjectSpec>| SystemSpec {
@@ -199,30 +201,34 @@ fn every_system_has_a_buildable_layout_and_bad_layouts_are_named() {
     };
     let (o1, o2) = (base.objects[0], base.objects[1]);
     // Link 2 before the link it hangs from.
-    let e = check_layout(&with(vec![o2, o1])).unwrap_err();
+    let e = with(vec![o2, o1]).check_objects().unwrap_err();
     assert!(e.contains("link2") && e.contains("earlier object"), "{e}");
     // Two objects for one coordinate.
-    let e = check_layout(&with(vec![
+    let e = with(vec![
         o1,
         ObjectSpec {
             coordinate: 0,
             anchor: Anchor::Centre,
             ..o2
         },
-    ]))
+    ])
+    .check_objects()
     .unwrap_err();
     assert!(e.contains("coordinate 0"), "{e}");
     // A channel the image does not have.
-    let e = check_layout(&with(vec![o1, ObjectSpec { channel: 5, ..o2 }])).unwrap_err();
+    let e = with(vec![o1, ObjectSpec { channel: 5, ..o2 }])
+        .check_objects()
+        .unwrap_err();
     assert!(e.contains("channel 5"), "{e}");
     // A pole hanging from an angle, as if it were a cart.
-    let e = check_layout(&with(vec![
+    let e = with(vec![
         o1,
         ObjectSpec {
             anchor: Anchor::Track(0),
             ..o2
         },
-    ]))
+    ])
+    .check_objects()
     .unwrap_err();
     assert!(e.contains("Position"), "{e}");
 }

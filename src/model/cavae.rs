@@ -133,44 +133,6 @@ fn columns(p: Tensor<1>) -> (Tensor<2>, Tensor<2>) {
     )
 }
 
-/// Errors in a system description that the model cannot be built from.
-pub fn check_layout(spec: &SystemSpec) -> std::result::Result<(), String> {
-    let n = spec.coordinates.len();
-    let mut seen = vec![false; n];
-    for (i, obj) in spec.objects.iter().enumerate() {
-        if obj.coordinate >= n || seen[obj.coordinate] {
-            return Err(format!(
-                "object {i} ({}) has coordinate {}: each of the {n} coordinates needs exactly one object",
-                obj.name, obj.coordinate
-            ));
-        }
-        if obj.channel >= spec.image.channels {
-            return Err(format!(
-                "object {} draws into channel {} of a {}-channel image",
-                obj.name, obj.channel, spec.image.channels
-            ));
-        }
-        let need = match obj.anchor {
-            Anchor::Centre => None,
-            Anchor::Track(k) => Some((k, CoordKind::Position)),
-            Anchor::LinkEnd(k) => Some((k, CoordKind::Angle)),
-        };
-        if let Some((k, kind)) = need {
-            if k >= n || !seen[k] || spec.coordinates[k].kind != kind {
-                return Err(format!(
-                    "object {} hangs from coordinate {k}, which must be a {kind:?} encoded by an earlier object",
-                    obj.name
-                ));
-            }
-        }
-        seen[obj.coordinate] = true;
-    }
-    if seen.iter().any(|s| !s) {
-        return Err("a coordinate has no object".into());
-    }
-    Ok(())
-}
-
 impl CaVae {
     /// A freshly initialised model of `system`, its weights drawn from `rng`,
     /// building only the parts the config chooses; an inconsistent system table or an invalid
@@ -182,7 +144,7 @@ impl CaVae {
         device: &Device,
     ) -> Result<Self> {
         let spec = system.spec();
-        check_layout(spec).map_err(|why| {
+        spec.check_objects().map_err(|why| {
             Error::invalid(
                 "system",
                 format!("{}: cannot build the model: {why}", spec.name),

@@ -1,10 +1,14 @@
-//! What each of the paper's three systems is, as data: coordinates, state and
-//! control layouts, image format, objects and their colour channels, the data
-//! distribution and its rejection rules. Code elsewhere reads these tables
-//! instead of matching on the system by name.
+//! What each system is, as data: coordinates, state and control layouts,
+//! image format, objects and their colour channels, the data distribution
+//! and its rejection rules, read from the system's folder (`file.rs`). Code
+//! elsewhere reads these tables instead of matching on the system by name.
+pub mod file;
+
 use crate::error::{Error, Result};
 use std::fmt;
+use std::path::Path;
 use std::str::FromStr;
+use std::sync::OnceLock;
 
 /// Length of one frame in seconds (docs/paper.md).
 pub const DT: f64 = 0.05;
@@ -113,7 +117,7 @@ pub struct SystemSpec {
     pub kind: SystemKind,
     /// Lower-case name used on the command line and in files.
     pub name: &'static str,
-    /// The MJCF model, embedded so the binary runs from anywhere.
+    /// The text of the MJCF model.
     pub mjcf: &'static str,
     /// Generalised coordinates q; the state is [q, qdot].
     pub coordinates: &'static [Coordinate],
@@ -149,167 +153,36 @@ pub struct ControlDefaults {
     pub kd: &'static [f64],
 }
 
-const PI: f64 = std::f64::consts::PI;
-/// The reference samples angles in +-3.14, not +-pi: kept as it is.
-#[allow(clippy::approx_constant)]
-const REF_PI: f64 = 3.14;
-
-/// The paper's 9 constant controls of a two-input system: 0, +-1, +-2 on one
-/// input at a time.
-const TWO_INPUT_CONTROLS: &[&[f64]] = &[
-    &[0.0, 0.0],
-    &[0.0, 1.0],
-    &[0.0, -1.0],
-    &[0.0, 2.0],
-    &[0.0, -2.0],
-    &[1.0, 0.0],
-    &[-1.0, 0.0],
-    &[2.0, 0.0],
-    &[-2.0, 0.0],
-];
-
-static PENDULUM: SystemSpec = SystemSpec {
-    kind: SystemKind::Pendulum,
-    name: "pendulum",
-    mjcf: include_str!("../models/pendulum.xml"),
-    coordinates: &[Coordinate {
-        name: "phi",
-        kind: CoordKind::Angle,
-    }],
-    control_names: &["torque"],
-    control_limit: 30.0,
-    control_set: &[&[0.0], &[-1.0], &[1.0], &[-2.0], &[2.0]],
-    image: ImageSpec {
-        channels: 1,
-        height: 32,
-        width: 32,
-        view_m: 4.4,
-        // The reference's pendulum frames are grey-level (anti-aliased), and a
-        // rotated content image can match those; hard 1.45 px edges it cannot.
-        supersample: 4,
-    },
-    objects: &[ObjectSpec {
-        name: "rod",
-        geom_group: 1,
-        channel: 0,
-        coordinate: 0,
-        anchor: Anchor::Centre,
-    }],
-    initial_ranges: &[(-PI, PI), (-0.5, 0.5)],
-    state_bounds: &[None, None],
-    control: ControlDefaults {
-        start: &[REF_PI, 0.0],
-        goal: &[0.0],
-        kp: &[6.0],
-        kd: &[1.0],
-    },
-};
-
-static CARTPOLE: SystemSpec = SystemSpec {
-    kind: SystemKind::Cartpole,
-    name: "cartpole",
-    mjcf: include_str!("../models/cartpole.xml"),
-    coordinates: &[
-        Coordinate {
-            name: "r",
-            kind: CoordKind::Position,
-        },
-        Coordinate {
-            name: "phi",
-            kind: CoordKind::Angle,
-        },
-    ],
-    control_names: &["cart_force", "hinge_input"],
-    control_limit: 30.0,
-    control_set: TWO_INPUT_CONTROLS,
-    image: ImageSpec {
-        channels: 3,
-        height: 64,
-        width: 64,
-        view_m: 4.8,
-        supersample: 1,
-    },
-    objects: &[
-        ObjectSpec {
-            name: "cart",
-            geom_group: 1,
-            channel: 0,
-            coordinate: 0,
-            anchor: Anchor::Centre,
-        },
-        ObjectSpec {
-            name: "pole",
-            geom_group: 2,
-            channel: 1,
-            coordinate: 1,
-            anchor: Anchor::Track(0),
-        },
-    ],
-    initial_ranges: &[(-2.2, 2.2), (-REF_PI, REF_PI), (-0.1, 0.1), (-0.2, 0.2)],
-    // The reference keeps a trajectory only while the cart centre stays in view.
-    state_bounds: &[Some(2.4 - 0.001), None, None, None],
-    control: ControlDefaults {
-        start: &[0.9, REF_PI, 0.0, 0.0],
-        goal: &[0.0, 0.0],
-        kp: &[5.0, 29.0],
-        kd: &[1.0, 9.0],
-    },
-};
-
-static ACROBOT: SystemSpec = SystemSpec {
-    kind: SystemKind::Acrobot,
-    name: "acrobot",
-    mjcf: include_str!("../models/acrobot.xml"),
-    coordinates: &[
-        Coordinate {
-            name: "phi1",
-            kind: CoordKind::Angle,
-        },
-        Coordinate {
-            name: "phi2",
-            kind: CoordKind::Angle,
-        },
-    ],
-    control_names: &["shoulder_torque", "elbow_torque"],
-    control_limit: 30.0,
-    control_set: TWO_INPUT_CONTROLS,
-    image: ImageSpec {
-        channels: 3,
-        height: 64,
-        width: 64,
-        view_m: 4.4,
-        supersample: 1,
-    },
-    objects: &[
-        ObjectSpec {
-            name: "link1",
-            geom_group: 1,
-            channel: 0,
-            coordinate: 0,
-            anchor: Anchor::Centre,
-        },
-        ObjectSpec {
-            name: "link2",
-            geom_group: 2,
-            channel: 1,
-            coordinate: 1,
-            anchor: Anchor::LinkEnd(0),
-        },
-    ],
-    initial_ranges: &[
-        (-REF_PI, REF_PI),
-        (-REF_PI, REF_PI),
-        (-REF_PI, REF_PI),
-        (-REF_PI, REF_PI),
-    ],
-    state_bounds: &[None, None, Some(4.0 * PI), Some(9.0 * PI)],
-    control: ControlDefaults {
-        start: &[0.0, 0.0, 0.0, 0.0],
-        goal: &[REF_PI, 0.0],
-        kp: &[35.0, 20.0],
-        kd: &[25.0, 1.05],
-    },
-};
+/// The paper's three systems, from their folders `systems/<name>/`
+/// (embedded, so the binary runs from anywhere; docs/systems.md).
+fn paper_systems() -> &'static [SystemSpec; 3] {
+    static SPECS: OnceLock<[SystemSpec; 3]> = OnceLock::new();
+    SPECS.get_or_init(|| {
+        let one = |kind: SystemKind, yaml: &str, mjcf: &'static str| {
+            let name = kind.folder_name();
+            let path = Path::new("systems").join(name).join("system.yaml");
+            file::parse(&path, yaml, name, kind, mjcf)
+                .unwrap_or_else(|e| panic!("the built-in {name} system: {e}"))
+        };
+        [
+            one(
+                SystemKind::Pendulum,
+                include_str!("../../systems/pendulum/system.yaml"),
+                include_str!("../../systems/pendulum/model.xml"),
+            ),
+            one(
+                SystemKind::Cartpole,
+                include_str!("../../systems/cartpole/system.yaml"),
+                include_str!("../../systems/cartpole/model.xml"),
+            ),
+            one(
+                SystemKind::Acrobot,
+                include_str!("../../systems/acrobot/system.yaml"),
+                include_str!("../../systems/acrobot/model.xml"),
+            ),
+        ]
+    })
+}
 
 impl SystemKind {
     /// All systems, in the paper's order.
@@ -321,16 +194,20 @@ impl SystemKind {
 
     /// The system's description.
     pub fn spec(self) -> &'static SystemSpec {
-        match self {
-            SystemKind::Pendulum => &PENDULUM,
-            SystemKind::Cartpole => &CARTPOLE,
-            SystemKind::Acrobot => &ACROBOT,
-        }
+        &paper_systems()[self as usize]
     }
 
-    /// Lower-case name.
+    /// Lower-case name (its folder's name).
     pub fn name(self) -> &'static str {
-        self.spec().name
+        self.folder_name()
+    }
+
+    fn folder_name(self) -> &'static str {
+        match self {
+            SystemKind::Pendulum => "pendulum",
+            SystemKind::Cartpole => "cartpole",
+            SystemKind::Acrobot => "acrobot",
+        }
     }
 }
 
@@ -459,6 +336,47 @@ impl SystemSpec {
             ));
         }
         check_finite(what, xs)
+    }
+
+    /// Errors in the objects' layout that no model could be built from:
+    /// each coordinate has exactly one object, channels exist, an anchor
+    /// hangs from a coordinate of the right kind encoded earlier.
+    pub fn check_objects(&self) -> std::result::Result<(), String> {
+        let spec = self;
+        let n = spec.coordinates.len();
+        let mut seen = vec![false; n];
+        for (i, obj) in spec.objects.iter().enumerate() {
+            if obj.coordinate >= n || seen[obj.coordinate] {
+                return Err(format!(
+                    "object {i} ({}) has coordinate {}: each of the {n} coordinates needs exactly one object",
+                    obj.name, obj.coordinate
+                ));
+            }
+            if obj.channel >= spec.image.channels {
+                return Err(format!(
+                    "object {} draws into channel {} of a {}-channel image",
+                    obj.name, obj.channel, spec.image.channels
+                ));
+            }
+            let need = match obj.anchor {
+                Anchor::Centre => None,
+                Anchor::Track(k) => Some((k, CoordKind::Position)),
+                Anchor::LinkEnd(k) => Some((k, CoordKind::Angle)),
+            };
+            if let Some((k, kind)) = need {
+                if k >= n || !seen[k] || spec.coordinates[k].kind != kind {
+                    return Err(format!(
+                        "object {} hangs from coordinate {k}, which must be a {kind:?} encoded by an earlier object",
+                        obj.name
+                    ));
+                }
+            }
+            seen[obj.coordinate] = true;
+        }
+        if seen.iter().any(|s| !s) {
+            return Err("a coordinate has no object".into());
+        }
+        Ok(())
     }
 
     /// Whether one state passes the reference's rejection rules.
