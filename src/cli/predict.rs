@@ -33,7 +33,14 @@ pub fn predict(a: PredictArgs) -> Result<()> {
     let run = lagvae::run::RunDir::new(&a.run);
     let mode = a.rerun.clone();
     let device = a.device.plain()?;
-    let p = lagvae::predict::predict(&run, a.steps, a.trajectory, a.control_index, a.every, &device)?;
+    let p = lagvae::predict::predict(
+        &run,
+        a.steps,
+        a.trajectory,
+        a.control_index,
+        a.every,
+        &device,
+    )?;
     let log = RunLog::open(&mode, &p.strip.with_extension("rrd"))?;
     if let Some(n) = &log.note {
         eprintln!("{n}");

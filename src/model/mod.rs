@@ -40,9 +40,9 @@ pub fn use_fused_kernels(on: bool) {
 pub(crate) fn is_flex(device: &Device) -> bool {
     FUSED.with(std::cell::Cell::get)
         && matches!(
-        device.clone().without_autodiff().as_dispatch(),
-        burn::backend::DispatchDevice::Flex(_)
-    )
+            device.clone().without_autodiff().as_dispatch(),
+            burn::backend::DispatchDevice::Flex(_)
+        )
 }
 
 /// Sizes and choices of the model (the `model:` section of a config).
