@@ -378,9 +378,8 @@ fn op_gaps(
 fn the_ops_of_the_two_dof_lagrangian_match_flex() {
     use burn::tensor::Tensor;
     use lagvae::model::init::InitRng;
-    use lagvae::model::lagrangian::{derivative, solve, Embedding, LearnedParts, PartsHidden};
+    use lagvae::model::lagrangian::{derivative, solve, Embedding};
     use lagvae::model::nets::MassNet;
-    use lagvae::system::CoordKind;
     let (k, b, n) = (2usize, 8usize, 2usize);
     // f32 in another order: measured at most 6e-7 on lavapipe.
     let report = |what: &str, (y, g): (f64, Vec<f64>)| {
@@ -488,10 +487,7 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
             Tensor::cat(vec![h.reshape([b * 3]), dh.reshape([k * b * 3])], 0)
         }),
     );
-    for (name, kinds) in [
-        ("cartpole", vec![CoordKind::Position, CoordKind::Angle]),
-        ("acrobot", vec![CoordKind::Angle, CoordKind::Angle]),
-    ] {
+    for (name, kinds) in TWO_DOF {
         let emb = Embedding::new(&kinds);
         let d = emb.dim();
         report(
@@ -509,18 +505,7 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
             &format!("{name} derivative"),
             op_gaps(&[b * n, b * n, b * n], |x| {
                 let dev = x[0].device();
-                let parts = LearnedParts::new(
-                    d,
-                    n,
-                    n,
-                    PartsHidden {
-                        mass: 16,
-                        potential: 16,
-                        input: 16,
-                    },
-                    &mut InitRng::seeded(3),
-                    &dev,
-                );
+                let parts = small_parts(d, n, &dev);
                 let q = x[0].clone().reshape([b, n]);
                 let z = Tensor::cat(vec![emb.embed(q), x[1].clone().reshape([b, n])], 1);
                 derivative(&parts, &emb, z, x[2].clone().reshape([b, n])).reshape([b * (d + n)])
@@ -587,16 +572,11 @@ fn burns_expand_backward_with_a_transposed_gradient() {
 #[test]
 fn the_two_dof_dynamics_parameters_gradients_match_flex() {
     use burn::tensor::{Tensor, TensorData};
-    use lagvae::model::init::InitRng;
     use lagvae::model::integrate::{rollout, Integrator};
-    use lagvae::model::lagrangian::{derivative, Embedding, LearnedParts, PartsHidden};
-    use lagvae::system::CoordKind;
+    use lagvae::model::lagrangian::{derivative, Embedding};
     use rand::Rng;
     let (b, n) = (8usize, 2usize);
-    for (name, kinds) in [
-        ("cartpole", vec![CoordKind::Position, CoordKind::Angle]),
-        ("acrobot", vec![CoordKind::Angle, CoordKind::Angle]),
-    ] {
+    for (name, kinds) in TWO_DOF {
         let emb = Embedding::new(&kinds);
         let d = emb.dim();
         let mut r = common::rng(9);
@@ -605,18 +585,7 @@ fn the_two_dof_dynamics_parameters_gradients_match_flex() {
         let u: Vec<f32> = (0..b * n).map(|_| r.random_range(-1.0..1.0)).collect();
         for steps in [0usize, 1, 4] {
             let run = |dev: &Device| {
-                let parts = LearnedParts::new(
-                    d,
-                    n,
-                    n,
-                    PartsHidden {
-                        mass: 16,
-                        potential: 16,
-                        input: 16,
-                    },
-                    &mut InitRng::seeded(3),
-                    dev,
-                );
+                let parts = small_parts(d, n, dev);
                 let t =
                     |v: &Vec<f32>| Tensor::<2>::from_data(TensorData::new(v.clone(), [b, n]), dev);
                 let z = Tensor::cat(vec![emb.embed(t(&q)), t(&qd)], 1);
@@ -641,4 +610,22 @@ fn the_two_dof_dynamics_parameters_gradients_match_flex() {
             );
         }
     }
+}
+
+/// The coordinate kinds of the two two-DOF systems.
+const TWO_DOF: [(&str, [lagvae::system::CoordKind; 2]); 2] = {
+    use lagvae::system::CoordKind::{Angle, Position};
+    [("cartpole", [Position, Angle]), ("acrobot", [Angle, Angle])]
+};
+
+/// Small learned M, V and g nets of an n-DOF system on an embedding of size d.
+fn small_parts(d: usize, n: usize, device: &Device) -> lagvae::model::lagrangian::LearnedParts {
+    use lagvae::model::init::InitRng;
+    use lagvae::model::lagrangian::{LearnedParts, PartsHidden};
+    let hidden = PartsHidden {
+        mass: 16,
+        potential: 16,
+        input: 16,
+    };
+    LearnedParts::new(d, n, n, hidden, &mut InitRng::seeded(3), device)
 }

@@ -227,7 +227,7 @@ fn build(
     if let Some(i) = f
         .reject_beyond
         .iter()
-        .position(|b| b.is_some_and(|b| !(b > 0.0)))
+        .position(|b| b.is_some_and(|b| b.is_nan() || b <= 0.0))
     {
         return Err(bad(
             &format!("reject_beyond[{i}]"),
