@@ -514,6 +514,29 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
     }
 }
 
+#[test]
+fn the_encoders_codes_samples_and_kl_match_flex() {
+    use burn::tensor::Tensor;
+    use lagvae::model::encoder::code_of;
+    use lagvae::model::PositionMean;
+    use lagvae::system::CoordKind;
+    let b = 64usize;
+    for (kind, width) in [(CoordKind::Position, 2usize), (CoordKind::Angle, 3)] {
+        let (y, g) = op_gaps(&[b * width], |x| {
+            let code = code_of(kind, PositionMean::Linear, x[0].clone().reshape([b, width]));
+            let z = code.sample(&mut lagvae::train::step_rng(7, 0));
+            let kl: Tensor<2> = code.kl();
+            let d = z.dims()[1];
+            Tensor::cat(vec![z.reshape([b * d]), kl.reshape([b])], 0)
+        });
+        eprintln!("{kind:?} code: value {y:.1e}, gradient {g:.1?}");
+        assert!(
+            y < 1e-5 && g[0] < 1e-4,
+            "{kind:?}: value {y:e}, gradient {g:?}"
+        );
+    }
+}
+
 /// burn 0.22.1's wgpu backend: the gradient of a broadcast (`expand`) tensor
 /// is wrong when the gradient reaching it is transposed (`swap_dims`), as in
 /// `a.matmul(b.expand(..).swap_dims(..))` (measured on lavapipe: 87-130 % of
