@@ -537,6 +537,52 @@ fn the_encoders_codes_samples_and_kl_match_flex() {
     }
 }
 
+#[test]
+fn the_cartpoles_encoder_path_matches_flex() {
+    use burn::tensor::{Tensor, TensorData};
+    use lagvae::model::cavae::attention_window;
+    use lagvae::model::init::InitRng;
+    use lagvae::model::nets::{Act, Init, Mlp};
+    let (b, h, w) = (64usize, 64usize, 64usize);
+    // Hard-edged frames like the cartpole's: a bar of ones, elsewhere zeros.
+    let frames: Vec<f32> = (0..b * h * w)
+        .map(|i| {
+            let (row, col) = ((i / w) % h, i % w);
+            let c = (i / (h * w)) % 40 + 12;
+            f32::from(row > 28 && row < 36 && col > c && col < c + 9)
+        })
+        .collect();
+    let frames = std::sync::Arc::new(frames);
+    let f2 = frames.clone();
+    let (y, g) = op_gaps(&[b], move |x| {
+        let dev = x[0].device();
+        let imgs = Tensor::<2>::from_data(TensorData::new(f2.to_vec(), [b, h * w]), &dev);
+        let tx = x[0].clone().reshape([b, 1]);
+        let ty = tx.zeros_like();
+        attention_window(imgs, tx, ty, h, w).reshape([b * h * w])
+    });
+    // Measured on lavapipe: exact.
+    let f3 = frames.clone();
+    let (y2, g2) = op_gaps(&[b], move |x| {
+        let dev = x[0].device();
+        let imgs = Tensor::<2>::from_data(TensorData::new(f3.to_vec(), [b, h * w]), &dev);
+        let net = Mlp::new(
+            &[h * w, 32, 32, 2],
+            Act::Elu,
+            false,
+            Init::Default,
+            &mut InitRng::seeded(2),
+            &dev,
+        );
+        // The input as data plus a tracked offset, so the first layer's input gradient is checked too.
+        net.forward(imgs.add(x[0].clone().reshape([b, 1]).mul_scalar(0.01)))
+            .reshape([b * 2])
+    });
+    // Measured on lavapipe: 3.8e-7 and 6.6e-7.
+    assert!(y < 1e-5 && g[0] < 1e-4, "window: {y:e} {g:?}");
+    assert!(y2 < 1e-5 && g2[0] < 1e-4, "encoder net: {y2:e} {g2:?}");
+}
+
 /// burn 0.22.1's wgpu backend: the gradient of a broadcast (`expand`) tensor
 /// is wrong when the gradient reaching it is transposed (`swap_dims`), as in
 /// `a.matmul(b.expand(..).swap_dims(..))` (measured on lavapipe: 87-130 % of
