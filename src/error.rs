@@ -5,8 +5,8 @@ use std::path::PathBuf;
 /// Anything that can go wrong in lagvae's library code.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A system name that is not one of the three.
-    #[error("unknown system '{0}' (expected one of: pendulum, cartpole, acrobot)")]
+    /// A system that is neither built in nor a folder.
+    #[error("unknown system '{0}' (expected pendulum, cartpole, acrobot, a folder under systems/ or the path of a folder with a system.yaml)")]
     UnknownSystem(String),
     /// A command-line or config value that is out of its domain.
     #[error("invalid {what}: {why}")]

@@ -12,16 +12,39 @@ const CART: (f64, f64, f64, f64, f64) = (0.2, 0.5, 0.7, 9.8, 0.35);
 /// Acrobot: link mass, link length, centre of mass, inertia about the COM, gravity.
 const ACRO: (f64, f64, f64, f64, f64) = (1.0, 1.0, 0.5, 1.0, 9.8);
 
-/// Closed-form Lagrangian model of one system.
+/// Closed-form Lagrangian model of one of the paper's systems.
 #[derive(Debug, Clone, Copy)]
 pub struct TrueModel {
     kind: SystemKind,
+    paper: Paper,
+}
+
+/// The systems with closed-form equations.
+#[derive(Debug, Clone, Copy)]
+enum Paper {
+    Pendulum,
+    Cartpole,
+    Acrobot,
 }
 
 impl TrueModel {
-    /// The reference model of `kind`.
+    /// The reference model of one of the paper's systems; panics for any
+    /// other (use [`TrueModel::closed_form`] where those can come).
     pub fn new(kind: SystemKind) -> Self {
-        Self { kind }
+        Self::closed_form(kind).unwrap_or_else(|| {
+            panic!("{kind}: no closed-form equations (the paper's systems only)")
+        })
+    }
+
+    /// The reference model of `kind`, if it is one of the paper's systems.
+    pub fn closed_form(kind: SystemKind) -> Option<Self> {
+        let paper = match kind {
+            SystemKind::Pendulum => Paper::Pendulum,
+            SystemKind::Cartpole => Paper::Cartpole,
+            SystemKind::Acrobot => Paper::Acrobot,
+            _ => return None,
+        };
+        Some(Self { kind, paper })
     }
 
     /// Which system.
@@ -31,18 +54,18 @@ impl TrueModel {
 
     /// Mass matrix M(q).
     pub fn mass(&self, q: &[f64]) -> DMatrix<f64> {
-        match self.kind {
-            SystemKind::Pendulum => {
+        match self.paper {
+            Paper::Pendulum => {
                 let (m, l, _) = PEND;
                 DMatrix::from_element(1, 1, m * l * l / 3.0)
             }
-            SystemKind::Cartpole => {
+            Paper::Cartpole => {
                 let (mc, mp, l, _, _) = CART;
                 let i_com = mp * (2.0 * l) * (2.0 * l) / 12.0;
                 let c = mp * l * q[1].cos();
                 DMatrix::from_row_slice(2, 2, &[mc + mp, c, c, i_com + mp * l * l])
             }
-            SystemKind::Acrobot => {
+            Paper::Acrobot => {
                 let (m, l, lc, i, _) = ACRO;
                 let c2 = q[1].cos();
                 let d11 = m * lc * lc + m * (l * l + lc * lc + 2.0 * l * lc * c2) + 2.0 * i;
@@ -55,9 +78,9 @@ impl TrueModel {
 
     /// dM/dq_k for every k.
     pub fn mass_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        match self.kind {
-            SystemKind::Pendulum => vec![DMatrix::zeros(1, 1)],
-            SystemKind::Cartpole => {
+        match self.paper {
+            Paper::Pendulum => vec![DMatrix::zeros(1, 1)],
+            Paper::Cartpole => {
                 let (_, mp, l, _, _) = CART;
                 let s = -mp * l * q[1].sin();
                 vec![
@@ -65,7 +88,7 @@ impl TrueModel {
                     DMatrix::from_row_slice(2, 2, &[0.0, s, s, 0.0]),
                 ]
             }
-            SystemKind::Acrobot => {
+            Paper::Acrobot => {
                 let (m, l, lc, _, _) = ACRO;
                 let s = -m * l * lc * q[1].sin();
                 vec![
@@ -78,16 +101,16 @@ impl TrueModel {
 
     /// Potential energy V(q).
     pub fn potential(&self, q: &[f64]) -> f64 {
-        match self.kind {
-            SystemKind::Pendulum => {
+        match self.paper {
+            Paper::Pendulum => {
                 let (m, l, g) = PEND;
                 m * g * 0.5 * l * q[0].cos()
             }
-            SystemKind::Cartpole => {
+            Paper::Cartpole => {
                 let (_, mp, l, g, _) = CART;
                 mp * g * l * q[1].cos()
             }
-            SystemKind::Acrobot => {
+            Paper::Acrobot => {
                 let (m, l, lc, _, g) = ACRO;
                 -(m * lc + m * l) * g * q[0].cos() - m * lc * g * (q[0] + q[1]).cos()
             }
@@ -96,16 +119,16 @@ impl TrueModel {
 
     /// dV/dq.
     pub fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        match self.kind {
-            SystemKind::Pendulum => {
+        match self.paper {
+            Paper::Pendulum => {
                 let (m, l, g) = PEND;
                 DVector::from_element(1, -m * g * 0.5 * l * q[0].sin())
             }
-            SystemKind::Cartpole => {
+            Paper::Cartpole => {
                 let (_, mp, l, g, _) = CART;
                 DVector::from_row_slice(&[0.0, -mp * g * l * q[1].sin()])
             }
-            SystemKind::Acrobot => {
+            Paper::Acrobot => {
                 let (m, l, lc, _, g) = ACRO;
                 let s12 = m * lc * g * (q[0] + q[1]).sin();
                 DVector::from_row_slice(&[(m * lc + m * l) * g * q[0].sin() + s12, s12])
@@ -115,12 +138,10 @@ impl TrueModel {
 
     /// Input matrix g(q): generalised force = g(q) u.
     pub fn input_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
-        match self.kind {
-            SystemKind::Pendulum => DMatrix::identity(1, 1),
-            SystemKind::Cartpole => {
-                DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, CART.4]))
-            }
-            SystemKind::Acrobot => DMatrix::identity(2, 2),
+        match self.paper {
+            Paper::Pendulum => DMatrix::identity(1, 1),
+            Paper::Cartpole => DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, CART.4])),
+            Paper::Acrobot => DMatrix::identity(2, 2),
         }
     }
 

@@ -376,7 +376,8 @@ pub fn log_epoch(
             &curves(&pts(&learned), &pts(&truth)),
         );
     }
-    if let Some(parts) = model.parts() {
+    let truth = crate::physics::TrueModel::closed_form(probe.system);
+    if let (Some(parts), Some(truth)) = (model.parts(), truth) {
         // V over q1 in [-pi, pi], the other coordinates at 0.
         let g = 128;
         let qs: Vec<f32> = (0..g)
@@ -396,7 +397,6 @@ pub fn log_epoch(
             .into_iter()
             .map(|x| x as f64)
             .collect();
-        let truth = crate::physics::TrueModel::new(probe.system);
         let tv: Vec<f64> = qs
             .chunks(n)
             .map(|r| truth.potential(&r.iter().map(|&x| x as f64).collect::<Vec<_>>()))

@@ -1,8 +1,13 @@
 //! The system folders (`systems/<name>/`): the paper's three make the same
 //! data sets, byte for byte, as the tables they replaced, and a bad
 //! description is refused naming the file and the key.
+mod common;
+
 use lagvae::data::{self, GenerateOptions};
+use lagvae::run::config::Config;
+use lagvae::run::{DeviceChoice, RunDir};
 use lagvae::system::{file, SystemKind};
+use lagvae::train::train;
 use sha2::{Digest, Sha256};
 use std::path::Path;
 
@@ -148,6 +153,75 @@ fn a_folder_that_is_not_there_is_named() {
     .to_string();
     assert!(
         e.contains("systems/nothing/system.yaml") && e.contains("cannot read"),
+        "{e}"
+    );
+}
+
+/// A copy of the pendulum's folder under another name, in a temporary folder.
+fn my_pendulum(root: &Path, name: &str) -> std::path::PathBuf {
+    let dir = root.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["system.yaml", "model.xml"] {
+        std::fs::copy(Path::new("systems/pendulum").join(f), dir.join(f)).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn a_users_folder_generates_trains_and_evaluates_like_a_built_in_system() {
+    let root = tempfile::tempdir().unwrap();
+    let dir = my_pendulum(root.path(), "my_pendulum");
+    let path = dir.display().to_string();
+    let kind: SystemKind = path.parse().unwrap();
+    assert!(!kind.is_paper());
+    assert_eq!(kind.name(), "my_pendulum");
+    assert_eq!(
+        kind.source(),
+        path,
+        "files name it by the path it came from"
+    );
+    assert_eq!(path.parse::<SystemKind>().unwrap(), kind, "loaded once");
+    assert_eq!(SystemKind::load(&dir).unwrap(), kind);
+    // The same description makes the pendulum's data, byte for byte.
+    assert_eq!(data_hash(kind), data_hash(SystemKind::Pendulum));
+
+    // Trains and evaluates through the same code, from a config naming it.
+    let data = common::tiny_dataset(&root.path().join("data"), kind, 8, 10, 3);
+    let mut sets = common::tiny_model_sets(&data);
+    sets.push(format!("system={path}"));
+    let cfg = Config::load(Path::new("configs/pendulum/cavae.yaml"), &sets).unwrap();
+    assert_eq!(cfg.system, kind);
+    let run = RunDir::new(root.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let report =
+        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
+            .unwrap();
+    assert!(
+        report.test_mse.is_finite() && report.test_mse > 0.0,
+        "{}",
+        report.test_mse
+    );
+    assert_eq!(report.system, "my_pendulum");
+    // No closed-form equations for it: no V comparison, and it says so by
+    // leaving the fields empty rather than comparing against another system.
+    assert!(report.potential_corr.is_none());
+}
+
+#[test]
+fn a_folder_with_a_built_in_name_or_no_description_is_refused() {
+    let root = tempfile::tempdir().unwrap();
+    let dir = my_pendulum(root.path(), "pendulum");
+    let e = SystemKind::load(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("a system named 'pendulum' is already loaded (built in)"),
+        "{e}"
+    );
+    let e = "no_such_system"
+        .parse::<SystemKind>()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("unknown system 'no_such_system'") && e.contains("folder"),
         "{e}"
     );
 }

@@ -23,7 +23,7 @@ pub fn potential_fit(
 ) -> Option<(f64, f64)> {
     let parts = model.parts()?;
     let spec = ds.spec();
-    let truth = TrueModel::new(spec.kind);
+    let truth = TrueModel::closed_form(spec.kind)?;
     let (s, n) = (spec.state_dim(), spec.nq());
     let frames = ds.n_controls * ds.n_traj * ds.n_frames;
     let step = frames.div_ceil(2048).max(1);

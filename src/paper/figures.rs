@@ -262,10 +262,9 @@ pub fn potential_chart(
     spec: &SystemSpec,
     device: &Device,
 ) -> Result<bool> {
-    let Some(parts) = model.parts() else {
+    let (Some(parts), Some(truth)) = (model.parts(), TrueModel::closed_form(spec.kind)) else {
         return Ok(false);
     };
-    let truth = TrueModel::new(spec.kind);
     let n = spec.nq();
     let g = 181;
     // Sweep the first angle (the one that carries the potential).
@@ -340,7 +339,11 @@ pub fn energy_chart(
     r: &Rollout,
     traj: usize,
 ) -> Result<bool> {
-    let (Some(parts), Some(e)) = (model.parts(), model.energy(r.latent.clone())) else {
+    let (Some(parts), Some(e), Some(truth)) = (
+        model.parts(),
+        model.energy(r.latent.clone()),
+        TrueModel::closed_form(spec.kind),
+    ) else {
         return Ok(false);
     };
     let to_vec = |t: Tensor<2>| -> Vec<f64> {
@@ -353,7 +356,6 @@ pub fn energy_chart(
     let learned = to_vec(e);
     let de = model.embedding().dim();
     let learned_v = to_vec(parts.potential(r.latent.clone().narrow(1, 0, de)));
-    let truth = TrueModel::new(spec.kind);
     let te: Vec<f64> = r.states.iter().map(|s| truth.energy(s)).collect();
     let tv: Vec<f64> = r
         .states

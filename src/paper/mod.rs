@@ -17,21 +17,23 @@ pub const VARIANTS: [(&str, &str); 7] = [
 
 /// The paper's train / test per-pixel MSE x 1e-3 (docs/paper.md).
 pub fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
-    use SystemKind::*;
-    Some(match (variant, system) {
-        ("cavae", Pendulum) => "1.834 / 1.867",
-        ("cavae", Cartpole) => "3.478 / 3.593",
-        ("cavae", Acrobot) => "2.589 / 2.741",
-        ("mlp_dynamics", Pendulum) => "1.826 / 1.863",
-        ("mlp_dynamics", Cartpole) => "13.92 / 15.02",
-        ("mlp_dynamics", Acrobot) => "2.580 / 2.955",
-        ("caae", Pendulum) => "1.860 / 1.896",
-        ("caae", Cartpole) => "4.153 / 4.238",
-        ("caae", Acrobot) => "9.502 / 9.587",
-        ("trad_encoder", Cartpole) => "18.48 / 19.14",
-        ("trad_encoder", Acrobot) => "4.223 / 5.026",
-        ("plain_vae", Pendulum) => "2.404 / 2.520",
-        ("plain_vae", Cartpole) | ("plain_vae", Acrobot) => "diverged",
+    if !system.is_paper() {
+        return None;
+    }
+    Some(match (variant, system.name()) {
+        ("cavae", "pendulum") => "1.834 / 1.867",
+        ("cavae", "cartpole") => "3.478 / 3.593",
+        ("cavae", "acrobot") => "2.589 / 2.741",
+        ("mlp_dynamics", "pendulum") => "1.826 / 1.863",
+        ("mlp_dynamics", "cartpole") => "13.92 / 15.02",
+        ("mlp_dynamics", "acrobot") => "2.580 / 2.955",
+        ("caae", "pendulum") => "1.860 / 1.896",
+        ("caae", "cartpole") => "4.153 / 4.238",
+        ("caae", "acrobot") => "9.502 / 9.587",
+        ("trad_encoder", "cartpole") => "18.48 / 19.14",
+        ("trad_encoder", "acrobot") => "4.223 / 5.026",
+        ("plain_vae", "pendulum") => "2.404 / 2.520",
+        ("plain_vae", "cartpole") | ("plain_vae", "acrobot") => "diverged",
         _ => return None,
     })
 }

@@ -6,9 +6,9 @@ pub mod file;
 
 use crate::error::{Error, Result};
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
-use std::sync::OnceLock;
+use std::sync::{OnceLock, RwLock};
 
 /// Length of one frame in seconds (docs/paper.md).
 pub const DT: f64 = 0.05;
@@ -19,15 +19,48 @@ pub fn frame_time(i: usize) -> f64 {
     i as f64 / (1.0 / DT).round()
 }
 
-/// The three systems of the paper.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum SystemKind {
+/// A system: a handle into this process's table of systems, which holds
+/// the paper's three (built in) and every folder loaded since
+/// ([`SystemKind::load`], or a path or `systems/` name given where a system
+/// is asked for).
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SystemKind(u16);
+
+// The paper's systems keep the names they had as enum variants.
+#[allow(non_upper_case_globals)]
+impl SystemKind {
     /// A uniform rod on a pivot, one torque.
-    Pendulum,
+    pub const Pendulum: SystemKind = SystemKind(0);
     /// A cart on a rail with a pole, force on the cart and torque at the hinge.
-    Cartpole,
+    pub const Cartpole: SystemKind = SystemKind(1);
     /// Two links, torques at both joints.
-    Acrobot,
+    pub const Acrobot: SystemKind = SystemKind(2);
+}
+
+/// One system of the table.
+struct Entry {
+    spec: &'static SystemSpec,
+    /// The folder it was loaded from (None: built in).
+    dir: Option<PathBuf>,
+    /// How files name it: its name, or the path it was loaded by when that
+    /// folder is not `systems/<name>`.
+    source: String,
+}
+
+/// The table of systems, the paper's three first.
+fn table() -> &'static RwLock<Vec<Entry>> {
+    static TABLE: OnceLock<RwLock<Vec<Entry>>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let entries = paper_systems()
+            .iter()
+            .map(|spec| Entry {
+                spec,
+                dir: None,
+                source: spec.name.to_string(),
+            })
+            .collect();
+        RwLock::new(entries)
+    })
 }
 
 /// How a generalised coordinate lives: on the circle or on the line.
@@ -194,19 +227,86 @@ impl SystemKind {
 
     /// The system's description.
     pub fn spec(self) -> &'static SystemSpec {
-        &paper_systems()[self as usize]
+        table().read().expect("system table")[self.0 as usize].spec
     }
 
     /// Lower-case name (its folder's name).
     pub fn name(self) -> &'static str {
-        self.folder_name()
+        self.spec().name
+    }
+
+    /// Whether this is one of the paper's three, which have closed-form
+    /// equations of motion (`src/physics.rs`).
+    pub fn is_paper(self) -> bool {
+        usize::from(self.0) < SystemKind::ALL.len()
     }
 
     fn folder_name(self) -> &'static str {
-        match self {
-            SystemKind::Pendulum => "pendulum",
-            SystemKind::Cartpole => "cartpole",
-            SystemKind::Acrobot => "acrobot",
+        ["pendulum", "cartpole", "acrobot"][usize::from(self.0)]
+    }
+
+    /// Loads the system in folder `dir` (its `system.yaml` and MJCF model;
+    /// docs/systems.md), once per folder and process.
+    pub fn load(dir: &Path) -> Result<SystemKind> {
+        let what = || dir.join("system.yaml").display().to_string();
+        let canon = dir
+            .canonicalize()
+            .map_err(|e| Error::invalid(what(), format!("cannot read it: {e}")))?;
+        let name = canon
+            .file_name()
+            .and_then(|n| n.to_str())
+            .filter(|n| !n.is_empty())
+            .ok_or_else(|| Error::invalid(what(), "the folder needs a name".to_string()))?
+            .to_string();
+        let mut t = table().write().expect("system table");
+        if let Some(i) = t
+            .iter()
+            .position(|e| e.dir.as_deref() == Some(canon.as_path()))
+        {
+            return Ok(SystemKind(i as u16));
+        }
+        if let Some(e) = t.iter().find(|e| e.spec.name == name) {
+            let from = e
+                .dir
+                .as_ref()
+                .map_or("built in".to_string(), |d| d.display().to_string());
+            return Err(Error::invalid(
+                what(),
+                format!("a system named '{name}' is already loaded ({from}); give the folder another name"),
+            ));
+        }
+        let kind = SystemKind(u16::try_from(t.len()).expect("fewer than 65536 systems"));
+        let spec: &'static SystemSpec = Box::leak(Box::new(file::load_dir(&canon, &name, kind)?));
+        let local = Path::new("systems").join(&name).canonicalize().ok();
+        let source = if local.as_deref() == Some(canon.as_path()) {
+            name
+        } else {
+            dir.display().to_string()
+        };
+        t.push(Entry {
+            spec,
+            dir: Some(canon),
+            source,
+        });
+        Ok(kind)
+    }
+
+    /// How files and configs name the system (see [`Entry::source`]).
+    pub fn source(self) -> String {
+        table().read().expect("system table")[usize::from(self.0)]
+            .source
+            .clone()
+    }
+}
+
+impl fmt::Debug for SystemKind {
+    // As the enum it was printed: `Pendulum`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let name = self.name();
+        let mut c = name.chars();
+        match c.next() {
+            Some(first) => write!(f, "{}{}", first.to_uppercase(), c.as_str()),
+            None => Ok(()),
         }
     }
 }
@@ -220,10 +320,21 @@ impl fmt::Display for SystemKind {
 impl FromStr for SystemKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        SystemKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| Error::UnknownSystem(s.to_string()))
+        // A system already in the table, by name or by the path it was
+        // loaded by; then a folder at that path; then one under systems/.
+        let known = {
+            let t = table().read().expect("system table");
+            t.iter().position(|e| e.spec.name == s || e.source == s)
+        };
+        if let Some(i) = known {
+            return Ok(SystemKind(i as u16));
+        }
+        for dir in [Path::new(s).to_path_buf(), Path::new("systems").join(s)] {
+            if dir.join("system.yaml").is_file() {
+                return SystemKind::load(&dir);
+            }
+        }
+        Err(Error::UnknownSystem(s.to_string()))
     }
 }
 
@@ -231,7 +342,7 @@ impl FromStr for SystemKind {
 // the same message as on the command line.
 impl serde::Serialize for SystemKind {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.serialize_str(self.name())
+        s.serialize_str(&self.source())
     }
 }
 
