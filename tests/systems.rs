@@ -225,3 +225,53 @@ fn a_folder_with_a_built_in_name_or_no_description_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn every_command_runs_on_a_users_folder() {
+    let root = tempfile::tempdir().unwrap();
+    let sys = my_pendulum(root.path(), "cli_pendulum")
+        .display()
+        .to_string();
+    let (data, run) = (root.path().join("data"), root.path().join("run"));
+    let (data, run) = (data.display().to_string(), run.display().to_string());
+    let steps: [&[&str]; 5] = [
+        &[
+            "generate",
+            "--system",
+            &sys,
+            "--out",
+            &data,
+            "--trajectories",
+            "8",
+            "--steps",
+            "10",
+        ],
+        &[
+            "train",
+            "configs/pendulum/cavae.yaml",
+            "--out",
+            &run,
+            "--set",
+            &format!("system={sys}"),
+            "--set",
+            &format!("data={data}"),
+            "--set",
+            "train.epochs=1",
+            "--set",
+            "train.batch=8",
+        ],
+        &["eval", &run],
+        &["predict", &run, "--steps", "5", "--rerun", "off"],
+        &["control", &run, "--steps", "5", "--rerun", "off"],
+    ];
+    for args in steps {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "lagvae {args:?}: {err}");
+    }
+    let summary = std::fs::read_to_string(root.path().join("run/control/summary.json")).unwrap();
+    assert!(summary.contains("cli_pendulum"), "{summary}");
+}

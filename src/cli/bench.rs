@@ -13,7 +13,7 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// Time the full training step (forward, backward, Adam) of a variant.
     TrainStep {
-        /// pendulum, cartpole or acrobot.
+        /// pendulum, cartpole, acrobot, a folder under systems/ or the path of a system folder (docs/systems.md).
         #[arg(long, default_value = "pendulum")]
         system: String,
         /// The variant: configs/<system>/<variant>.yaml or configs/variants/<variant>.yaml.
@@ -45,7 +45,7 @@ enum BenchWhat {
     /// Time the PAIG U-Net's convolutions (forward, input and weight
     /// gradient), ours against burn-flex's, on the two frames of a batch.
     Conv {
-        /// pendulum, cartpole or acrobot (its frame size and PAIG widths).
+        /// pendulum, cartpole, acrobot, or a system folder (its frame size and PAIG widths).
         #[arg(long, default_value = "acrobot")]
         system: String,
         /// Windows per batch (the U-Net sees two frames of each).

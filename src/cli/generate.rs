@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
-    /// pendulum, cartpole or acrobot.
+    /// pendulum, cartpole, acrobot, a folder under systems/ or the path of a system folder (docs/systems.md).
     #[arg(long)]
     system: String,
     /// Output folder (created if missing).

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// pendulum, cartpole or acrobot.
+    /// pendulum, cartpole, acrobot, a folder under systems/ or the path of a system folder (docs/systems.md).
     #[arg(long)]
     system: String,
     /// Comma-separated state [q, qdot], or just q (e.g. 0.5 or 0.5,0).

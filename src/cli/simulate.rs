@@ -7,7 +7,7 @@ use lagvae::system::{frame_time, parse_vector, DT};
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// pendulum, cartpole or acrobot.
+    /// pendulum, cartpole, acrobot, a folder under systems/ or the path of a system folder (docs/systems.md).
     #[arg(long)]
     system: String,
     /// Comma-separated initial state [q, qdot].
