@@ -110,6 +110,11 @@ fn a_bad_description_is_refused_naming_the_file_and_the_key() {
             "task.kp: needs 2 values, got 1",
         ),
         (
+            "kd: [1.0, 9.0]",
+            "kd: [1.0, .nan]",
+            "task.kd: entry 1 is NaN (values must be finite)",
+        ),
+        (
             "{name: phi, kind: angle}",
             "{name: r, kind: angle}",
             "coordinates[1].name: 'r' is empty or given twice",

@@ -137,10 +137,6 @@ fn build(
     mjcf: &'static str,
 ) -> Result<SystemSpec> {
     let bad = |key: &str, why: String| Error::invalid(format!("{}: {key}", file.display()), why);
-    let finite = |key: &str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(bad(&format!("{key}[{i}]"), "values must be finite".into())),
-        None => Ok(()),
-    };
     let n = f.coordinates.len();
     if n == 0 {
         return Err(bad(
@@ -244,7 +240,7 @@ fn build(
         if v.len() != len {
             return Err(bad(key, format!("needs {len} values, got {}", v.len())));
         }
-        finite(key, v)?;
+        super::check_finite(&format!("{}: {key}", file.display()), v)?;
     }
     let mut anchors = Vec::with_capacity(f.objects.len());
     for (k, o) in f.objects.iter().enumerate() {

@@ -47,16 +47,43 @@ struct Entry {
     source: String,
 }
 
-/// The table of systems, the paper's three first.
+/// The table of systems, the paper's three first: from their folders
+/// `systems/<name>/`, embedded so the binary runs from anywhere
+/// (docs/systems.md).
 fn table() -> &'static RwLock<Vec<Entry>> {
     static TABLE: OnceLock<RwLock<Vec<Entry>>> = OnceLock::new();
     TABLE.get_or_init(|| {
-        let entries = paper_systems()
-            .iter()
-            .map(|spec| Entry {
-                spec,
-                dir: None,
-                source: spec.name.to_string(),
+        let paper = [
+            (
+                SystemKind::Pendulum,
+                "pendulum",
+                include_str!("../../systems/pendulum/system.yaml"),
+                include_str!("../../systems/pendulum/model.xml"),
+            ),
+            (
+                SystemKind::Cartpole,
+                "cartpole",
+                include_str!("../../systems/cartpole/system.yaml"),
+                include_str!("../../systems/cartpole/model.xml"),
+            ),
+            (
+                SystemKind::Acrobot,
+                "acrobot",
+                include_str!("../../systems/acrobot/system.yaml"),
+                include_str!("../../systems/acrobot/model.xml"),
+            ),
+        ];
+        let entries = paper
+            .into_iter()
+            .map(|(kind, name, yaml, mjcf)| {
+                let path = Path::new("systems").join(name).join("system.yaml");
+                let spec = file::parse(&path, yaml, name, kind, mjcf)
+                    .unwrap_or_else(|e| panic!("the built-in {name} system: {e}"));
+                Entry {
+                    spec: Box::leak(Box::new(spec)),
+                    dir: None,
+                    source: name.to_string(),
+                }
             })
             .collect();
         RwLock::new(entries)
@@ -186,37 +213,6 @@ pub struct ControlDefaults {
     pub kd: &'static [f64],
 }
 
-/// The paper's three systems, from their folders `systems/<name>/`
-/// (embedded, so the binary runs from anywhere; docs/systems.md).
-fn paper_systems() -> &'static [SystemSpec; 3] {
-    static SPECS: OnceLock<[SystemSpec; 3]> = OnceLock::new();
-    SPECS.get_or_init(|| {
-        let one = |kind: SystemKind, yaml: &str, mjcf: &'static str| {
-            let name = kind.folder_name();
-            let path = Path::new("systems").join(name).join("system.yaml");
-            file::parse(&path, yaml, name, kind, mjcf)
-                .unwrap_or_else(|e| panic!("the built-in {name} system: {e}"))
-        };
-        [
-            one(
-                SystemKind::Pendulum,
-                include_str!("../../systems/pendulum/system.yaml"),
-                include_str!("../../systems/pendulum/model.xml"),
-            ),
-            one(
-                SystemKind::Cartpole,
-                include_str!("../../systems/cartpole/system.yaml"),
-                include_str!("../../systems/cartpole/model.xml"),
-            ),
-            one(
-                SystemKind::Acrobot,
-                include_str!("../../systems/acrobot/system.yaml"),
-                include_str!("../../systems/acrobot/model.xml"),
-            ),
-        ]
-    })
-}
-
 impl SystemKind {
     /// All systems, in the paper's order.
     pub const ALL: [SystemKind; 3] = [
@@ -227,7 +223,7 @@ impl SystemKind {
 
     /// The system's description.
     pub fn spec(self) -> &'static SystemSpec {
-        table().read().expect("system table")[self.0 as usize].spec
+        table().read().expect("system table")[usize::from(self.0)].spec
     }
 
     /// Lower-case name (its folder's name).
@@ -239,10 +235,6 @@ impl SystemKind {
     /// equations of motion (`src/physics.rs`).
     pub fn is_paper(self) -> bool {
         usize::from(self.0) < SystemKind::ALL.len()
-    }
-
-    fn folder_name(self) -> &'static str {
-        ["pendulum", "cartpole", "acrobot"][usize::from(self.0)]
     }
 
     /// Loads the system in folder `dir` (its `system.yaml` and MJCF model;
@@ -453,20 +445,19 @@ impl SystemSpec {
     /// each coordinate has exactly one object, channels exist, an anchor
     /// hangs from a coordinate of the right kind encoded earlier.
     pub fn check_objects(&self) -> std::result::Result<(), String> {
-        let spec = self;
-        let n = spec.coordinates.len();
+        let n = self.coordinates.len();
         let mut seen = vec![false; n];
-        for (i, obj) in spec.objects.iter().enumerate() {
+        for (i, obj) in self.objects.iter().enumerate() {
             if obj.coordinate >= n || seen[obj.coordinate] {
                 return Err(format!(
                     "object {i} ({}) has coordinate {}: each of the {n} coordinates needs exactly one object",
                     obj.name, obj.coordinate
                 ));
             }
-            if obj.channel >= spec.image.channels {
+            if obj.channel >= self.image.channels {
                 return Err(format!(
                     "object {} draws into channel {} of a {}-channel image",
-                    obj.name, obj.channel, spec.image.channels
+                    obj.name, obj.channel, self.image.channels
                 ));
             }
             let need = match obj.anchor {
@@ -475,7 +466,7 @@ impl SystemSpec {
                 Anchor::LinkEnd(k) => Some((k, CoordKind::Angle)),
             };
             if let Some((k, kind)) = need {
-                if k >= n || !seen[k] || spec.coordinates[k].kind != kind {
+                if k >= n || !seen[k] || self.coordinates[k].kind != kind {
                     return Err(format!(
                         "object {} hangs from coordinate {k}, which must be a {kind:?} encoded by an earlier object",
                         obj.name
@@ -503,7 +494,8 @@ impl SystemSpec {
     }
 }
 
-fn check_finite(what: &str, xs: &[f64]) -> Result<()> {
+/// Checks that every entry of `xs` is finite, naming the first that is not.
+pub(crate) fn check_finite(what: &str, xs: &[f64]) -> Result<()> {
     match xs.iter().position(|x| !x.is_finite()) {
         Some(i) => Err(Error::invalid(
             what,
