@@ -332,6 +332,31 @@ fn the_generic_samplers_match_flex() {
     }
 }
 
+/// [`op_gaps`]' result within f32 rounding: values and every input's
+/// gradient to 1e-5 of flex's largest.
+fn matches_to_f32(what: &str, (y, g): (f64, Vec<f64>)) {
+    eprintln!("{what}: value {y:.1e}, gradients {g:.1?}");
+    assert!(
+        y < 1e-5 && g.iter().all(|g| *g < 1e-5),
+        "{what}: value {y:e}, gradients {g:?}"
+    );
+}
+
+/// L [B, n, n] (flat in `x`) broadcast over k tangents: [k B, n, n], as the
+/// mass net's JVP has it.
+fn broadcast_over_tangents(
+    x: &burn::tensor::Tensor<1>,
+    k: usize,
+    b: usize,
+    n: usize,
+) -> burn::tensor::Tensor<3> {
+    x.clone()
+        .reshape([b, n, n])
+        .unsqueeze::<4>()
+        .expand([k as i64, b as i64, n as i64, n as i64])
+        .reshape([k * b, n, n])
+}
+
 /// `f` of random inputs (flat, of the given sizes) on both devices: the gap
 /// of the outputs and of each input's gradient of a random weighting of the
 /// output, as fractions of flex's largest (see [`common::gradient_gaps`]).
@@ -382,13 +407,7 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
     use lagvae::model::nets::MassNet;
     let (k, b, n) = (2usize, 8usize, 2usize);
     // f32 in another order: measured at most 6e-7 on lavapipe.
-    let report = |what: &str, (y, g): (f64, Vec<f64>)| {
-        eprintln!("{what}: value {y:.1e}, gradients {g:.1?}");
-        assert!(
-            y < 1e-5 && g.iter().all(|g| *g < 1e-5),
-            "{what}: value {y:e}, gradients {g:?}"
-        );
-    };
+    let report = matches_to_f32;
     report(
         "batched matmul with a transposed operand",
         op_gaps(&[b * n * n, b * n * n], |x| {
@@ -439,18 +458,11 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
             let m = m
                 .clone()
                 .matmul(m.swap_dims(1, 2))
-                .add_scalar(0.0)
                 .add(Tensor::<2>::eye(n, &x[1].device()).unsqueeze::<3>());
             solve(m, x[1].clone().reshape([b, n])).reshape([b * n])
         }),
     );
-    let lk = |x: &Tensor<1>| {
-        x.clone()
-            .reshape([b, n, n])
-            .unsqueeze::<4>()
-            .expand([k as i64, b as i64, n as i64, n as i64])
-            .reshape([k * b, n, n])
-    };
+    let lk = |x: &Tensor<1>| broadcast_over_tangents(x, k, b, n);
     report(
         "expand, reshape, matmul (right)",
         op_gaps(&[b * n * n, k * b * n * n], |x| {
@@ -460,7 +472,7 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
         }),
     );
     report(
-        "expand, reshape, transpose, matmul, no transpose",
+        "expand, reshape, matmul (left, not transposed)",
         op_gaps(&[b * n * n, k * b * n * n], |x| {
             x[1].clone()
                 .reshape([k * b, n, n])
@@ -592,19 +604,8 @@ fn the_cartpoles_encoder_path_matches_flex() {
 #[ignore = "known bug of burn's wgpu backend, avoided in lagvae; docs/gpu.md"]
 fn burns_expand_backward_with_a_transposed_gradient() {
     let (k, b, n) = (2usize, 8usize, 2usize);
-    let lk = |x: &burn::tensor::Tensor<1>| {
-        x.clone()
-            .reshape([b, n, n])
-            .unsqueeze::<4>()
-            .expand([k as i64, b as i64, n as i64, n as i64])
-            .reshape([k * b, n, n])
-    };
-    let report = |what: &str, (y, g): (f64, Vec<f64>)| {
-        assert!(
-            y < 1e-5 && g.iter().all(|g| *g < 1e-5),
-            "{what}: value {y:e}, gradients {g:?}"
-        );
-    };
+    let lk = |x: &burn::tensor::Tensor<1>| broadcast_over_tangents(x, k, b, n);
+    let report = matches_to_f32;
     report(
         "expand, reshape, transpose, matmul (left)",
         op_gaps(&[b * n * n, k * b * n * n], |x| {
