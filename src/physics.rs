@@ -1,7 +1,8 @@
-//! The reference equations of motion in closed form (docs/paper.md):
-//! mass matrix M(q), its derivatives, potential V(q) and input matrix g(q).
-//! The MJCF files must reproduce these; tests check it, and the controller and
-//! the 2-DOF Lagrangian tests use them as the "true model".
+//! The reference equations of motion of the paper's three systems in closed
+//! form (docs/paper.md): mass matrix M(q), its derivatives, potential V(q)
+//! and input matrix g(q). The test oracle: the MJCF files must reproduce
+//! these, and the truth read off MuJoCo ([`crate::sim::truth::TrueModel`],
+//! what the library compares against for any system) must equal them.
 use crate::system::SystemKind;
 use nalgebra::{DMatrix, DVector};
 
@@ -14,7 +15,7 @@ const ACRO: (f64, f64, f64, f64, f64) = (1.0, 1.0, 0.5, 1.0, 9.8);
 
 /// Closed-form Lagrangian model of one of the paper's systems.
 #[derive(Debug, Clone, Copy)]
-pub struct TrueModel {
+pub struct ClosedForm {
     kind: SystemKind,
     paper: Paper,
 }
@@ -27,17 +28,9 @@ enum Paper {
     Acrobot,
 }
 
-impl TrueModel {
-    /// The reference model of one of the paper's systems; panics for any
-    /// other (use [`TrueModel::closed_form`] where those can come).
-    pub fn new(kind: SystemKind) -> Self {
-        Self::closed_form(kind).unwrap_or_else(|| {
-            panic!("{kind}: no closed-form equations (the paper's systems only)")
-        })
-    }
-
+impl ClosedForm {
     /// The reference model of `kind`, if it is one of the paper's systems.
-    pub fn closed_form(kind: SystemKind) -> Option<Self> {
+    pub fn new(kind: SystemKind) -> Option<Self> {
         let paper = match kind {
             SystemKind::Pendulum => Paper::Pendulum,
             SystemKind::Cartpole => Paper::Cartpole,

@@ -256,15 +256,17 @@ impl Probe {
 /// A row of frames (C x H x W bytes each) as one H x (n W) image, grey or RGB.
 fn strip(spec: &SystemSpec, frames: &[Vec<u8>]) -> rerun::Image {
     let img = spec.image;
-    let (h, w, c) = (img.height, img.width, img.channels);
+    let (h, w) = (img.height, img.width);
+    // Grey stays one byte a pixel; anything else becomes RGB.
+    let c = if img.channels == 1 { 1 } else { 3 };
     let n = frames.len();
-    let mut out = vec![0u8; h * w * n * c.max(1)];
+    let mut out = vec![0u8; h * w * n * c];
     for (k, f) in frames.iter().enumerate() {
         for y in 0..h {
             for x in 0..w {
-                for ch in 0..c {
-                    out[((y * n * w) + k * w + x) * c + ch] = f[ch * h * w + y * w + x];
-                }
+                let px = crate::viz::frames::pixel_rgb(f, img, y * w + x);
+                let at = ((y * n * w) + k * w + x) * c;
+                out[at..at + c].copy_from_slice(&px[..c]);
             }
         }
     }
@@ -376,8 +378,9 @@ pub fn log_epoch(
             &curves(&pts(&learned), &pts(&truth)),
         );
     }
-    let truth = crate::physics::TrueModel::closed_form(probe.system);
-    if let (Some(parts), Some(truth)) = (model.parts(), truth) {
+    if let Some(parts) = model.parts() {
+        let truth = crate::sim::truth::TrueModel::new(probe.system)
+            .map_err(|e| Error::invalid("rerun", e.to_string()))?;
         // V over q1 in [-pi, pi], the other coordinates at 0.
         let g = 128;
         let qs: Vec<f32> = (0..g)

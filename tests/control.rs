@@ -5,16 +5,19 @@
 mod common;
 
 use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
-use lagvae::physics::TrueModel;
+use lagvae::physics::ClosedForm;
 use lagvae::run::config::ControlConfig;
 use lagvae::run::config::FilterPrediction as Prediction;
+use lagvae::sim::truth::TrueModel;
 use lagvae::sim::Simulator;
 use lagvae::system::SystemKind;
 use lagvae::{run::RunDir, train::train};
 
 #[test]
 fn the_true_model_on_true_states_swings_every_system_up() {
-    for kind in SystemKind::ALL {
+    // The paper's three and the example double pendulum with its task's gains.
+    let double: SystemKind = "double_pendulum".parse().unwrap();
+    for kind in SystemKind::ALL.into_iter().chain([double]) {
         let task = ControlConfig::paper(kind);
         // The paper's gains were tuned to its learned models, whose energy
         // scale is arbitrary (M, V and g are learned up to one common
@@ -32,7 +35,7 @@ fn the_true_model_on_true_states_swings_every_system_up() {
         let ep = run_episode(
             &mut sim,
             &mut TrueStates,
-            &TrueModel::new(kind),
+            &TrueModel::new(kind).unwrap(),
             &task.start,
             &task.goal,
             &gains,
@@ -105,13 +108,13 @@ fn auto_gains_give_the_same_controls_at_any_learned_scale() {
         let n = kind.spec().nq();
         let obs = lagvae::control::Observation {
             embedding: lagvae::control::embed(
-                &lagvae::control::ControlModel::kinds(&TrueModel::new(kind)),
+                &lagvae::control::ControlModel::kinds(&TrueModel::new(kind).unwrap()),
                 &vec![0.7; n],
             ),
             velocity: vec![-0.4; n],
         };
         let law = |c: f64, auto: bool| {
-            let model = Scaled(TrueModel::new(kind), c);
+            let model = Scaled(TrueModel::new(kind).unwrap(), c);
             let gains = if auto {
                 Gains::auto(&model, &task.goal, 3.0, 0.8)
             } else {
@@ -163,14 +166,17 @@ fn auto_swing_up(
 
 #[test]
 fn auto_gains_swing_every_true_system_up() {
-    // The default frequency and damping, on true states and the
-    // closed-form model: one setting for all three systems.
+    // The default frequency and damping, on true states and the true model
+    // read off MuJoCo: one setting for the paper's three systems and the
+    // example double pendulum (systems/double_pendulum, loaded by name).
+    let double: SystemKind = "double_pendulum".parse().unwrap();
     for kind in [
         SystemKind::Pendulum,
         SystemKind::Cartpole,
         SystemKind::Acrobot,
+        double,
     ] {
-        let ep = auto_swing_up(kind, &TrueModel::new(kind));
+        let ep = auto_swing_up(kind, &TrueModel::new(kind).unwrap());
         assert!(
             ep.success,
             "{kind}: final error {:?}, settle error {}, settle velocity {}, clipped {}",
@@ -189,7 +195,7 @@ fn without_control_nothing_swings_up() {
     let ep = run_episode(
         &mut sim,
         &mut TrueStates,
-        &WithPotentialGrad(TrueModel::new(kind), |_: &TrueModel, _: &[f64]| {
+        &WithPotentialGrad(TrueModel::new(kind).unwrap(), |_: &TrueModel, _: &[f64]| {
             nalgebra::DVector::zeros(1)
         }),
         &task.start,
@@ -434,7 +440,7 @@ fn an_episode_whose_control_turns_non_finite_ends_as_a_failure_at_that_step() {
     let ep = run_episode(
         &mut sim,
         &mut TrueStates,
-        &WithPotentialGrad(TrueModel::new(kind), |t: &TrueModel, e: &[f64]| {
+        &WithPotentialGrad(TrueModel::new(kind).unwrap(), |t: &TrueModel, e: &[f64]| {
             let g = lagvae::control::ControlModel::potential_grad(t, e);
             // e = (cos phi, sin phi); the start is phi = 3.14.
             if e[0] > -0.99 {
@@ -511,15 +517,15 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
 fn the_truth_read_off_mujoco_controls_like_the_closed_form_one() {
     // Any MJCF system's true model: the same controls, and the auto-gain
     // swing-up of every paper system on true states with it.
-    use lagvae::control::{ControlModel, MujocoModel};
+    use lagvae::control::ControlModel;
     for kind in [
         SystemKind::Pendulum,
         SystemKind::Cartpole,
         SystemKind::Acrobot,
     ] {
         let task = ControlConfig::paper(kind);
-        let closed = TrueModel::new(kind);
-        let mujoco = MujocoModel::new(kind.spec()).unwrap();
+        let closed = ClosedForm::new(kind).unwrap();
+        let mujoco = TrueModel::new(kind).unwrap();
         let n = kind.spec().nq();
         for k in 0..5 {
             let q: Vec<f64> = (0..n).map(|i| 0.3 * (k + i) as f64 - 0.6).collect();

@@ -8,7 +8,7 @@ use lagvae::model::lagrangian::{derivative, Embedding, LagrangianParts};
 use lagvae::model::spatial::{
     sample_each, sample_each_generic, sample_shared, sample_shared_generic, Pose,
 };
-use lagvae::physics::TrueModel;
+use lagvae::physics::ClosedForm;
 use lagvae::system::{CoordKind, SystemKind};
 use rand::{Rng, SeedableRng};
 
@@ -62,7 +62,7 @@ fn latent(states: &[(f64, f64)]) -> Tensor<2> {
 #[test]
 fn the_lagrangian_layer_with_true_parts_gives_the_true_acceleration() {
     let emb = Embedding::new(&[CoordKind::Angle]);
-    let truth = TrueModel::new(SystemKind::Pendulum);
+    let truth = ClosedForm::new(SystemKind::Pendulum).unwrap();
     let mut rng = common::rng(20);
     let states: Vec<(f64, f64)> = (0..64)
         .map(|_| (rng.random_range(-3.1..3.1), rng.random_range(-4.0..4.0)))
@@ -90,7 +90,7 @@ fn the_lagrangian_layer_with_true_parts_gives_the_true_acceleration() {
 #[test]
 fn rk4_with_true_parts_conserves_energy_and_euler_agrees_for_small_steps() {
     let emb = Embedding::new(&[CoordKind::Angle]);
-    let truth = TrueModel::new(SystemKind::Pendulum);
+    let truth = ClosedForm::new(SystemKind::Pendulum).unwrap();
     let starts = vec![(2.0, 0.0), (0.3, 1.0), (-2.8, -0.5)];
     let u = t2(vec![0.0; 3], [3, 1]);
     let f = |z: Tensor<2>| derivative(&TruePendulum, &emb, z, u.clone());

@@ -2,16 +2,20 @@
 //! docs/paper.md.
 mod common;
 
-use lagvae::physics::TrueModel;
+use lagvae::physics::ClosedForm;
 use lagvae::sim::Simulator;
 use lagvae::system::{SystemKind, DT};
+
+fn closed_form(kind: SystemKind) -> ClosedForm {
+    ClosedForm::new(kind).expect("a paper system")
+}
 
 #[test]
 fn mujoco_accelerations_equal_the_reference_equations() {
     let mut rng = common::rng(1);
     for kind in SystemKind::ALL {
         let spec = kind.spec();
-        let truth = TrueModel::new(kind);
+        let truth = closed_form(kind);
         let mut sim = Simulator::new(spec).unwrap();
         for _ in 0..300 {
             let mut state = common::uniform(&mut rng, spec.state_dim(), 3.0);
@@ -38,7 +42,7 @@ fn rollouts_match_a_fine_step_rk4_of_the_reference_equations() {
     let mut rng = common::rng(2);
     for kind in SystemKind::ALL {
         let spec = kind.spec();
-        let truth = TrueModel::new(kind);
+        let truth = closed_form(kind);
         let mut sim = Simulator::new(spec).unwrap();
         for trial in 0..12 {
             let s0 = common::uniform(&mut rng, spec.state_dim(), 3.0);
@@ -71,7 +75,7 @@ fn energy_is_conserved_without_control() {
     let mut rng = common::rng(3);
     for kind in SystemKind::ALL {
         let spec = kind.spec();
-        let truth = TrueModel::new(kind);
+        let truth = closed_form(kind);
         let mut sim = Simulator::new(spec).unwrap();
         let zero = vec![0.0; spec.control_dim()];
         for _ in 0..5 {
@@ -95,7 +99,7 @@ fn control_pushes_the_documented_way() {
     // cartpole hinge) on the second, for a system at rest.
     for kind in SystemKind::ALL {
         let spec = kind.spec();
-        let truth = TrueModel::new(kind);
+        let truth = closed_form(kind);
         let mut sim = Simulator::new(spec).unwrap();
         let rest = vec![0.0; spec.state_dim()];
         for i in 0..spec.control_dim() {
@@ -121,7 +125,7 @@ fn control_pushes_the_documented_way() {
             }
         }
     }
-    let g = TrueModel::new(SystemKind::Cartpole).input_matrix(&[0.0, 0.0]);
+    let g = closed_form(SystemKind::Cartpole).input_matrix(&[0.0, 0.0]);
     assert_eq!(g[(1, 1)], 0.35);
 }
 
@@ -146,7 +150,7 @@ fn mujocos_own_mass_potential_and_input_matrix_equal_the_reference_equations() {
     let mut rng = common::rng(5);
     for kind in SystemKind::ALL {
         let spec = kind.spec();
-        let truth = TrueModel::new(kind);
+        let truth = closed_form(kind);
         let mut sim = Simulator::new(spec).unwrap();
         let close = |what: &str, q: &[f64], got: &[f64], want: &[f64]| {
             for (g, w) in got.iter().zip(want) {
@@ -179,5 +183,77 @@ fn mujocos_own_mass_potential_and_input_matrix_equal_the_reference_equations() {
             sim.mass_matrix(&[0.0; 7]).is_err(),
             "a wrong-length q is refused"
         );
+    }
+}
+
+#[test]
+fn the_true_model_read_off_mujoco_equals_the_closed_form_one() {
+    // lagvae's truth for every system (eval, figures, the true-state
+    // controller, the true parts) against the paper systems' equations,
+    // derivatives of M (central differences) and qddot included.
+    use lagvae::sim::truth::TrueModel;
+    let mut rng = common::rng(6);
+    for kind in SystemKind::ALL {
+        let spec = kind.spec();
+        let (mujoco, closed) = (TrueModel::new(kind).unwrap(), closed_form(kind));
+        assert_eq!(mujoco.kind(), kind);
+        let close = |what: &str, s: &[f64], got: &[f64], want: &[f64]| {
+            assert_eq!(got.len(), want.len(), "{kind} {what}");
+            for (g, w) in got.iter().zip(want) {
+                assert!(
+                    (g - w).abs() < 1e-6 * (1.0 + w.abs()),
+                    "{kind} {what} at {s:?}: MuJoCo {got:?} vs closed form {want:?}"
+                );
+            }
+        };
+        let n = spec.nq();
+        let origin = vec![0.0; n];
+        let rest = vec![0.0; 2 * n];
+        let e0 = (mujoco.energy(&rest), closed.energy(&rest));
+        for _ in 0..100 {
+            let state = common::uniform(&mut rng, spec.state_dim(), 3.0);
+            let u = common::uniform(&mut rng, spec.control_dim(), 10.0);
+            let q = &state[..n];
+            close("M", q, mujoco.mass(q).as_slice(), closed.mass(q).as_slice());
+            for (k, (a, b)) in mujoco
+                .mass_grad(q)
+                .iter()
+                .zip(closed.mass_grad(q))
+                .enumerate()
+            {
+                close(&format!("dM/dq{k}"), q, a.as_slice(), b.as_slice());
+            }
+            close(
+                "V - V(0)",
+                q,
+                &[mujoco.potential(q) - mujoco.potential(&origin)],
+                &[closed.potential(q) - closed.potential(&origin)],
+            );
+            close(
+                "dV/dq",
+                q,
+                mujoco.potential_grad(q).as_slice(),
+                closed.potential_grad(q).as_slice(),
+            );
+            close(
+                "g",
+                q,
+                mujoco.input_matrix(q).as_slice(),
+                closed.input_matrix(q).as_slice(),
+            );
+            close(
+                "qddot",
+                &state,
+                &mujoco.acceleration(&state, &u),
+                &closed.acceleration(&state, &u),
+            );
+            close(
+                "E - E(rest)",
+                &state,
+                &[mujoco.energy(&state) - e0.0],
+                &[closed.energy(&state) - e0.1],
+            );
+        }
+        assert_eq!(mujoco.mass_grad(&origin).len(), n);
     }
 }

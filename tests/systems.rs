@@ -85,6 +85,16 @@ fn a_bad_description_is_refused_naming_the_file_and_the_key() {
             "my/system.yaml: initial_state: needs 4 ranges",
         ),
         (
+            "channels: 3,",
+            "style: shaded, channels: 2,",
+            "image.channels: 2: shaded frames are RGB, so 3 channels",
+        ),
+        (
+            "channels: 3,",
+            "style: glossy, channels: 3,",
+            "unknown variant `glossy`",
+        ),
+        (
             "reject_beyond: [2.399, null, null, null]",
             "reject_beyond: [2.399, null, null]",
             "reject_beyond: needs 4 entries",
@@ -207,9 +217,9 @@ fn a_users_folder_generates_trains_and_evaluates_like_a_built_in_system() {
         report.test_mse
     );
     assert_eq!(report.system, "my_pendulum");
-    // No closed-form equations for it: no V comparison, and it says so by
-    // leaving the fields empty rather than comparing against another system.
-    assert!(report.potential_corr.is_none());
+    // Its true V and M^-1 g come from MuJoCo, as for any system.
+    assert!(report.potential_corr.is_some_and(f64::is_finite));
+    assert!(report.input_response.is_some());
 }
 
 #[test]
@@ -279,4 +289,216 @@ fn every_command_runs_on_a_users_folder() {
     }
     let summary = std::fs::read_to_string(root.path().join("run/control/summary.json")).unwrap();
     assert!(summary.contains("cli_pendulum"), "{summary}");
+}
+
+/// Trains `kind` (an example folder under systems/) two epochs of a small
+/// model from `config` on a tiny data set in `root`, and evaluates it.
+fn train_and_evaluate_example(
+    root: &Path,
+    kind: SystemKind,
+    config: &str,
+) -> (RunDir, lagvae::eval::EvalReport, Vec<f64>) {
+    let data = common::tiny_dataset(&root.join("data"), kind, 8, 10, 4);
+    let mut sets = common::tiny_model_sets(&data);
+    sets.push("train.epochs=2".into());
+    let cfg = Config::load(Path::new(config), &sets).unwrap();
+    assert_eq!(cfg.system, kind, "{config} names its system");
+    let run = RunDir::new(root.join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    // Each epoch's mean loss, from the run's log.
+    let mut sums = vec![(0.0, 0); 2];
+    for line in std::fs::read_to_string(run.metrics()).unwrap().lines() {
+        let step: lagvae::run::StepLog = serde_json::from_str(line).unwrap();
+        let s = &mut sums[step.epoch as usize];
+        *s = (s.0 + step.loss, s.1 + 1);
+    }
+    let losses = sums.iter().map(|(sum, n)| sum / *n as f64).collect();
+    let report =
+        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
+            .unwrap();
+    (run, report, losses)
+}
+
+#[test]
+fn the_example_systems_train_evaluate_and_control_through_the_same_code() {
+    // systems/double_pendulum (fully actuated) and
+    // systems/underactuated_cartpole (a force on the cart only), loaded from
+    // their folders by name as a user's system would be.
+    for (name, controls) in [("double_pendulum", 2), ("underactuated_cartpole", 1)] {
+        let kind: SystemKind = name.parse().unwrap();
+        assert!(!kind.is_paper());
+        let spec = kind.spec();
+        assert_eq!((spec.nq(), spec.control_dim()), (2, controls), "{name}");
+        let root = tempfile::tempdir().unwrap();
+        let config = format!("configs/{name}/cavae.yaml");
+        let (run, report, losses) = train_and_evaluate_example(root.path(), kind, &config);
+        assert!(
+            losses.len() == 2 && losses[1] < losses[0],
+            "{name}: losses {losses:?}"
+        );
+        assert!(
+            report.test_mse.is_finite() && report.test_mse > 0.0,
+            "{name}"
+        );
+        // The truth read off MuJoCo stands behind the V comparison and the
+        // forced response, a 2 x m matrix.
+        assert!(report.potential_corr.is_some_and(f64::is_finite), "{name}");
+        let ir = report.input_response.expect("a learned g");
+        assert_eq!(ir.truth.len(), 2);
+        assert!(ir.truth.iter().all(|row| row.len() == controls), "{ir:?}");
+        assert_eq!(ir.det_true.is_some(), controls == 2, "{name}");
+        let req = lagvae::control::ControlRequest {
+            steps: Some(3),
+            ..Default::default()
+        };
+        let result = lagvae::control::control_run(&run, &req);
+        if controls == 2 {
+            let (summary, episodes) = result.unwrap();
+            assert_eq!(summary.system, name);
+            assert_eq!(episodes[0].states.len(), 4, "start and 3 steps");
+        } else {
+            let e = result.unwrap_err().to_string();
+            assert!(
+                e.contains("1 control(s) for 2 coordinates") && e.contains("fully actuated"),
+                "{e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_sweep_over_the_example_systems_runs_unchanged() {
+    let root = tempfile::tempdir().unwrap();
+    let names = ["double_pendulum", "underactuated_cartpole"];
+    for name in names {
+        common::tiny_dataset(
+            &root.path().join(format!("data-{name}")),
+            name.parse().unwrap(),
+            4,
+            6,
+            1,
+        );
+    }
+    let (file, out) = (root.path().join("sweep.yaml"), root.path().join("out"));
+    std::fs::write(
+        &file,
+        format!(
+            "systems: [{}]\nvariants: [cavae, caae]\nconfigs: {}\nout: {}\nset:\n  - data={}/data-{{system}}\n  - train.epochs=1\n  - train.batch=16\n  - model.encoder_hidden=8\n  - model.content_hidden=8\n",
+            names.join(", "),
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").display(),
+            out.display(),
+            root.path().display()
+        ),
+    )
+    .unwrap();
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))
+        .args(["sweep", file.to_str().unwrap(), "--jobs", "2"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{err}");
+    let table = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        table.contains("| model | double_pendulum | underactuated_cartpole |"),
+        "{table}"
+    );
+    for row in [
+        "| Lagrangian + caVAE (`cavae`) |",
+        "| Lagrangian + caAE (`caae`) |",
+    ] {
+        let line = table.lines().find(|l| l.starts_with(row)).unwrap();
+        assert_eq!(line.matches("(n=1)").count(), 2, "{line}");
+    }
+    // Neither system is the paper's, so no column of the paper's numbers.
+    assert!(!table.contains("The paper's numbers"), "{table}");
+}
+
+#[test]
+fn shaded_frames_are_one_lit_rgb_render_over_a_backdrop() {
+    use lagvae::sim::{truth::TrueModel, FrameRenderer, Simulator};
+    let kind: SystemKind = "double_pendulum_shaded".parse().unwrap();
+    let spec = kind.spec();
+    assert_eq!(spec.image.style, lagvae::system::Style::Shaded);
+    let mut sim = Simulator::new(spec).unwrap();
+    let mut renderer = FrameRenderer::new(&sim).unwrap();
+    let (a, b) = ([0.5, 1.2, 0.0, 0.0], [2.0, -1.0, 0.0, 0.0]);
+    let fa = renderer.render_state(&mut sim, &a).unwrap();
+    let plane = 64 * 64;
+    let px = |f: &[u8], p: usize| [f[p], f[plane + p], f[2 * plane + p]];
+    // The backdrop: no black pixel in a corner far from the rods, and a
+    // checker pattern, so not one flat value.
+    let corner: Vec<[u8; 3]> = (0..16)
+        .flat_map(|r| (0..16).map(move |c| r * 64 + c))
+        .map(|p| px(&fa, p))
+        .collect();
+    assert!(
+        corner.iter().all(|p| p.iter().any(|&v| v > 20)),
+        "{corner:?}"
+    );
+    assert!(corner.iter().any(|p| p != &corner[0]), "a flat backdrop");
+    // The lower rod (teal: blue > green > red) hangs straight below the
+    // upper one's end at q = (0, 0): its colour spans all three channels.
+    let down = renderer.render_state(&mut sim, &[0.0; 4]).unwrap();
+    let (r, c) = (32 + 23, 32); // 1.45 m below the pivot, 16 px a metre
+    let teal = px(&down, r * 64 + c);
+    assert!(
+        teal[2] > teal[1] && teal[1] > teal[0] && teal[0] > 0,
+        "{teal:?}"
+    );
+    // Deterministic, and it follows the state.
+    assert_eq!(renderer.render_state(&mut sim, &a).unwrap(), fa);
+    assert_ne!(renderer.render_state(&mut sim, &b).unwrap(), fa);
+    // The backdrop and the lights are scenery: the dynamics are the
+    // double pendulum's.
+    let plain = TrueModel::new("double_pendulum".parse().unwrap()).unwrap();
+    let shaded = TrueModel::new(kind).unwrap();
+    for q in [[0.3, -0.7], [2.0, 1.0]] {
+        assert_eq!(plain.mass(&q), shaded.mass(&q));
+        let s = [q[0], q[1], 0.4, -0.2];
+        assert_eq!(
+            plain.acceleration(&s, &[1.0, 0.5]),
+            shaded.acceleration(&s, &[1.0, 0.5])
+        );
+    }
+}
+
+#[test]
+fn shaded_frames_train_whole_image_models_and_refuse_the_flat_frame_parts() {
+    let root = tempfile::tempdir().unwrap();
+    let kind: SystemKind = "double_pendulum_shaded".parse().unwrap();
+    let base = "configs/double_pendulum_shaded/cavae.yaml";
+    let data = common::tiny_dataset(&root.path().join("data"), kind, 6, 8, 2);
+    let sets = common::tiny_model_sets(&data);
+    let refused = [
+        ("cavae", "model.encoder: coordinate_aware reads each object from its own channel, which needs flat frames; double_pendulum_shaded draws shaded RGB frames"),
+        ("trad_encoder", "model.decoder: coordinate_aware draws each object into its own channel over black"),
+        ("paig", "model.encoder: paig is evaluated by fitting"),
+    ];
+    for (variant, why) in refused {
+        let layers = Config::variant_of(Path::new(base), variant).unwrap();
+        let cfg = Config::load_layers(&layers, &sets).unwrap();
+        let run = RunDir::new(root.path().join(variant));
+        let e = train(&cfg, &run, false, &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(why), "{variant}: {e}");
+    }
+    let layers = Config::variant_of(Path::new(base), "plain_vae").unwrap();
+    let mut sets = sets;
+    sets.push("train.epochs=2".into());
+    let cfg = Config::load_layers(&layers, &sets).unwrap();
+    let run = RunDir::new(root.path().join("plain_vae"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let report =
+        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
+            .unwrap();
+    assert!(report.test_mse.is_finite() && report.test_mse > 0.0);
+    assert!(report.potential_corr.is_some_and(f64::is_finite));
+    // And it controls from shaded images.
+    let req = lagvae::control::ControlRequest {
+        steps: Some(3),
+        ..Default::default()
+    };
+    let (summary, _) = lagvae::control::control_run(&run, &req).unwrap();
+    assert_eq!(summary.results.len(), 1);
 }

@@ -7,7 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use lagvae::model::cavae::attention_window;
 use lagvae::model::lagrangian::derivative;
 use lagvae::model::true_parts::TrueParts;
-use lagvae::physics::TrueModel;
+use lagvae::physics::ClosedForm;
+use lagvae::sim::truth::TrueModel;
 use lagvae::sim::{FrameRenderer, Simulator};
 use lagvae::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec};
 use rand::Rng;
@@ -42,8 +43,8 @@ fn the_lagrangian_layer_on_the_true_parts_gives_the_simulators_accelerations() {
     let mut rng = common::rng(40);
     for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
         let spec = kind.spec();
-        let parts = TrueParts::new(kind);
-        let truth = TrueModel::new(kind);
+        let parts = TrueParts::new(kind).unwrap();
+        let truth = ClosedForm::new(kind).unwrap();
         let mut sim = Simulator::new(spec).unwrap();
         let b = 64;
         let states: Vec<Vec<f64>> = (0..b)
@@ -423,6 +424,7 @@ fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
     let kind = SystemKind::Cartpole;
     let kinds = [CoordKind::Position, CoordKind::Angle];
     let emb = lagvae::model::lagrangian::Embedding::new(&kinds);
+    let truth = TrueModel::new(kind).unwrap();
     let fit = |name: &str, kind: CoordKind, scale: f64, offset: f64| CoordFit {
         name: name.into(),
         kind,
@@ -444,7 +446,14 @@ fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
             fit("r", CoordKind::Position, 1.0, 0.0),
             fit("phi", CoordKind::Angle, 1.0, 0.0),
         ];
-        let r = input_response(&TrueParts::new(kind), &emb, &same, kind, &q, &device());
+        let r = input_response(
+            &TrueParts::new(kind).unwrap(),
+            &emb,
+            &same,
+            &truth,
+            &q,
+            &device(),
+        );
         assert!(close(&r.learned, &r.truth), "{q:?}: {r:?}");
         assert!(r.det_true.unwrap() > 0.0);
         // In a halved, mirrored, shifted frame, and told so by the fits, too.
@@ -452,8 +461,8 @@ fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
             fit("r", CoordKind::Position, 2.0, 0.0),
             fit("phi", CoordKind::Angle, -1.0, SHIFT as f64),
         ];
-        let parts = MirroredCartpole(TrueParts::new(kind));
-        let r = input_response(&parts, &emb, &mirrored, kind, &q, &device());
+        let parts = MirroredCartpole(TrueParts::new(kind).unwrap());
+        let r = input_response(&parts, &emb, &mirrored, &truth, &q, &device());
         assert!(close(&r.learned, &r.truth), "{q:?}: {r:?}");
         // Told the wrong sign, the rows of phi come out negated: the check
         // sees the frame, not only the matrix.
@@ -461,7 +470,7 @@ fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
             mirrored[0].clone(),
             fit("phi", CoordKind::Angle, 1.0, -(SHIFT as f64)),
         ];
-        let r = input_response(&parts, &emb, &wrong, kind, &q, &device());
+        let r = input_response(&parts, &emb, &wrong, &truth, &q, &device());
         assert!(!close(&r.learned, &r.truth), "{q:?}: {r:?}");
     }
 }

@@ -3,8 +3,8 @@
 use crate::error::{Error, Result};
 use crate::model::lagrangian::LagrangianParts;
 use crate::model::CaVae;
-use crate::physics::TrueModel;
-use crate::sim::Simulator;
+use crate::physics::ClosedForm;
+use crate::sim::truth::TrueModel;
 use crate::system::CoordKind;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
@@ -104,7 +104,8 @@ pub fn embed(kinds: &[CoordKind], q: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The closed-form model on true coordinates.
+/// The true model (read off MuJoCo) on true coordinates: what the
+/// true-state controller runs with, for any system.
 impl ControlModel for TrueModel {
     fn kinds(&self) -> Vec<CoordKind> {
         self.kind().spec().kinds()
@@ -123,40 +124,23 @@ impl ControlModel for TrueModel {
     }
 }
 
-/// The true model of any MJCF system, read off MuJoCo
-/// ([`crate::sim::truth`]): what a system without closed-form equations is
-/// controlled with on true states.
-pub struct MujocoModel(std::cell::RefCell<Simulator>);
-
-impl MujocoModel {
-    /// A model over its own simulator (the episode's is busy stepping).
-    pub fn new(spec: &'static crate::system::SystemSpec) -> Result<Self> {
-        Ok(Self(std::cell::RefCell::new(Simulator::new(spec)?)))
-    }
-
-    /// `read` at the coordinates of embedding `e`. An embedding from
-    /// `embed` has the system's length, which is all `read` can refuse.
-    fn at<T>(&self, e: &[f64], read: impl FnOnce(&mut Simulator, &[f64]) -> Result<T>) -> T {
-        let q = coordinates(&self.kinds(), e);
-        read(&mut self.0.borrow_mut(), &q).expect("q of the system's length")
-    }
-}
-
-impl ControlModel for MujocoModel {
+/// The paper systems' closed-form model on true coordinates: the oracle the
+/// tests hold [`TrueModel`]'s control against.
+impl ControlModel for ClosedForm {
     fn kinds(&self) -> Vec<CoordKind> {
-        self.0.borrow().spec().kinds()
+        self.kind().spec().kinds()
     }
 
     fn potential_grad(&self, e: &[f64]) -> DVector<f64> {
-        self.at(e, Simulator::potential_grad)
+        ClosedForm::potential_grad(self, &coordinates(&self.kinds(), e))
     }
 
     fn input_matrix(&self, e: &[f64]) -> DMatrix<f64> {
-        self.at(e, Simulator::input_matrix)
+        ClosedForm::input_matrix(self, &coordinates(&self.kinds(), e))
     }
 
     fn mass_matrix(&self, e: &[f64]) -> DMatrix<f64> {
-        self.at(e, Simulator::mass_matrix)
+        ClosedForm::mass(self, &coordinates(&self.kinds(), e))
     }
 }
 

@@ -8,7 +8,8 @@
 //! encoding of one rendered goal image; at every step the MuJoCo scene is
 //! rendered and encoded and qdot comes from successive encodings, so the
 //! controller never sees a true state. The same law also runs on true states
-//! with the closed-form model, which is what the tests check the loop with.
+//! with the true model read off MuJoCo, which is what the tests check the
+//! loop with.
 pub mod episode;
 pub mod filter;
 pub mod law;
@@ -19,8 +20,8 @@ pub use episode::{
 };
 pub use filter::VelocityFilter;
 pub use law::{
-    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, MujocoModel, Observation,
-    AUTO_OMEGA, AUTO_ZETA,
+    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation, AUTO_OMEGA,
+    AUTO_ZETA,
 };
 pub use observer::{ImageObserver, Observer, TrueStates};
 
@@ -170,6 +171,24 @@ pub fn random_starts(spec: &SystemSpec, k: usize, seed: u64) -> Vec<Vec<f64>> {
     out
 }
 
+/// Refuses a system with fewer controls than coordinates: the law cancels
+/// dV/dq and imposes a PD force on every coordinate through g(q)^+, which
+/// an underactuated g cannot deliver (a swing-up there needs another
+/// controller, e.g. energy pumping on the unactuated coordinate).
+pub fn check_fully_actuated(spec: &SystemSpec) -> Result<()> {
+    let (n, m) = (spec.nq(), spec.control_dim());
+    if m < n {
+        return Err(Error::invalid(
+            "system",
+            format!(
+                "{}: {m} control(s) for {n} coordinates; the energy-based controller needs one control per coordinate (a fully actuated system)",
+                spec.name
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Episodes kept in full (strip, GIF, JSON) when many starts are run.
 const KEPT_EPISODES: usize = 3;
 
@@ -184,6 +203,7 @@ pub fn control_run(
     let (cfg, model, _) = crate::run::load_model(run, &device)?;
     let settings = cfg.control_settings()?;
     let spec = cfg.system.spec();
+    check_fully_actuated(spec)?;
     let n = spec.nq();
     let start = match &req.start {
         Some(s) if s.len() == n => {

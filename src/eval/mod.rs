@@ -17,6 +17,7 @@ pub use report::*;
 use crate::error::Result;
 use crate::model::integrate::Integrator;
 use crate::run::{eval_device, load_model, load_split_or_generate, RunDir};
+use crate::sim::truth::TrueModel;
 use std::path::Path;
 
 /// Evaluates a run (on the data folder of its config, or `data`).
@@ -57,6 +58,7 @@ pub fn evaluate_with(
         }
     };
     let spec = train.spec();
+    let truth = TrueModel::new(spec.kind)?;
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one: they are fitted to where each object is
     // drawn, and get no V comparison.
@@ -66,7 +68,7 @@ pub fn evaluate_with(
         let fit = learned_and_true(&model, &train, &device);
         let held = learned_and_true(&model, &test, &device);
         let coordinates = fit_coordinates(spec, &fit, &held);
-        let potential = potential_fit(&model, &coordinates, &test, &device);
+        let potential = potential_fit(&model, &truth, &coordinates, &test, &device);
         (coordinates, potential)
     };
     let input_response = match (model.parts(), potential) {
@@ -80,7 +82,7 @@ pub fn evaluate_with(
                 parts,
                 model.embedding(),
                 &coordinates,
-                spec.kind,
+                &truth,
                 &goal,
                 &device,
             ))

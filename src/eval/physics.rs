@@ -5,8 +5,7 @@ use super::report::{CoordFit, EvalReport, InputResponse};
 use crate::data::DataSet;
 use crate::model::lagrangian::{Embedding, LagrangianParts};
 use crate::model::CaVae;
-use crate::physics::TrueModel;
-use crate::system::SystemKind;
+use crate::sim::truth::TrueModel;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;
@@ -14,16 +13,17 @@ use std::path::Path;
 /// Pearson correlation and least-squares scale of the learned V against the
 /// true V at the true configurations of up to 2048 frames of `ds`, each
 /// mapped to learned coordinates through the inverse fits (None without a
-/// learned V: the MLP dynamics).
+/// learned V: the MLP dynamics). The true V is MuJoCo's, whose zero is
+/// arbitrary, which neither number sees.
 pub fn potential_fit(
     model: &CaVae,
+    truth: &TrueModel,
     fits: &[CoordFit],
     ds: &DataSet,
     device: &Device,
 ) -> Option<(f64, f64)> {
     let parts = model.parts()?;
     let spec = ds.spec();
-    let truth = TrueModel::closed_form(spec.kind)?;
     let (s, n) = (spec.state_dim(), spec.nq());
     let frames = ds.n_controls * ds.n_traj * ds.n_frames;
     let step = frames.div_ceil(2048).max(1);
@@ -51,16 +51,16 @@ pub fn potential_fit(
 }
 
 /// [`InputResponse`] of `parts` (on embedding `emb`, coordinates related to
-/// the truth by `fits`) at the true configuration `q`.
+/// the truth by `fits`) at the true configuration `q`, against `truth`'s.
 pub fn input_response(
     parts: &dyn LagrangianParts,
     emb: &Embedding,
     fits: &[CoordFit],
-    kind: SystemKind,
+    truth: &TrueModel,
     q: &[f64],
     device: &Device,
 ) -> InputResponse {
-    let spec = kind.spec();
+    let spec = truth.kind().spec();
     let n = fits.len();
     let learned_q: Vec<f32> = (0..n)
         .map(|j| fits[j].invert(object_truth(spec, j, q)) as f32)
@@ -100,8 +100,7 @@ pub fn input_response(
         .expect("a chain of joint angles is invertible")
         * d_inv;
     let learned = to_true * solve(m, &g);
-    let truth_model = TrueModel::new(kind);
-    let truth = solve(truth_model.mass(q), &truth_model.input_matrix(q));
+    let truth = solve(truth.mass(q), &truth.input_matrix(q));
     let rows = |a: &DMatrix<f64>| {
         (0..a.nrows())
             .map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect())

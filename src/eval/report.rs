@@ -186,7 +186,7 @@ impl EvalReport {
             ),
             None => line!(
                 out,
-                "no V compared (MLP dynamics have no V; PAIG's V is on Cartesian positions, not the true coordinates; a system outside the paper's three has no closed-form V to compare with)"
+                "no V compared (MLP dynamics have no V; PAIG's V is on Cartesian positions, not the true coordinates)"
             ),
         }
         if let Some(ir) = &self.input_response {

@@ -19,7 +19,7 @@ use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shar
 use crate::model::{
     DecoderKind, DynamicsKind, Elbow, EncoderKind, Latent, ModelConfig, Pivot, PositionMean,
 };
-use crate::system::{Anchor, CoordKind, ObjectSpec, SystemKind, SystemSpec, DT};
+use crate::system::{Anchor, CoordKind, ObjectSpec, Style, SystemKind, SystemSpec, DT};
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
 use rand::Rng;
@@ -152,6 +152,17 @@ impl CaVae {
         })?;
         if let Some((key, why)) = cfg.incompatibility() {
             return Err(Error::invalid(key, why));
+        }
+        if spec.image.style == Style::Shaded {
+            if let Some((key, why)) = cfg.flat_frame_part() {
+                return Err(Error::invalid(
+                    key,
+                    format!(
+                        "{why}, which needs flat frames; {} draws shaded RGB frames (image.style: shaded): use encoder: mlp and decoder: mlp (the plain_vae variant)",
+                        spec.name
+                    ),
+                ));
+            }
         }
         let kinds: Vec<CoordKind> = if cfg.cartesian() {
             vec![CoordKind::Position; 2 * spec.objects.len()]

@@ -157,6 +157,27 @@ impl ModelConfig {
         self.encoder == EncoderKind::Paig
     }
 
+    /// The first part of this model that assumes flat frames (each object
+    /// alone in its own channel, on black), as (key, why); None where every
+    /// part reads and draws whole images (encoder and decoder `mlp`).
+    pub fn flat_frame_part(&self) -> Option<(&'static str, &'static str)> {
+        match (self.encoder, self.decoder) {
+            (EncoderKind::CoordinateAware, _) => Some((
+                "model.encoder",
+                "coordinate_aware reads each object from its own channel",
+            )),
+            (EncoderKind::Paig, _) => Some((
+                "model.encoder",
+                "paig is evaluated by fitting each object's position to where its own channel is lit",
+            )),
+            (_, DecoderKind::CoordinateAware) => Some((
+                "model.decoder",
+                "coordinate_aware draws each object into its own channel over black",
+            )),
+            _ => None,
+        }
+    }
+
     /// Why these parts cannot be composed, as (key, reason).
     pub fn incompatibility(&self) -> Option<(&'static str, &'static str)> {
         match (self.encoder, self.decoder) {

@@ -1,9 +1,10 @@
-//! Known physics behind the [`LagrangianParts`] trait: the closed-form M, V
-//! and g of [`TrueModel`] on the embedding of the joint coordinates. Lets the
+//! Known physics behind the [`LagrangianParts`] trait: the M, V and g of
+//! [`TrueModel`] (read off MuJoCo) on the embedding of the joint coordinates. Lets the
 //! tests (and the controller's checks) run the same Lagrangian layer on the
 //! true system. Computed on the host in f64; no gradients flow through it.
+use crate::error::Result;
 use crate::model::lagrangian::{Embedding, LagrangianParts};
-use crate::physics::TrueModel;
+use crate::sim::truth::TrueModel;
 use crate::system::{CoordKind, SystemKind};
 use burn::tensor::{Tensor, TensorData};
 
@@ -16,11 +17,11 @@ pub struct TrueParts {
 
 impl TrueParts {
     /// The parts of `kind` (coordinates as in the state layout).
-    pub fn new(kind: SystemKind) -> Self {
-        Self {
-            model: TrueModel::new(kind),
+    pub fn new(kind: SystemKind) -> Result<Self> {
+        Ok(Self {
+            model: TrueModel::new(kind)?,
             emb: Embedding::new(&kind.spec().kinds()),
-        }
+        })
     }
 
     /// The embedding these parts read.

@@ -8,8 +8,8 @@ use crate::error::{Error, Result};
 use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
-use crate::physics::TrueModel;
 use crate::predict::{rollout_against_truth, Rollout};
+use crate::sim::truth::TrueModel;
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, SystemKind, SystemSpec};
 use crate::viz::frames::{save_grid_png, to_u8};
@@ -262,9 +262,10 @@ pub fn potential_chart(
     spec: &SystemSpec,
     device: &Device,
 ) -> Result<bool> {
-    let (Some(parts), Some(truth)) = (model.parts(), TrueModel::closed_form(spec.kind)) else {
+    let Some(parts) = model.parts() else {
         return Ok(false);
     };
+    let truth = TrueModel::new(spec.kind)?;
     let n = spec.nq();
     let g = 181;
     // Sweep the first angle (the one that carries the potential).
@@ -339,13 +340,10 @@ pub fn energy_chart(
     r: &Rollout,
     traj: usize,
 ) -> Result<bool> {
-    let (Some(parts), Some(e), Some(truth)) = (
-        model.parts(),
-        model.energy(r.latent.clone()),
-        TrueModel::closed_form(spec.kind),
-    ) else {
+    let (Some(parts), Some(e)) = (model.parts(), model.energy(r.latent.clone())) else {
         return Ok(false);
     };
+    let truth = TrueModel::new(spec.kind)?;
     let to_vec = |t: Tensor<2>| -> Vec<f64> {
         t.try_into_vec_as::<f32>()
             .expect("float tensor")

@@ -1,4 +1,5 @@
-//! MuJoCo simulation of the three systems and their flat-colour EGL renders.
+//! MuJoCo simulation of a system, its EGL renders (flat or shaded), and its
+//! true M, V and g read off MuJoCo.
 pub mod mujoco;
 pub mod render;
 pub mod truth;

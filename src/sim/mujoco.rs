@@ -1,7 +1,7 @@
 //! A thin, safe layer over mujoco-rs for one system: set a state, hold a
 //! constant control, advance whole 0.05 s frames.
 use crate::error::{Error, Result};
-use crate::system::{SystemSpec, DT};
+use crate::system::{Style, SystemSpec, DT};
 use mujoco_rs::prelude::*;
 
 /// One system's MuJoCo model and data.
@@ -14,7 +14,15 @@ pub struct Simulator {
 impl Simulator {
     /// Loads the system's MJCF and checks that it matches the system table.
     pub fn new(spec: &'static SystemSpec) -> Result<Self> {
-        let model = MjModel::from_xml_string(spec.mjcf)
+        let shaded;
+        let xml = match spec.image.style {
+            Style::Flat => spec.mjcf,
+            Style::Shaded => {
+                shaded = super::render::shaded_mjcf(spec.name, spec.mjcf)?;
+                shaded.as_str()
+            }
+        };
+        let model = MjModel::from_xml_string(xml)
             .map_err(|e| Error::Mujoco(format!("cannot load the {} model: {e}", spec.name)))?;
         let ffi = model.ffi();
         let (nq, nv, nu) = (ffi.nq as usize, ffi.nv as usize, ffi.nu as usize);

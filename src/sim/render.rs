@@ -11,9 +11,13 @@
 //! grey-level frames) are drawn `supersample` times larger, thresholded there,
 //! and box-filtered down: a pixel's value is the share of it the object covers.
 //! Thresholding before filtering keeps the one-pass trick exact.
+//!
+//! A system with `image.style: shaded` is drawn otherwise: one lit RGB
+//! render of the whole scene, every geom group shown, box-filtered down,
+//! over the backdrop and lights [`shaded_mjcf`] adds to its MJCF.
 use crate::error::{Error, Result};
 use crate::sim::Simulator;
-use crate::system::{ImageSpec, SystemSpec};
+use crate::system::{ImageSpec, Style, SystemSpec};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 
@@ -31,6 +35,19 @@ impl FrameRenderer {
         let cam = model
             .name_to_id(MjtObjBase::mjOBJ_CAMERA, "front")
             .ok_or_else(|| Error::Render(format!("{} model has no camera 'front'", spec.name)))?;
+        // MuJoCo draws into an off-screen buffer of the MJCF's size and
+        // would silently keep only a corner of a larger frame.
+        let global = &model.ffi().vis.global;
+        let (w, h) = (
+            spec.image.width * spec.image.supersample,
+            spec.image.height * spec.image.supersample,
+        );
+        if (global.offwidth as usize) < w || (global.offheight as usize) < h {
+            return Err(Error::Render(format!(
+                "{}: frames are drawn at {w} x {h} (image size x supersample), but the MJCF's <visual><global offwidth offheight> is {} x {}",
+                spec.name, global.offwidth, global.offheight
+            )));
+        }
         let renderer = MjRenderer::builder()
             .width((spec.image.width * spec.image.supersample) as u32)
             .height((spec.image.height * spec.image.supersample) as u32)
@@ -53,7 +70,14 @@ impl FrameRenderer {
         self.check_len(out)?;
         let img = self.spec.image;
         let plane = img.height * img.width;
-        self.draw(sim, None)?;
+        if img.style == Style::Shaded {
+            self.draw(sim, Drawn::Everything)?;
+            for ch in 0..3 {
+                average_into(self.rgb()?, img, ch, &mut out[ch * plane..(ch + 1) * plane]);
+            }
+            return Ok(());
+        }
+        self.draw(sim, Drawn::Objects)?;
         for obj in self.spec.objects {
             let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
             coverage_into(self.rgb()?, img, obj.channel.min(2), dst);
@@ -68,29 +92,34 @@ impl FrameRenderer {
 
     /// The slow reference path: draws each object alone (only its geom group
     /// shown) and copies its channel. Same output as [`Self::render_into`].
+    /// Shaded frames are one render of the whole scene either way.
     pub fn render_each_alone_into(&mut self, sim: &mut Simulator, out: &mut [u8]) -> Result<()> {
+        if self.spec.image.style == Style::Shaded {
+            return self.render_into(sim, out);
+        }
         self.check_len(out)?;
         let plane = self.spec.image.height * self.spec.image.width;
         out.fill(0);
         for obj in self.spec.objects {
-            self.draw(sim, Some(obj.geom_group))?;
+            self.draw(sim, Drawn::Group(obj.geom_group))?;
             let dst = &mut out[obj.channel * plane..(obj.channel + 1) * plane];
             coverage_into(self.rgb()?, self.spec.image, obj.channel.min(2), dst);
         }
         Ok(())
     }
 
-    /// Draws the scene with every object's group shown, or only `group`.
-    fn draw(&mut self, sim: &mut Simulator, group: Option<usize>) -> Result<()> {
+    /// Draws the scene with the geom groups `what` names shown.
+    fn draw(&mut self, sim: &mut Simulator, what: Drawn) -> Result<()> {
         let groups = &mut self.renderer.opts_mut().geomgroup;
         groups.fill(0);
-        match group {
-            Some(g) => groups[g] = 1,
-            None => self
+        match what {
+            Drawn::Group(g) => groups[g] = 1,
+            Drawn::Objects => self
                 .spec
                 .objects
                 .iter()
                 .for_each(|o| groups[o.geom_group] = 1),
+            Drawn::Everything => groups.fill(1),
         }
         self.renderer
             .sync_data(sim.data_mut())
@@ -126,6 +155,78 @@ impl FrameRenderer {
         self.render_into(sim, &mut out)?;
         Ok(out)
     }
+}
+
+/// Which geom groups a render shows.
+#[derive(Clone, Copy)]
+enum Drawn {
+    /// One object's group.
+    Group(usize),
+    /// Every object's group (the flat one-pass render).
+    Objects,
+    /// All groups, the backdrop's included (shaded frames).
+    Everything,
+}
+
+/// Writes channel `ch` of a shaded frame: each output pixel the mean of its
+/// `supersample`^2 render pixels.
+fn average_into(rgb: &[u8], img: ImageSpec, ch: usize, dst: &mut [u8]) {
+    let s = img.supersample;
+    let row_px = img.width * s;
+    let full = (s * s) as u32;
+    for (y, dst_row) in dst.chunks_exact_mut(img.width).enumerate() {
+        for (x, d) in dst_row.iter_mut().enumerate() {
+            let mut sum = 0u32;
+            for sy in 0..s {
+                let start = ((y * s + sy) * row_px + x * s) * 3;
+                sum += rgb[start..start + 3 * s]
+                    .chunks_exact(3)
+                    .map(|px| px[ch] as u32)
+                    .sum::<u32>();
+            }
+            *d = ((sum + full / 2) / full) as u8;
+        }
+    }
+}
+
+/// The MJCF of a shaded system: its own, with a scene added around it: a
+/// checkered backdrop plane behind the objects (no contacts, no mass, so the
+/// dynamics are unchanged), a key light from the upper left, and a
+/// headlight dimmed so that surfaces show their shading instead of one
+/// flat colour. Fails, naming the element, where the file has no
+/// `<worldbody>` or `</mujoco>` to put them in.
+pub fn shaded_mjcf(name: &str, mjcf: &str) -> Result<String> {
+    let missing = |what: &str| {
+        Error::Mujoco(format!(
+            "{name}: shaded frames add a backdrop and lights to the model, but its MJCF has no {what}"
+        ))
+    };
+    let body = mjcf
+        .find("<worldbody")
+        .and_then(|i| mjcf[i..].find('>').map(|j| i + j + 1))
+        .filter(|&i| !mjcf[..i].ends_with("/>"))
+        .ok_or_else(|| missing("<worldbody> element"))?;
+    let end = mjcf
+        .rfind("</mujoco>")
+        .ok_or_else(|| missing("</mujoco> end tag"))?;
+    let scene = r#"
+    <light name="lagvae_key" directional="true" pos="-3 -4 4" dir="3 4 -4" diffuse="0.55 0.55 0.55" specular="0.3 0.3 0.3"/>
+    <geom name="lagvae_backdrop" type="plane" size="20 20 0.1" pos="0 3 0" zaxis="0 -1 0" material="lagvae_backdrop" contype="0" conaffinity="0" group="5"/>"#;
+    let assets = r#"  <asset>
+    <texture name="lagvae_backdrop" type="2d" builtin="checker" rgb1="0.42 0.40 0.36" rgb2="0.26 0.28 0.32" width="64" height="64"/>
+    <material name="lagvae_backdrop" texture="lagvae_backdrop" texrepeat="8 8" texuniform="true" specular="0"/>
+  </asset>
+  <visual>
+    <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0.1 0.1 0.1"/>
+  </visual>
+"#;
+    let mut out = String::with_capacity(mjcf.len() + scene.len() + assets.len());
+    out.push_str(&mjcf[..body]);
+    out.push_str(scene);
+    out.push_str(&mjcf[body..end]);
+    out.push_str(assets);
+    out.push_str(&mjcf[end..]);
+    Ok(out)
 }
 
 /// Writes one channel of the frame: for each output pixel, the share of its

@@ -139,7 +139,11 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
         vpt_rows.push('\n');
         md.push_str(&format!("| {shown} |"));
-        if let Some((v, _)) = named {
+        // The paper's numbers, where the sweep has one of its systems.
+        let any_paper = systems
+            .iter()
+            .any(|s| s.parse::<SystemKind>().is_ok_and(|k| k.is_paper()));
+        if let Some((v, _)) = named.filter(|_| any_paper) {
             paper_rows.push_str(&format!("| {shown} |"));
             for s in &systems {
                 let cell = s

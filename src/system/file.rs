@@ -3,7 +3,8 @@
 //! (docs/systems.md). Parsed and checked here; the MJCF itself is checked
 //! against the description when a simulator loads it (`src/sim/`).
 use super::{
-    Anchor, ControlDefaults, CoordKind, Coordinate, ImageSpec, ObjectSpec, SystemKind, SystemSpec,
+    Anchor, ControlDefaults, CoordKind, Coordinate, ImageSpec, ObjectSpec, Style, SystemKind,
+    SystemSpec,
 };
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -46,6 +47,8 @@ struct ImageFile {
     view_m: f64,
     #[serde(default = "one")]
     supersample: usize,
+    #[serde(default)]
+    style: Style,
 }
 
 fn one() -> usize {
@@ -187,6 +190,12 @@ fn build(
             "channels, height, width and supersample must be positive".into(),
         ));
     }
+    if im.style == Style::Shaded && im.channels != 3 {
+        return Err(bad(
+            "image.channels",
+            format!("{}: shaded frames are RGB, so 3 channels", im.channels),
+        ));
+    }
     if !(im.view_m.is_finite() && im.view_m > 0.0) {
         return Err(bad(
             "image.view_m",
@@ -292,6 +301,7 @@ fn build(
             width: im.width,
             view_m: im.view_m,
             supersample: im.supersample,
+            style: im.style,
         },
         objects,
         initial_ranges: leak_slice(f.initial_state.into_iter().map(|[a, b]| (a, b)).collect()),

@@ -156,6 +156,22 @@ pub struct ImageSpec {
     /// Anti-aliasing: render this many times larger per side and box-filter
     /// down (1: hard-edged frames of pure 0 and 255).
     pub supersample: usize,
+    /// How the frames are drawn.
+    pub style: Style,
+}
+
+/// How a system's frames are drawn (`image.style`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Style {
+    /// The paper's: each object alone in its own channel, a flat colour on
+    /// black.
+    #[default]
+    Flat,
+    /// One lit RGB render of the whole scene: the objects in their MJCF
+    /// colours over a checkered backdrop, a key light and a dimmed
+    /// headlight, objects hiding one another where they overlap.
+    Shaded,
 }
 
 impl ImageSpec {

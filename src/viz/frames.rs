@@ -3,17 +3,34 @@ use crate::error::{Error, Result};
 use crate::system::ImageSpec;
 use std::path::Path;
 
+/// Pixel `p` of a channel-first frame as RGB: grey for one channel, else
+/// channels 0, 1, 2 as red, green, blue (a missing one black).
+pub fn pixel_rgb(frame: &[u8], img: ImageSpec, p: usize) -> [u8; 3] {
+    let plane = img.height * img.width;
+    if img.channels == 1 {
+        return [frame[p]; 3];
+    }
+    let ch = |c: usize| {
+        if c < img.channels {
+            frame[c * plane + p]
+        } else {
+            0
+        }
+    };
+    [ch(0), ch(1), ch(2)]
+}
+
 /// Converts a channel-first frame to an upscaled interleaved image buffer
-/// (grey for one channel, RGB for three).
+/// (grey for one channel, RGB for more: [`pixel_rgb`]).
 pub fn upscale_hwc(frame: &[u8], img: ImageSpec, scale: usize) -> Vec<u8> {
-    let (c, h, w) = (img.channels, img.height, img.width);
-    let plane = h * w;
-    let mut out = Vec::with_capacity(frame.len() * scale * scale);
+    let (h, w) = (img.height, img.width);
+    let mut out = Vec::with_capacity(h * w * 3 * scale * scale);
     for y in 0..h * scale {
         for x in 0..w * scale {
             let p = (y / scale) * w + x / scale;
-            for ch in 0..c {
-                out.push(frame[ch * plane + p]);
+            match img.channels {
+                1 => out.push(frame[p]),
+                _ => out.extend(pixel_rgb(frame, img, p)),
             }
         }
     }
@@ -66,19 +83,13 @@ pub fn grid_image(
     for p in out.pixels_mut() {
         *p = image::Rgb([40, 40, 40]);
     }
-    let plane = img.height * img.width;
     for (ri, row) in rows.iter().enumerate() {
         for (ci, frame) in row.iter().enumerate() {
             let (x0, y0) = (ci * (fw + gap), ri * (fh + gap));
             for y in 0..fh {
                 for x in 0..fw {
                     let p = (y / scale) * img.width + x / scale;
-                    let px = if img.channels == 1 {
-                        let v = frame[p];
-                        [v, v, v]
-                    } else {
-                        [frame[p], frame[plane + p], frame[2 * plane + p]]
-                    };
+                    let px = pixel_rgb(frame, img, p);
                     out.put_pixel((x0 + x) as u32, (y0 + y) as u32, image::Rgb(px));
                 }
             }
