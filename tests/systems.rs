@@ -306,7 +306,7 @@ fn train_and_evaluate_example(
     let run = RunDir::new(root.join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
     // Each epoch's mean loss, from the run's log.
-    let mut sums = vec![(0.0, 0); 2];
+    let mut sums = [(0.0, 0); 2];
     for line in std::fs::read_to_string(run.metrics()).unwrap().lines() {
         let step: lagvae::run::StepLog = serde_json::from_str(line).unwrap();
         let s = &mut sums[step.epoch as usize];
