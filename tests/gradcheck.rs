@@ -842,3 +842,58 @@ fn the_fused_kernels_give_the_generic_gradients_of_the_whole_model() {
         fused_matches_generic(system, variant, 1e-8);
     }
 }
+
+/// A small Hamiltonian net on [q (2), p (2), u (1)], as HGN's.
+fn hamiltonian_net(dev: &Device) -> lagvae::model::nets::Mlp {
+    use lagvae::model::nets::{Act, Init, Mlp};
+    Mlp::new(
+        &[5, 16, 16, 1],
+        Act::Tanh,
+        false,
+        Init::Orthogonal,
+        &mut lagvae::model::init::InitRng::seeded(3),
+        dev,
+    )
+}
+
+#[test]
+fn the_input_gradient_of_a_scalar_net_is_autodiffs_and_trains_through() {
+    // HGN's flow needs dH/d(q, p) inside the graph: the net's backward
+    // written as tensor ops (burn has no double backward).
+    use lagvae::model::hgn::hamiltonian_flow;
+    let dev = device();
+    let ad = dev.clone().autodiff();
+    let net = hamiltonian_net(&dev);
+    let x0 = [0.4, -1.1, 0.3, 0.8, -0.5];
+    let (_, grad) = net.forward_input_grad(tensor2(&x0, [1, 5], &dev));
+    let net_ad = net.clone().fork(&ad);
+    let x = tensor2(&x0, [1, 5], &ad).require_grad();
+    let grads = net_ad.forward(x.clone()).sum().backward();
+    assert_close(
+        "dH/dx vs autodiff",
+        &host(grad),
+        &host(x.grad(&grads).unwrap()),
+        1e-9,
+    );
+    // Second order: a loss of the flow differentiated through it, against
+    // finite differences of the flow.
+    let (z0, u) = ([0.4, -1.1, 0.3, 0.8], [-0.5]);
+    let wts = [0.3, -0.2, 0.5, 1.0];
+    let f = |z: &[f64]| -> f64 {
+        let dz = host(hamiltonian_flow(
+            &net,
+            tensor2(z, [1, 4], &dev),
+            tensor2(&u, [1, 1], &dev),
+        ));
+        dz.iter().zip(&wts).map(|(a, b)| a * b).sum()
+    };
+    let z = tensor2(&z0, [1, 4], &ad).require_grad();
+    let dz = hamiltonian_flow(&net_ad, z.clone(), tensor2(&u, [1, 1], &ad));
+    let grads = dz.mul(tensor2(&wts, [1, 4], &ad)).sum().backward();
+    assert_close(
+        "d(flow)/dz",
+        &host(z.grad(&grads).unwrap()),
+        &fd(&f, &z0, 1e-6),
+        1e-6,
+    );
+}

@@ -534,3 +534,39 @@ fn a_new_model_depends_on_its_seed_alone() {
         }
     }
 }
+
+#[test]
+fn leapfrog_keeps_a_known_hamiltonians_energy_where_euler_drifts() {
+    // H = p^2 / 2 + (1 - cos q), a pendulum in phase space: the flow
+    // (p, -sin q) on z = [q, p], 4000 steps of 0.05 s from a large swing.
+    let f = |z: Tensor<2>| {
+        let q = z.clone().narrow(1, 0, 1);
+        let p = z.narrow(1, 1, 1);
+        Tensor::cat(vec![p, q.sin().neg()], 1)
+    };
+    let energy = |z: &Tensor<2>| {
+        let v = host(z.clone());
+        v[1] as f64 * v[1] as f64 / 2.0 + 1.0 - (v[0] as f64).cos()
+    };
+    let z0 = t2(vec![2.5, 0.0], [1, 2]);
+    let e0 = energy(&z0);
+    let worst = |method: Integrator, from: usize, to: usize| {
+        let zs = rollout(&f, z0.clone(), 0.05, 4000, method);
+        zs[from..to]
+            .iter()
+            .map(|z| (energy(z) - e0).abs() / e0)
+            .fold(0.0, f64::max)
+    };
+    // Symplectic: the error oscillates, small, and does not grow.
+    let (early, late) = (
+        worst(Integrator::Leapfrog, 0, 2000),
+        worst(Integrator::Leapfrog, 2000, 4001),
+    );
+    assert!(early < 2e-3 && late < 2e-3, "leapfrog: {early} then {late}");
+    assert!(
+        late < 2.0 * early + 1e-4,
+        "leapfrog drifts: {early} then {late}"
+    );
+    // Explicit Euler's grows without bound.
+    assert!(worst(Integrator::Euler, 2000, 4001) > 0.5);
+}

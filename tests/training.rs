@@ -256,3 +256,38 @@ fn a_diverging_run_stops_and_its_last_checkpoint_loads() {
     .unwrap();
     assert!(st.epoch >= 1);
 }
+
+#[test]
+fn a_short_hgn_training_lowers_the_loss() {
+    // The HGN baseline (configs/variants/hgn.yaml): frame-pair encoder,
+    // learned Hamiltonian under leapfrog, whole-image decoder.
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 8, 8, 4);
+    let layers = Config::variant_layers(Path::new("configs"), "pendulum", "hgn").unwrap();
+    let mut sets = common::tiny_model_sets(&data);
+    sets.extend(["train.epochs=4".into(), "train.batch=16".into()]);
+    let cfg = Config::load_layers(&layers, &sets).unwrap();
+    assert_eq!(
+        cfg.train.integrator,
+        lagvae::model::integrate::Integrator::Leapfrog
+    );
+    let run = RunDir::new(dir.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let log = read_log(&run);
+    let per_epoch = log.len() / 4;
+    let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
+    let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+    assert!(last < first, "epoch losses {first} -> {last}");
+    // No Lagrangian, no coordinates: eval scores it on the same windows.
+    let report = lagvae::eval::evaluate(&run, None).unwrap();
+    assert!(report.test_mse.is_finite() && report.potential_corr.is_none());
+    // The leapfrog belongs to the Hamiltonian: elsewhere it is refused.
+    let base = Config::variant_layers(Path::new("configs"), "pendulum", "cavae").unwrap();
+    let e = Config::load_layers(&base, &["train.integrator=leapfrog".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("train.integrator") && e.contains("hamiltonian"),
+        "{e}"
+    );
+}

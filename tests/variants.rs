@@ -25,7 +25,7 @@ fn system_configs() -> Vec<(SystemKind, String, Vec<PathBuf>)> {
 #[test]
 fn every_config_loads_and_validates() {
     let combos = system_configs();
-    assert_eq!(combos.len(), 21, "7 variants on 3 systems");
+    assert_eq!(combos.len(), 24, "8 variants on 3 systems");
     for (kind, variant, layers) in &combos {
         let cfg = Config::load_layers(layers, &[])
             .unwrap_or_else(|e| panic!("{kind} {variant} ({layers:?}): {e}"));
@@ -108,19 +108,23 @@ fn every_variant_of_every_system_trains_a_step() {
                 "{}: losses {losses:?}",
                 f
             );
-            // Evaluation works for every variant (no V for the MLP dynamics
-            // or for PAIG's Cartesian latent, whose fits are (x, y) per
-            // object against where the object is drawn).
+            // Evaluation works for every variant (no V for the MLP dynamics,
+            // for PAIG's Cartesian latent, whose fits are (x, y) per object
+            // against where the object is drawn, or for HGN's abstract
+            // phase space, which has no fits either).
             let report = lagvae::eval::evaluate(&run, None).unwrap();
             assert!(report.test_mse.is_finite(), "{}", f);
             assert_eq!(
                 report.potential_corr.is_none(),
-                cfg.model.dynamics == lagvae::model::DynamicsKind::Mlp || cfg.model.cartesian(),
+                cfg.model.dynamics != lagvae::model::DynamicsKind::Lagrangian
+                    || cfg.model.cartesian(),
                 "{}",
                 f
             );
             let names: Vec<String> = report.coordinates.iter().map(|c| c.name.clone()).collect();
-            if cfg.model.cartesian() {
+            if cfg.model.abstract_latent() {
+                assert!(names.is_empty(), "{f}: {names:?}");
+            } else if cfg.model.cartesian() {
                 let want: Vec<String> = kind
                     .spec()
                     .objects

@@ -4,6 +4,6 @@
 # about 110-127 days in all on 2 cores (results/reproduce_full_estimate.md).
 #   lagvae sweep configs/sweeps/ablations.yaml --jobs 2
 systems: [pendulum, cartpole, acrobot]
-variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, paig]
+variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, paig, hgn]
 grid:
   train.seed: [0, 1, 2]

@@ -3,7 +3,7 @@
 #   for s in pendulum cartpole acrobot; do
 #     lagvae generate --system $s --trajectories 8 --out data/smoke-$s; done
 systems: [pendulum, cartpole, acrobot]
-variants: [cavae, caae, trad_encoder, trad_decoder, mlp_dynamics, plain_vae, paig]
+variants: [cavae, caae, trad_encoder, trad_decoder, mlp_dynamics, plain_vae, paig, hgn]
 grid:
   train.seed: [0]
 set:

@@ -157,7 +157,7 @@ impl<'a> LearnedControl<'a> {
         if model.parts().is_none() {
             return Err(Error::invalid(
                 "run",
-                "the energy-based controller needs a learned V(q) and g(q); this run has MLP dynamics",
+                "the energy-based controller needs a learned V(q) and g(q); this run has MLP or Hamiltonian (HGN) dynamics",
             ));
         }
         if model.cartesian() {

@@ -64,6 +64,9 @@ pub fn evaluate_with(
     // drawn, and get no V comparison.
     let (coordinates, potential) = if model.cartesian() {
         (fit_cartesian(&model, &train, &test, &device), None)
+    } else if model.abstract_latent() {
+        // HGN's (q, p) is no coordinate of the system: nothing to fit.
+        (Vec::new(), None)
     } else {
         let fit = learned_and_true(&model, &train, &device);
         let held = learned_and_true(&model, &test, &device);

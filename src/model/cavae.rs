@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::model::decoder::ContentNet;
 use crate::model::encoder::{code_of, code_width};
 use crate::model::encoder::{velocity, Code, CoordEncoder};
+use crate::model::hgn::hamiltonian_flow;
 use crate::model::init::InitRng;
 use crate::model::integrate::{rollout, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedParts};
@@ -64,6 +65,11 @@ pub struct CaVae {
     /// PAIG: translated contents and masks over a background, in place of
     /// `contents`.
     translation_decoder: Option<TranslationDecoder>,
+    /// HGN: one MLP over the first two frames giving the posterior of the
+    /// abstract (q, p), in place of `encoders`.
+    pair_encoder: Option<Mlp>,
+    /// HGN: the Hamiltonian H(q, p, u), in place of `parts`.
+    hamiltonian: Option<Mlp>,
     #[module(skip)]
     emb: Embedding,
     #[module(skip)]
@@ -92,6 +98,8 @@ pub enum Encoder<'a> {
     Mlp(&'a Mlp),
     /// PAIG: U-Net masks and per-object position heads.
     Paig(&'a MaskEncoder),
+    /// HGN: one MLP over a pair of frames to an abstract (q, p).
+    Hgn(&'a Mlp),
 }
 
 /// The decoder a model has.
@@ -110,6 +118,8 @@ pub enum Dynamics<'a> {
     Lagrangian(&'a LearnedParts),
     /// qddot = MLP(e(q), qdot, u).
     Mlp(&'a Mlp),
+    /// HGN: dq/dt = dH/dp, dp/dt = -dH/dq of a learned H(q, p, u).
+    Hamiltonian(&'a Mlp),
 }
 
 /// The attention window of an object hanging from an anchor: image n of
@@ -166,6 +176,8 @@ impl CaVae {
         }
         let kinds: Vec<CoordKind> = if cfg.cartesian() {
             vec![CoordKind::Position; 2 * spec.objects.len()]
+        } else if cfg.abstract_latent() {
+            vec![CoordKind::Position; cfg.hgn_latent]
         } else {
             spec.kinds()
         };
@@ -178,6 +190,7 @@ impl CaVae {
         // only when chosen, so a variant's initial weights do not depend on
         // parts it does not have.
         let (mut encoders, mut image_encoder, mut mask_encoder) = (Vec::new(), None, None);
+        let mut pair_encoder = None;
         match cfg.encoder {
             EncoderKind::CoordinateAware => {
                 encoders = spec
@@ -200,6 +213,19 @@ impl CaVae {
                 let h = cfg.encoder_hidden;
                 image_encoder = Some(Mlp::new(
                     &[px, h, h, out],
+                    Act::Elu,
+                    false,
+                    Init::Default,
+                    rng,
+                    device,
+                ));
+            }
+            EncoderKind::Hgn => {
+                // A Gaussian code for each entry of q and of p.
+                let out = 2 * kinds.len() * code_width(CoordKind::Position);
+                let h = cfg.encoder_hidden;
+                pair_encoder = Some(Mlp::new(
+                    &[2 * px, h, h, out],
                     Act::Elu,
                     false,
                     Init::Default,
@@ -261,6 +287,17 @@ impl CaVae {
                 device,
             )
         });
+        let hamiltonian = (cfg.dynamics == DynamicsKind::Hamiltonian).then(|| {
+            let h = cfg.dynamics_hidden.mass;
+            Mlp::new(
+                &[2 * emb.n() + spec.control_dim(), h, h, 1],
+                Act::Tanh,
+                false,
+                Init::Orthogonal,
+                rng,
+                device,
+            )
+        });
         // The checkpoints' layout has the Lagrangian nets in every model, so
         // a model with MLP dynamics carries them unused.
         let parts = LearnedParts::new(
@@ -298,6 +335,8 @@ impl CaVae {
             mlp_dynamics,
             mask_encoder,
             translation_decoder,
+            pair_encoder,
+            hamiltonian,
             parts,
             link,
             elbow_from_content,
@@ -312,10 +351,11 @@ impl CaVae {
     /// The model's encoder. (Stored as optional fields, the layout its
     /// checkpoints were written in; [`CaVae::new`] fills exactly one.)
     pub fn encoder(&self) -> Encoder<'_> {
-        match (&self.mask_encoder, &self.image_encoder) {
-            (Some(m), _) => Encoder::Paig(m),
-            (None, Some(net)) => Encoder::Mlp(net),
-            (None, None) => Encoder::CoordinateAware(&self.encoders),
+        match (&self.mask_encoder, &self.image_encoder, &self.pair_encoder) {
+            (Some(m), _, _) => Encoder::Paig(m),
+            (None, Some(net), _) => Encoder::Mlp(net),
+            (None, None, Some(net)) => Encoder::Hgn(net),
+            (None, None, None) => Encoder::CoordinateAware(&self.encoders),
         }
     }
 
@@ -330,9 +370,10 @@ impl CaVae {
 
     /// The model's latent dynamics.
     pub fn dynamics(&self) -> Dynamics<'_> {
-        match &self.mlp_dynamics {
-            Some(net) => Dynamics::Mlp(net),
-            None => Dynamics::Lagrangian(&self.parts),
+        match (&self.mlp_dynamics, &self.hamiltonian) {
+            (Some(net), _) => Dynamics::Mlp(net),
+            (None, Some(net)) => Dynamics::Hamiltonian(net),
+            (None, None) => Dynamics::Lagrangian(&self.parts),
         }
     }
 
@@ -349,7 +390,7 @@ impl CaVae {
     pub fn parts(&self) -> Option<&LearnedParts> {
         match self.dynamics() {
             Dynamics::Lagrangian(p) => Some(p),
-            Dynamics::Mlp(_) => None,
+            Dynamics::Mlp(_) | Dynamics::Hamiltonian(_) => None,
         }
     }
 
@@ -386,11 +427,17 @@ impl CaVae {
         matches!(self.encoder(), Encoder::Paig(_))
     }
 
+    /// Whether the latent is an abstract phase space (HGN's q, p) rather
+    /// than coordinates a fit could relate to the system's.
+    pub fn abstract_latent(&self) -> bool {
+        matches!(self.encoder(), Encoder::Hgn(_))
+    }
+
     /// The link end a in its parent's content frame, normalised image units
     /// (None without a link): the learned point, or twice the centroid of
     /// the parent's content image.
     pub fn link_point(&self) -> Option<Tensor<1>> {
-        if self.cartesian() {
+        if self.cartesian() || self.abstract_latent() {
             return None;
         }
         let parent = self.spec().objects.iter().find_map(|o| match o.anchor {
@@ -484,6 +531,22 @@ impl CaVae {
     }
 
     /// tradEncoder: every coordinate's code from one MLP of the image.
+    /// HGN's posterior codes of the frame pairs (x0, x1) ([B, C*H*W] each):
+    /// one Gaussian per entry of q, then of p.
+    fn encode_pair(&self, net: &Mlp, x0: Tensor<2>, x1: Tensor<2>) -> Vec<Code> {
+        let out = net.forward_data(Tensor::cat(vec![x0, x1], 1));
+        let w = code_width(CoordKind::Position);
+        (0..2 * self.emb.n())
+            .map(|i| {
+                code_of(
+                    CoordKind::Position,
+                    PositionMean::Linear,
+                    out.clone().narrow(1, i * w, w),
+                )
+            })
+            .collect()
+    }
+
     fn encode_whole(&self, net: &Mlp, x: Tensor<2>) -> Vec<Code> {
         let out = net.forward_data(x);
         let mut at = 0;
@@ -501,11 +564,13 @@ impl CaVae {
 
     /// Encodes frames [B, C*H*W]: one code per coordinate, in coordinate
     /// order. Objects hanging from another read an attention window centred
-    /// on their anchor at the encoded means.
+    /// on their anchor at the encoded means. (HGN reads frame pairs: its
+    /// codes of each frame paired with itself, q's then p's.)
     pub fn encode(&self, x: Tensor<2>) -> Vec<Code> {
         let encoders = match self.encoder() {
             Encoder::Paig(enc) => return enc.encode(x),
             Encoder::Mlp(net) => return self.encode_whole(net, x),
+            Encoder::Hgn(net) => return self.encode_pair(net, x.clone(), x),
             Encoder::CoordinateAware(encoders) => encoders,
         };
         let spec = self.spec();
@@ -552,6 +617,15 @@ impl CaVae {
         x1: Tensor<2>,
         rng: Option<&mut R>,
     ) -> (Tensor<2>, Vec<Code>) {
+        if let Encoder::Hgn(net) = self.encoder() {
+            // The posterior of (q0, p0) itself: z0 = [q0, p0].
+            let codes = self.encode_pair(net, x0, x1);
+            let parts: Vec<Tensor<2>> = match rng {
+                Some(rng) if self.variational => codes.iter().map(|c| c.sample(rng)).collect(),
+                _ => codes.iter().map(Code::mean_embedding).collect(),
+            };
+            return (Tensor::cat(parts, 1), codes);
+        }
         // Both frames through the encoders as one batch: one larger matmul
         // per layer instead of two.
         let b = x0.dims()[0];
@@ -582,6 +656,7 @@ impl CaVae {
         let f = |z: Tensor<2>| match self.dynamics() {
             Dynamics::Mlp(net) => self.mlp_derivative(net, z, u.clone()),
             Dynamics::Lagrangian(parts) => derivative(parts, &self.emb, z, u.clone()),
+            Dynamics::Hamiltonian(net) => hamiltonian_flow(net, z, u.clone()),
         };
         rollout(&f, z0, DT, steps, method)
     }

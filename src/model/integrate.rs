@@ -1,5 +1,6 @@
 //! Fixed-step integrators over the latent state: Euler while training (as the
-//! paper does), RK4 for evaluation and long rollouts.
+//! paper does), RK4 for evaluation and long rollouts, leapfrog for a
+//! Hamiltonian's phase space (HGN).
 use burn::tensor::Tensor;
 
 /// Which integrator.
@@ -10,6 +11,10 @@ pub enum Integrator {
     Euler,
     /// Classical fourth-order Runge-Kutta.
     Rk4,
+    /// Leapfrog (kick-drift-kick) on z = [q, p], two halves of equal width:
+    /// symplectic, so a Hamiltonian flow's energy stays bounded. Only for
+    /// `model.dynamics: hamiltonian` (the config refuses it elsewhere).
+    Leapfrog,
 }
 
 /// One step of length `dt` of dz/dt = f(z).
@@ -28,6 +33,23 @@ pub fn step(
             let k4 = f(z.clone().add(k3.clone().mul_scalar(dt)));
             let sum = k1.add(k2.mul_scalar(2.0)).add(k3.mul_scalar(2.0)).add(k4);
             z.add(sum.mul_scalar(dt / 6.0))
+        }
+        Integrator::Leapfrog => {
+            let d = z.dims()[1] / 2;
+            let half = |z: &Tensor<2>| {
+                (
+                    z.clone().narrow(1, 0, d),
+                    z.clone().narrow(1, d, z.dims()[1] - d),
+                )
+            };
+            let (q, p) = half(&z);
+            let (_, dp) = half(&f(z));
+            let p = p.add(dp.mul_scalar(dt / 2.0));
+            let (dq, _) = half(&f(Tensor::cat(vec![q.clone(), p.clone()], 1)));
+            let q = q.add(dq.mul_scalar(dt));
+            let (_, dp) = half(&f(Tensor::cat(vec![q.clone(), p.clone()], 1)));
+            let p = p.add(dp.mul_scalar(dt / 2.0));
+            Tensor::cat(vec![q, p], 1)
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod decoder;
 pub mod distributions;
 pub mod encoder;
 pub mod flops;
+pub mod hgn;
 pub mod init;
 pub mod integrate;
 pub mod kernels;
@@ -107,6 +108,14 @@ pub struct ModelConfig {
     /// flex CPU backend) or `dense` (burn's linear layer everywhere).
     #[serde(default)]
     pub paig_head: HeadImpl,
+    /// Width of each of HGN's abstract q and p (only with `encoder: hgn`);
+    /// its Hamiltonian net's hidden width is `dynamics_hidden.mass`.
+    #[serde(default = "default_hgn_latent")]
+    pub hgn_latent: usize,
+}
+
+fn default_hgn_latent() -> usize {
+    4
 }
 
 /// The PAIG U-Net's convolution implementation.
@@ -157,6 +166,12 @@ impl ModelConfig {
         self.encoder == EncoderKind::Paig
     }
 
+    /// Whether the latent is an abstract phase space (HGN) that no fit
+    /// relates to the system's coordinates one by one.
+    pub fn abstract_latent(&self) -> bool {
+        self.encoder == EncoderKind::Hgn
+    }
+
     /// The first part of this model that assumes flat frames (each object
     /// alone in its own channel, on black), as (key, why); None where every
     /// part reads and draws whole images (encoder and decoder `mlp`).
@@ -180,6 +195,22 @@ impl ModelConfig {
 
     /// Why these parts cannot be composed, as (key, reason).
     pub fn incompatibility(&self) -> Option<(&'static str, &'static str)> {
+        let hgn = self.encoder == EncoderKind::Hgn;
+        if hgn != (self.dynamics == DynamicsKind::Hamiltonian) {
+            return Some((
+                "model.dynamics",
+                "hamiltonian flows HGN's abstract (q, p), which only encoder: hgn gives; they go together",
+            ));
+        }
+        if hgn && self.decoder != DecoderKind::Mlp {
+            return Some((
+                "model.decoder",
+                "HGN's abstract q is drawn by a whole-image decoder: use mlp",
+            ));
+        }
+        if hgn && self.hgn_latent == 0 {
+            return Some(("model.hgn_latent", "must be at least 1"));
+        }
         match (self.encoder, self.decoder) {
             (EncoderKind::Paig, DecoderKind::CoordinateAware) => Some((
                 "model.decoder",
@@ -225,6 +256,9 @@ pub enum EncoderKind {
     /// PAIG: U-Net object masks, then an MLP per masked image giving that
     /// object's Cartesian (x, y).
     Paig,
+    /// HGN: one MLP over the first two frames giving a Gaussian posterior
+    /// of an abstract phase-space state (q, p), `hgn_latent` wide each.
+    Hgn,
 }
 
 /// Which decoder.
@@ -288,6 +322,9 @@ pub enum DynamicsKind {
     Lagrangian,
     /// qddot = MLP(e(q), qdot, u).
     Mlp,
+    /// HGN: a learned Hamiltonian H(q, p, u) on the abstract phase space,
+    /// dq/dt = dH/dp, dp/dt = -dH/dq.
+    Hamiltonian,
 }
 
 /// Sampled or deterministic latents (`model.latent`; configs written

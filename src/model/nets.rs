@@ -235,6 +235,40 @@ impl Mlp {
     }
 }
 
+impl Mlp {
+    /// A scalar net's output [B, 1] and its gradient with respect to the
+    /// input [B, d_in], the backward pass written as tensor ops (matmuls by
+    /// the transposed weights), so a loss of the gradient trains the net:
+    /// burn has no double backward.
+    pub fn forward_input_grad(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        assert_eq!(self.d_out(), 1, "an input gradient of a scalar net");
+        let mut h = x;
+        let mut slopes = Vec::with_capacity(self.layers.len());
+        for (i, layer) in self.layers.iter().enumerate() {
+            count_dense(layer, &h, true);
+            let z = layer.forward(h);
+            if self.activated(i) {
+                let hz = self.act.apply(z);
+                slopes.push(Some(self.act.deriv(hz.clone())));
+                h = hz;
+            } else {
+                slopes.push(None);
+                h = z;
+            }
+        }
+        let mut g = h.ones_like();
+        for (layer, slope) in self.layers.iter().zip(slopes).rev() {
+            if let Some(d) = slope {
+                g = g.mul(d);
+            }
+            let [d_in, d_out] = layer.weight.dims();
+            super::flops::dense(g.dims()[0], d_out, d_in, true);
+            g = g.matmul(layer.weight.val().transpose());
+        }
+        (h, g)
+    }
+}
+
 /// Counts `layer` on the input `h` ([`super::flops`]).
 fn count_dense(layer: &Linear, h: &Tensor<2>, input_tracked: bool) {
     let [d_in, d_out] = layer.weight.dims();

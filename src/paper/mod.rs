@@ -5,7 +5,7 @@ use crate::system::SystemKind;
 pub mod figures;
 
 /// The ablation variants, in the table's order, with the paper's names.
-pub const VARIANTS: [(&str, &str); 7] = [
+pub const VARIANTS: [(&str, &str); 8] = [
     ("cavae", "Lagrangian + caVAE"),
     ("mlp_dynamics", "MLP dynamics + caVAE"),
     ("caae", "Lagrangian + caAE"),
@@ -13,6 +13,7 @@ pub const VARIANTS: [(&str, &str); 7] = [
     ("trad_decoder", "caEncoder + tradDecoder"),
     ("plain_vae", "Lagrangian + plain VAE"),
     ("paig", "PAIG"),
+    ("hgn", "HGN"),
 ];
 
 /// The paper's train / test per-pixel MSE x 1e-3 (docs/paper.md).
@@ -34,6 +35,10 @@ pub fn paper_mse(system: SystemKind, variant: &str) -> Option<&'static str> {
         ("trad_encoder", "acrobot") => "4.223 / 5.026",
         ("plain_vae", "pendulum") => "2.404 / 2.520",
         ("plain_vae", "cartpole") | ("plain_vae", "acrobot") => "diverged",
+        // HGN: test only, from the reference implementation's analysis.
+        ("hgn", "pendulum") => "- / 0.71",
+        ("hgn", "cartpole") => "- / 2.9",
+        ("hgn", "acrobot") => "- / 2.67",
         _ => return None,
     })
 }

@@ -385,6 +385,18 @@ impl Config {
         if let Some((key, why)) = self.model.incompatibility() {
             return Err(Error::invalid(key, why));
         }
+        let hamiltonian = self.model.dynamics == crate::model::DynamicsKind::Hamiltonian;
+        for (key, method) in [
+            ("train.integrator", self.train.integrator),
+            ("eval.integrator", self.eval.integrator),
+        ] {
+            if method == Integrator::Leapfrog && !hamiltonian {
+                return Err(Error::invalid(
+                    key,
+                    "leapfrog steps a Hamiltonian's (q, p) (model.dynamics: hamiltonian); use euler or rk4",
+                ));
+            }
+        }
         if self.model.cartesian() && self.model.unet.contains(&0) {
             return Err(Error::invalid(
                 "model.unet",
