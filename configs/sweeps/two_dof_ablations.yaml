@@ -12,7 +12,7 @@
 #       --records results/sweeps/two_dof_ablations
 # (the records folder holds the trials finished so far; those are not rerun)
 systems: [cartpole, acrobot]
-variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae]
+variants: [cavae, mlp_dynamics, caae, trad_encoder, trad_decoder, plain_vae, hgn]
 grid:
   train.seed: [0, 1, 2]
 set:

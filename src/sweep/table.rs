@@ -111,7 +111,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
     }
     let mut md = format!(
-        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (docs/paper.md).\n\n",
+        "# Sweep `{}`: per-pixel MSE x 1e-3, train / test\n\nMean +- sample std over the finished seeds (n; no spread for one), RK4 over 5-frame windows (HGN: leapfrog, its own integrator; docs/paper.md).\n\n",
         sweep.path.display()
     );
     let mut csv = String::from(
@@ -281,7 +281,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&coord_rows);
-    md.push_str("\nValid prediction time: median steps of an RK4 rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/training.md), mean +- std over the seeds whose eval has it:\n\n");
+    md.push_str("\nValid prediction time: median steps of an RK4 (HGN: leapfrog) rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/training.md), mean +- std over the seeds whose eval has it:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&vpt_rows);
     (md, csv)
@@ -328,7 +328,7 @@ fn coordinate_cell(seeds: &[Vec<(String, f64, &'static str)>]) -> String {
     }
     let means = coordinate_means(seeds);
     if means.is_empty() {
-        return "Cartesian (no fit)".into();
+        return "no fit (a Cartesian or abstract latent)".into();
     }
     means
         .iter()
