@@ -171,22 +171,7 @@ enum Drawn {
 /// Writes channel `ch` of a shaded frame: each output pixel the mean of its
 /// `supersample`^2 render pixels.
 fn average_into(rgb: &[u8], img: ImageSpec, ch: usize, dst: &mut [u8]) {
-    let s = img.supersample;
-    let row_px = img.width * s;
-    let full = (s * s) as u32;
-    for (y, dst_row) in dst.chunks_exact_mut(img.width).enumerate() {
-        for (x, d) in dst_row.iter_mut().enumerate() {
-            let mut sum = 0u32;
-            for sy in 0..s {
-                let start = ((y * s + sy) * row_px + x * s) * 3;
-                sum += rgb[start..start + 3 * s]
-                    .chunks_exact(3)
-                    .map(|px| px[ch] as u32)
-                    .sum::<u32>();
-            }
-            *d = ((sum + full / 2) / full) as u8;
-        }
-    }
+    box_filter_into(rgb, img, dst, |px| px[ch] as u32);
 }
 
 /// The MJCF of a shaded system: its own, with a scene added around it: a
@@ -231,23 +216,32 @@ pub fn shaded_mjcf(name: &str, mjcf: &str) -> Result<String> {
 
 /// Writes one channel of the frame: for each output pixel, the share of its
 /// `supersample`^2 render pixels where `rgb_channel` is lit, as 0..=255.
-/// Renders have no anti-aliasing, so "value > 0" is exactly "object present",
-/// whether it was drawn opaque or blended.
 fn coverage_into(rgb: &[u8], img: ImageSpec, rgb_channel: usize, dst: &mut [u8]) {
+    box_filter_into(
+        rgb,
+        img,
+        dst,
+        |px| if px[rgb_channel] > 0 { 255 } else { 0 },
+    );
+}
+
+/// Each output pixel of `dst` the rounded mean of `value` over its
+/// `supersample`^2 render pixels (RGB triples of `rgb`).
+fn box_filter_into(rgb: &[u8], img: ImageSpec, dst: &mut [u8], value: impl Fn(&[u8]) -> u32) {
     let s = img.supersample;
     let row_px = img.width * s;
     let full = (s * s) as u32;
     for (y, dst_row) in dst.chunks_exact_mut(img.width).enumerate() {
         for (x, d) in dst_row.iter_mut().enumerate() {
-            let mut lit = 0u32;
+            let mut sum = 0u32;
             for sy in 0..s {
                 let start = ((y * s + sy) * row_px + x * s) * 3;
-                lit += rgb[start..start + 3 * s]
+                sum += rgb[start..start + 3 * s]
                     .chunks_exact(3)
-                    .filter(|px| px[rgb_channel] > 0)
-                    .count() as u32;
+                    .map(&value)
+                    .sum::<u32>();
             }
-            *d = ((lit * 255 + full / 2) / full) as u8;
+            *d = ((sum + full / 2) / full) as u8;
         }
     }
 }
