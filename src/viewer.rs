@@ -347,8 +347,8 @@ pub fn log_epoch(
         &strip(spec, &every(&pred)).with_draw_order(1.0),
     );
     // The rest compares with the system's coordinates, which a Cartesian
-    // latent (PAIG) does not have.
-    if model.cartesian() {
+    // latent (PAIG) or an abstract one (HGN) does not have.
+    if model.cartesian() || model.abstract_latent() {
         return Ok(());
     }
     // Coordinates of every true frame through the encoder.

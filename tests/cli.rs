@@ -421,12 +421,12 @@ fn reproduce_plan_lists_every_trial_with_an_estimate_and_trains_nothing() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = String::from_utf8(o.stdout).unwrap();
-    // 7 variants x 3 seeds, each with its epochs and a measured step.
+    // 8 variants x 3 seeds, each with its epochs and a measured step.
     let rows: Vec<&str> = md
         .lines()
         .filter(|l| l.starts_with("| pendulum-"))
         .collect();
-    assert_eq!(rows.len(), 21, "{md}");
+    assert_eq!(rows.len(), 24, "{md}");
     for r in &rows {
         let cells: Vec<&str> = r.split('|').map(str::trim).collect();
         // | trial | batch | steps an epoch | epochs | threads | s a step | training |

@@ -315,9 +315,9 @@ fn a_failing_trial_is_reported_and_the_others_finish() {
 fn the_committed_sweeps_load() {
     use lagvae::sweep::Sweep;
     let ablations = Sweep::load(Path::new("configs/sweeps/ablations.yaml")).unwrap();
-    assert_eq!(ablations.trials.len(), 3 * 7 * 3);
+    assert_eq!(ablations.trials.len(), 3 * 8 * 3);
     let smoke = Sweep::load(Path::new("configs/sweeps/smoke.yaml")).unwrap();
-    assert_eq!(smoke.trials.len(), 3 * 7);
+    assert_eq!(smoke.trials.len(), 3 * 8);
     assert!(smoke
         .trials
         .iter()

@@ -502,3 +502,26 @@ fn shaded_frames_train_whole_image_models_and_refuse_the_flat_frame_parts() {
     let (summary, _) = lagvae::control::control_run(&run, &req).unwrap();
     assert_eq!(summary.results.len(), 1);
 }
+
+#[test]
+fn reproduce_refuses_the_examples_its_pipeline_cannot_run() {
+    // The paper's pipeline starts from the caVAE (flat frames) and ends in
+    // the energy-based controller (full actuation).
+    let root = tempfile::tempdir().unwrap();
+    for (name, why) in [
+        ("underactuated_cartpole", "1 control(s) for 2 coordinates"),
+        ("double_pendulum_shaded", "its frames are shaded"),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))
+            .args(["reproduce", "--system", name, "--plan", "--out"])
+            .arg(root.path().join(name))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains("--system") && err.contains(why) && err.lines().count() == 1,
+            "{name}: {err}"
+        );
+    }
+}

@@ -313,11 +313,32 @@ fn committed_tables(opts: &ReproduceOptions) -> Result<Vec<CommittedTable>> {
     Ok(out)
 }
 
-/// Runs the whole reproduction; returns the report's path.
-pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
-    if opts.systems.is_empty() {
+/// Refuses, naming `--system`, a system the paper's pipeline cannot run on:
+/// it starts from the caVAE, which reads and draws flat frames, and ends in
+/// the energy-based controller, which needs one control per coordinate.
+pub fn check_systems(systems: &[SystemKind]) -> Result<()> {
+    if systems.is_empty() {
         return Err(Error::invalid("--system", "name at least one system"));
     }
+    for kind in systems {
+        let spec = kind.spec();
+        if spec.image.style == crate::system::Style::Shaded {
+            return Err(Error::invalid(
+                "--system",
+                format!(
+                    "{kind}: its frames are shaded, and the pipeline's main model, the caVAE, needs flat ones; train the whole-image variants with lagvae sweep (docs/systems.md)"
+                ),
+            ));
+        }
+        crate::control::check_fully_actuated(spec)
+            .map_err(|e| Error::invalid("--system", format!("{e}; the pipeline ends in that controller (train and sweep it without reproduce)")))?;
+    }
+    Ok(())
+}
+
+/// Runs the whole reproduction; returns the report's path.
+pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
+    check_systems(&opts.systems)?;
     let start = Instant::now();
     let budget = Budget::new(opts.mode);
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;

@@ -61,6 +61,7 @@ fn steps_per_epoch(system: SystemKind, trajectories: usize, cfg: &Config) -> Res
 /// variant) at [`PROBE_BATCH`] windows on the trial's threads and scales it
 /// to the trial's batch; writes the sweep file the Slurm command needs.
 pub fn plan(opts: &ReproduceOptions) -> Result<String> {
+    super::check_systems(&opts.systems)?;
     let budget = Budget::new(opts.mode);
     std::fs::create_dir_all(&opts.out).map_err(|e| crate::error::Error::io(&opts.out, e))?;
     let sweep = ablation_sweep(opts, &budget)?;
