@@ -525,3 +525,48 @@ fn reproduce_refuses_the_examples_its_pipeline_cannot_run() {
         );
     }
 }
+
+#[test]
+fn an_mjcf_that_disagrees_with_its_description_is_named_by_element() {
+    // What would otherwise render as an empty channel: no such geom, the
+    // wrong group, or (flat frames) a colour without the channel's.
+    let cases = [
+        (
+            "model.xml",
+            "<geom name=\"rod\"",
+            "<geom name=\"stick\"",
+            "objects[0].geom: the MJCF has no <geom name=\"rod\">",
+        ),
+        (
+            "system.yaml",
+            "group: 1",
+            "group: 3",
+            "objects[0].group: 3, but <geom name=\"rod\"> is in group 1",
+        ),
+        (
+            "model.xml",
+            "rgba=\"1 1 1 1\"",
+            "rgba=\"0 1 1 1\"",
+            "objects[0].channel: 0, but <geom name=\"rod\"> has rgba",
+        ),
+        (
+            "model.xml",
+            "timestep=\"0.005\"",
+            "timestep=\"0.003\"",
+            "the MJCF's <option timestep=\"0.003\"> does not divide",
+        ),
+    ];
+    for (i, (file, from, to, want)) in cases.into_iter().enumerate() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = my_pendulum(root.path(), &format!("bad_pendulum_{i}"));
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(text.contains(from), "{from}");
+        std::fs::write(dir.join(file), text.replacen(from, to, 1)).unwrap();
+        let kind = SystemKind::load(&dir).unwrap();
+        let e = match lagvae::sim::Simulator::new(kind.spec()) {
+            Ok(_) => panic!("{to}: accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains(&format!("bad_pendulum_{i}: {want}")), "{e}");
+    }
+}

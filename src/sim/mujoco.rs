@@ -11,6 +11,52 @@ pub struct Simulator {
     substeps: usize,
 }
 
+/// Each object's geom is in the MJCF, in the geom group the description
+/// gives it, and (flat frames) lit in its channel's colour: otherwise the
+/// renderer would silently draw nothing for it.
+fn check_object_geoms(spec: &SystemSpec, model: &MjModel) -> Result<()> {
+    for (k, obj) in spec.objects.iter().enumerate() {
+        let bad = |key: &str, why: String| {
+            Error::Mujoco(format!("{}: objects[{k}].{key}: {why}", spec.name))
+        };
+        let id = model
+            .name_to_id(MjtObjBase::mjOBJ_GEOM, obj.name)
+            .ok_or_else(|| {
+                bad(
+                    "geom",
+                    format!("the MJCF has no <geom name=\"{}\">", obj.name),
+                )
+            })?;
+        let group = model.geom_group()[id];
+        if group as usize != obj.geom_group {
+            return Err(bad(
+                "group",
+                format!(
+                    "{}, but <geom name=\"{}\"> is in group {group}",
+                    obj.geom_group, obj.name
+                ),
+            ));
+        }
+        let colour = obj.channel.min(2);
+        if spec.image.style == Style::Flat
+            && model.geom_matid()[id] < 0
+            && model.geom_rgba()[id][colour] <= 0.0
+        {
+            return Err(bad(
+                "channel",
+                format!(
+                    "{}, but <geom name=\"{}\"> has rgba {:?}, no {} in it: a flat frame reads each object from its channel's colour",
+                    obj.channel,
+                    obj.name,
+                    model.geom_rgba()[id],
+                    ["red", "green", "blue"][colour]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Simulator {
     /// Loads the system's MJCF and checks that it matches the system table.
     pub fn new(spec: &'static SystemSpec) -> Result<Self> {
@@ -28,18 +74,19 @@ impl Simulator {
         let (nq, nv, nu) = (ffi.nq as usize, ffi.nv as usize, ffi.nu as usize);
         if nq != spec.nq() || nv != spec.nq() || nu != spec.control_dim() {
             return Err(Error::Mujoco(format!(
-                "{} model has nq={nq} nv={nv} nu={nu}, the system table expects {} coordinates and {} controls",
+                "{}: the MJCF has nq={nq} nv={nv} (its joints' degrees of freedom) and nu={nu} (its <actuator>s); its description has {} coordinates and {} controls",
                 spec.name,
                 spec.nq(),
                 spec.control_dim()
             )));
         }
+        check_object_geoms(spec, &model)?;
         let timestep = ffi.opt.timestep;
         let ratio = DT / timestep;
         let substeps = ratio.round() as usize;
         if substeps == 0 || (ratio - substeps as f64).abs() > 1e-9 {
             return Err(Error::Mujoco(format!(
-                "{} model timestep {timestep} does not divide the frame length {DT}",
+                "{}: the MJCF's <option timestep=\"{timestep}\"> does not divide the frame length {DT} s",
                 spec.name
             )));
         }
