@@ -255,5 +255,10 @@ fn the_true_model_read_off_mujoco_equals_the_closed_form_one() {
             );
         }
         assert_eq!(mujoco.mass_grad(&origin).len(), n);
+        // A wrong-length q is a caller's bug: a panic naming the system.
+        let e = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| mujoco.mass(&[0.0; 7])))
+            .unwrap_err();
+        let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(msg.contains(&format!("true model of {kind}")), "{msg}");
     }
 }

@@ -530,7 +530,6 @@ impl CaVae {
         }
     }
 
-    /// tradEncoder: every coordinate's code from one MLP of the image.
     /// HGN's posterior codes of the frame pairs (x0, x1) ([B, C*H*W] each):
     /// one Gaussian per entry of q, then of p.
     fn encode_pair(&self, net: &Mlp, x0: Tensor<2>, x1: Tensor<2>) -> Vec<Code> {
@@ -547,6 +546,7 @@ impl CaVae {
             .collect()
     }
 
+    /// tradEncoder: every coordinate's code from one MLP of the image.
     fn encode_whole(&self, net: &Mlp, x: Tensor<2>) -> Vec<Code> {
         let out = net.forward_data(x);
         let mut at = 0;

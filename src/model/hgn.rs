@@ -18,8 +18,3 @@ pub fn hamiltonian_flow(net: &Mlp, z: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
     let dh_dp = grad.narrow(1, d, d);
     Tensor::cat(vec![dh_dp, dh_dq.neg()], 1)
 }
-
-/// H(q, p, u) [B, 1] at z = [q, p] under u.
-pub fn energy(net: &Mlp, z: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
-    net.forward(Tensor::cat(vec![z, u], 1))
-}

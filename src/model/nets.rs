@@ -233,9 +233,7 @@ impl Mlp {
         }
         (h, t)
     }
-}
 
-impl Mlp {
     /// A scalar net's output [B, 1] and its gradient with respect to the
     /// input [B, d_in], the backward pass written as tensor ops (matmuls by
     /// the transposed weights), so a loss of the gradient trains the net:

@@ -49,8 +49,8 @@ impl FrameRenderer {
             )));
         }
         let renderer = MjRenderer::builder()
-            .width((spec.image.width * spec.image.supersample) as u32)
-            .height((spec.image.height * spec.image.supersample) as u32)
+            .width(w as u32)
+            .height(h as u32)
             .rgb(true)
             .depth(false)
             .camera(MjvCamera::new_fixed(cam))
@@ -216,6 +216,8 @@ pub fn shaded_mjcf(name: &str, mjcf: &str) -> Result<String> {
 
 /// Writes one channel of the frame: for each output pixel, the share of its
 /// `supersample`^2 render pixels where `rgb_channel` is lit, as 0..=255.
+/// Renders have no anti-aliasing, so "value > 0" is exactly "object present",
+/// whether it was drawn opaque or blended.
 fn coverage_into(rgb: &[u8], img: ImageSpec, rgb_channel: usize, dst: &mut [u8]) {
     box_filter_into(
         rgb,

@@ -104,11 +104,14 @@ impl TrueModel {
         self.sim.borrow().spec().kind
     }
 
-    /// `read` at q; q must have the system's length (a caller's bug
-    /// otherwise, as an index out of range would be).
+    /// `read` at q (or a state); a wrong length is a caller's bug, as an
+    /// index out of range would be.
     fn at<T>(&self, q: &[f64], read: impl FnOnce(&mut Simulator, &[f64]) -> Result<T>) -> T {
         let mut sim = self.sim.borrow_mut();
-        read(&mut sim, q).unwrap_or_else(|e| panic!("true model of {}: {e}", self.kind()))
+        // The name from the borrowed simulator: self.kind() would borrow
+        // it a second time.
+        let name = sim.spec().name;
+        read(&mut sim, q).unwrap_or_else(|e| panic!("true model of {name}: {e}"))
     }
 
     /// Mass matrix M(q).
@@ -146,10 +149,10 @@ impl TrueModel {
 
     /// qddot at `state` under `u`, as MuJoCo integrates it.
     pub fn acceleration(&self, state: &[f64], u: &[f64]) -> Vec<f64> {
-        let mut sim = self.sim.borrow_mut();
-        sim.set(state, u)
-            .unwrap_or_else(|e| panic!("true model of {}: {e}", sim.spec().name));
-        sim.acceleration()
+        self.at(state, |sim, s| {
+            sim.set(s, u)?;
+            Ok(sim.acceleration())
+        })
     }
 
     /// Total energy T + V.

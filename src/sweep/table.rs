@@ -120,6 +120,10 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str(&table_head(&systems));
     let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
     let mut vpt_rows = String::new();
+    // The paper's numbers, where the sweep has one of its systems.
+    let any_paper = systems
+        .iter()
+        .any(|s| s.parse::<SystemKind>().is_ok_and(|k| k.is_paper()));
     for ((_, label), by_system) in &cells {
         let named = crate::paper::VARIANTS.iter().find(|(v, _)| v == label);
         let shown = match named {
@@ -139,10 +143,6 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         }
         vpt_rows.push('\n');
         md.push_str(&format!("| {shown} |"));
-        // The paper's numbers, where the sweep has one of its systems.
-        let any_paper = systems
-            .iter()
-            .any(|s| s.parse::<SystemKind>().is_ok_and(|k| k.is_paper()));
         if let Some((v, _)) = named.filter(|_| any_paper) {
             paper_rows.push_str(&format!("| {shown} |"));
             for s in &systems {
