@@ -691,11 +691,18 @@ const TWO_DOF: [(&str, [lagvae::system::CoordKind; 2]); 2] = {
 /// Small learned M, V and g nets of an n-DOF system on an embedding of size d.
 fn small_parts(d: usize, n: usize, device: &Device) -> lagvae::model::lagrangian::LearnedParts {
     use lagvae::model::init::InitRng;
-    use lagvae::model::lagrangian::{LearnedParts, PartsHidden};
+    use lagvae::model::lagrangian::{InputMatrix, LearnedParts, PartsHidden};
     let hidden = PartsHidden {
         mass: 16,
         potential: 16,
         input: 16,
     };
-    LearnedParts::new(d, n, n, hidden, &mut InitRng::seeded(3), device)
+    LearnedParts::new(
+        d,
+        (n, n),
+        hidden,
+        InputMatrix::Learned,
+        &mut InitRng::seeded(3),
+        device,
+    )
 }

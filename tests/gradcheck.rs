@@ -7,7 +7,7 @@ use burn::module::Module;
 use burn::tensor::{Device, FloatDType, Tensor, TensorData};
 use lagvae::model::distributions::kl_vm_uniform;
 use lagvae::model::lagrangian::{
-    derivative, Embedding, LagrangianParts, LearnedParts, PartsHidden,
+    derivative, Embedding, InputMatrix, LagrangianParts, LearnedParts, PartsHidden,
 };
 use lagvae::model::spatial::{
     sample_each, sample_each_generic, sample_shared, sample_shared_generic, Pose,
@@ -156,9 +156,9 @@ fn nets() -> (LearnedParts, Embedding) {
     (
         LearnedParts::new(
             emb.dim(),
-            2,
-            2,
+            (2, 2),
             hidden,
+            InputMatrix::Learned,
             &mut lagvae::model::init::InitRng::seeded(0),
             &device(),
         ),

@@ -291,3 +291,49 @@ fn a_short_hgn_training_lowers_the_loss() {
         "{e}"
     );
 }
+
+#[test]
+fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
+    // model.input_matrix: constant (joint motors: g does not depend on q).
+    use lagvae::model::lagrangian::{InputMatrix, LagrangianParts};
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 8, 8, 4);
+    let layers = Config::variant_layers(Path::new("configs"), "cartpole", "cavae").unwrap();
+    let mut sets = common::tiny_model_sets(&data);
+    sets.extend([
+        "train.epochs=3".into(),
+        "train.batch=16".into(),
+        "model.input_matrix=constant".into(),
+    ]);
+    let cfg = Config::load_layers(&layers, &sets).unwrap();
+    let dev = eval_device();
+    let fresh = new_model(&cfg, &dev).unwrap();
+    let g = |m: &lagvae::model::CaVae, e: [f32; 3]| {
+        let e = Tensor::<2>::from_data(burn::tensor::TensorData::new(e.to_vec(), [1, 3]), &dev);
+        let p = m.parts().expect("Lagrangian");
+        assert_eq!(p.input_kind(), InputMatrix::Constant);
+        p.input_matrix(e).into_data().try_to_vec::<f32>().unwrap()
+    };
+    // It starts at zero: no orientation of the input response is favoured.
+    assert_eq!(g(&fresh, [0.3, 1.0, 0.0]), vec![0.0; 4]);
+    let run = RunDir::new(dir.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let log = read_log(&run);
+    let per_epoch = log.len() / 3;
+    let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
+    let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+    assert!(last < first, "epoch losses {first} -> {last}");
+    // The trained checkpoint: one g, moved off zero, the same at any q.
+    let (_, model, _) = lagvae::run::load_model(&run, &dev).unwrap();
+    let (a, b) = (g(&model, [0.3, 1.0, 0.0]), g(&model, [-0.8, -0.6, 0.8]));
+    assert_eq!(a, b);
+    assert!(a.iter().any(|&x| x != 0.0), "{a:?}");
+    // Evaluated like any Lagrangian model, its forced response included.
+    let report = lagvae::eval::evaluate(&run, None).unwrap();
+    assert!(report.input_response.is_some());
+    // Only the Lagrangian has a g.
+    let mut bad = sets.clone();
+    bad.push("model.dynamics=mlp".into());
+    let e = Config::load_layers(&layers, &bad).unwrap_err().to_string();
+    assert!(e.contains("model.input_matrix"), "{e}");
+}

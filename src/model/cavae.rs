@@ -302,9 +302,9 @@ impl CaVae {
         // a model with MLP dynamics carries them unused.
         let parts = LearnedParts::new(
             emb.dim(),
-            emb.n(),
-            spec.control_dim(),
+            (emb.n(), spec.control_dim()),
             cfg.dynamics_hidden,
+            cfg.input_matrix,
             rng,
             device,
         );

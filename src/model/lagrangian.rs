@@ -10,7 +10,7 @@
 use crate::model::init::InitRng;
 use crate::model::nets::{Act, Init, MassNet, Mlp};
 use crate::system::CoordKind;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
 
 /// How the coordinates are embedded: one (cos, sin) pair per angle, the value
@@ -156,16 +156,34 @@ pub trait LagrangianParts {
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3>;
 }
 
-/// The learned parts: the reference's nets for M, V and g.
+/// The learned parts: the reference's nets for M, V and g, or (with
+/// [`InputMatrix::Constant`]) one learned matrix for g.
 #[derive(Module, Debug)]
 pub struct LearnedParts {
     mass: MassNet,
     potential: Mlp,
     input: Mlp,
+    /// g [n, m] when it does not depend on q; the net `input` is then
+    /// unused (kept so that every checkpoint has one layout).
+    input_constant: Option<Param<Tensor<2>>>,
     #[module(skip)]
     n: usize,
     #[module(skip)]
     m: usize,
+}
+
+/// How the input matrix g depends on the coordinates (`model.input_matrix`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputMatrix {
+    /// g(q), a tanh MLP of the embedding (the paper's).
+    #[default]
+    Learned,
+    /// One learned n x m matrix, the same at every q: the truth for motors on
+    /// the joints (MuJoCo's joint transmission: g is the gear), as on every
+    /// system shipped here. It starts at zero, so neither orientation of
+    /// the input response is favoured at the start.
+    Constant,
 }
 
 /// Hidden sizes of the three dynamics nets.
@@ -181,12 +199,13 @@ pub struct PartsHidden {
 }
 
 impl LearnedParts {
-    /// Nets for an n-DOF system with m inputs on an embedding of size `d_in`.
+    /// Nets for an n-DOF system with m inputs on an embedding of size
+    /// `d_in`, g as `input` says.
     pub fn new(
         d_in: usize,
-        n: usize,
-        m: usize,
+        (n, m): (usize, usize),
         hidden: PartsHidden,
+        input_matrix: InputMatrix,
         rng: &mut InitRng,
         device: &Device,
     ) -> Self {
@@ -203,12 +222,25 @@ impl LearnedParts {
         let mass = MassNet::new(d_in, hidden.mass, n, rng, device);
         let potential = mlp(hidden.potential, 1, rng);
         let input = mlp(hidden.input, n * m, rng);
+        // Drawn after the nets and without the RNG: a model with g(q) starts
+        // as it did before this choice existed.
+        let input_constant = (input_matrix == InputMatrix::Constant)
+            .then(|| Param::from_tensor(Tensor::<2>::zeros([n, m], device)));
         Self {
             mass,
             potential,
             input,
+            input_constant,
             n,
             m,
+        }
+    }
+
+    /// How g depends on q in this model.
+    pub fn input_kind(&self) -> InputMatrix {
+        match self.input_constant {
+            Some(_) => InputMatrix::Constant,
+            None => InputMatrix::Learned,
         }
     }
 
@@ -229,7 +261,13 @@ impl LagrangianParts for LearnedParts {
 
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
         let [b, _] = e.dims();
-        self.input.forward(e).reshape([b, self.n, self.m])
+        match &self.input_constant {
+            Some(g) => g
+                .val()
+                .unsqueeze::<3>()
+                .expand([b as i64, self.n as i64, self.m as i64]),
+            None => self.input.forward(e).reshape([b, self.n, self.m]),
+        }
     }
 }
 

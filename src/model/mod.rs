@@ -23,7 +23,7 @@ pub mod true_parts;
 
 use burn::tensor::Device;
 pub use cavae::{CaVae, Forward};
-use lagrangian::PartsHidden;
+use lagrangian::{InputMatrix, PartsHidden};
 
 thread_local! {
     static FUSED: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
@@ -108,6 +108,10 @@ pub struct ModelConfig {
     /// flex CPU backend) or `dense` (burn's linear layer everywhere).
     #[serde(default)]
     pub paig_head: HeadImpl,
+    /// How the Lagrangian's input matrix depends on q: `learned` (g(q), an
+    /// MLP: the paper's) or `constant` (one learned matrix: joint motors).
+    #[serde(default)]
+    pub input_matrix: InputMatrix,
     /// Width of each of HGN's abstract q and p (only with `encoder: hgn`);
     /// its Hamiltonian net's hidden width is `dynamics_hidden.mass`.
     #[serde(default = "default_hgn_latent")]
@@ -206,6 +210,12 @@ impl ModelConfig {
             return Some((
                 "model.decoder",
                 "HGN's abstract q is drawn by a whole-image decoder: use mlp",
+            ));
+        }
+        if self.input_matrix != InputMatrix::Learned && self.dynamics != DynamicsKind::Lagrangian {
+            return Some((
+                "model.input_matrix",
+                "only the Lagrangian dynamics has an input matrix g (use learned, the default)",
             ));
         }
         if hgn && self.hgn_latent == 0 {
