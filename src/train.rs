@@ -116,6 +116,7 @@ fn train_here(
             c.train.lr = 0.0;
             c.train.threads = 0;
             c.train.checkpoint_minutes = None;
+            c.train.keep_every = None;
             c.train.device = Default::default();
             c.control = None;
         }
@@ -123,7 +124,7 @@ fn train_here(
             return Err(Error::invalid(
                 "--resume",
                 format!(
-                    "the config differs from the one saved in {} (only train.epochs, train.threads, train.checkpoint_minutes, train.device, control and the learning rates of epochs not yet begun may change)",
+                    "the config differs from the one saved in {} (only train.epochs, train.threads, train.checkpoint_minutes, train.keep_every, train.device, control and the learning rates of epochs not yet begun may change)",
                     run.config().display()
                 ),
             ));
@@ -263,6 +264,9 @@ fn train_here(
         }
         log.flush().map_err(|e| Error::io(run.metrics(), e))?;
         checkpoint::save(&run.latest(), &model, Some(&optim), &state)?;
+        if t.keep_every.is_some_and(|k| state.epoch % k == 0) {
+            checkpoint::save(&run.kept(state.epoch), &model, None, &state)?;
+        }
         last_save = Instant::now();
         on_epoch(state.epoch, &model);
     }

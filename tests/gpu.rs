@@ -234,7 +234,7 @@ fn eval_on_the_gpu_gives_the_cpus_mse_for_the_pretrained_pendulum() {
     let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 20, 9);
     let run = RunDir::new("pretrained/pendulum");
     let on = |d: DeviceChoice| {
-        lagvae::eval::evaluate_with(&run, Some(&data), None, &d.plain().unwrap()).unwrap()
+        lagvae::eval::evaluate_with(&run, &common::eval_on(&data), &d.plain().unwrap()).unwrap()
     };
     let (c, g) = (on(DeviceChoice::Cpu), on(DeviceChoice::Gpu));
     for (what, a, b) in [

@@ -208,9 +208,12 @@ fn a_users_folder_generates_trains_and_evaluates_like_a_built_in_system() {
     assert_eq!(cfg.system, kind);
     let run = RunDir::new(root.path().join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
-    let report =
-        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
-            .unwrap();
+    let report = lagvae::eval::evaluate_with(
+        &run,
+        &common::eval_on(&data),
+        &DeviceChoice::Cpu.plain().unwrap(),
+    )
+    .unwrap();
     assert!(
         report.test_mse.is_finite() && report.test_mse > 0.0,
         "{}",
@@ -313,9 +316,12 @@ fn train_and_evaluate_example(
         *s = (s.0 + step.loss, s.1 + 1);
     }
     let losses = sums.iter().map(|(sum, n)| sum / *n as f64).collect();
-    let report =
-        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
-            .unwrap();
+    let report = lagvae::eval::evaluate_with(
+        &run,
+        &common::eval_on(&data),
+        &DeviceChoice::Cpu.plain().unwrap(),
+    )
+    .unwrap();
     (run, report, losses)
 }
 
@@ -489,9 +495,12 @@ fn shaded_frames_train_whole_image_models_and_refuse_the_flat_frame_parts() {
     let cfg = Config::load_layers(&layers, &sets).unwrap();
     let run = RunDir::new(root.path().join("plain_vae"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
-    let report =
-        lagvae::eval::evaluate_with(&run, Some(&data), None, &DeviceChoice::Cpu.plain().unwrap())
-            .unwrap();
+    let report = lagvae::eval::evaluate_with(
+        &run,
+        &common::eval_on(&data),
+        &DeviceChoice::Cpu.plain().unwrap(),
+    )
+    .unwrap();
     assert!(report.test_mse.is_finite() && report.test_mse > 0.0);
     assert!(report.potential_corr.is_some_and(f64::is_finite));
     // And it controls from shaded images.

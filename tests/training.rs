@@ -337,3 +337,38 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
     let e = Config::load_layers(&layers, &bad).unwrap_err().to_string();
     assert!(e.contains("model.input_matrix"), "{e}");
 }
+
+#[test]
+fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 8, 8, 6);
+    let mut cfg = config(&data, 0, 3);
+    cfg.train.keep_every = Some(2);
+    let run = RunDir::new(dir.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let kept: Vec<bool> = (1..=3)
+        .map(|e| lagvae::run::checkpoint::exists(&run.kept(e)))
+        .collect();
+    assert_eq!(kept, [false, true, false]);
+    let opts = |name: &str| lagvae::eval::EvalOptions {
+        checkpoint: Some(name.into()),
+        horizon_steps: Some(0),
+        ..Default::default()
+    };
+    let at2 = lagvae::eval::evaluate_with(&run, &opts("epoch-2"), &eval_device()).unwrap();
+    assert!(at2.checkpoint.ends_with("epoch-2"), "{}", at2.checkpoint);
+    assert!(at2.horizon.is_none());
+    let latest = lagvae::eval::evaluate_with(&run, &opts("latest"), &eval_device()).unwrap();
+    assert_ne!(
+        at2.test_mse, latest.test_mse,
+        "epoch 2's weights, not epoch 3's"
+    );
+    let e = lagvae::eval::evaluate_with(&run, &opts("epoch-7"), &eval_device())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--checkpoint") && e.contains("epoch-7"), "{e}");
+    // Keeping epochs is no part of what was trained: a resume may change it.
+    cfg.train.keep_every = None;
+    cfg.train.epochs = 4;
+    train(&cfg, &run, true, &mut |_| {}).unwrap();
+}

@@ -16,6 +16,14 @@ pub struct EvalArgs {
     /// Where to write the report (default: RUN/eval.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Which checkpoint of RUN/checkpoints: best, latest or epoch-N (kept
+    /// by train.keep_every); default best, else latest.
+    #[arg(long, value_name = "NAME")]
+    checkpoint: Option<String>,
+    /// Steps of the long rollouts of the valid prediction time (default:
+    /// the config's eval.horizon.steps); 0 leaves them out.
+    #[arg(long, value_name = "N")]
+    horizon_steps: Option<usize>,
     /// Where the model computes: cpu or gpu.
     #[arg(long, default_value = "cpu", value_name = "DEVICE")]
     device: lagvae::run::DeviceChoice,
@@ -36,7 +44,13 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         EvalIntegrator::Rk4 => lagvae::model::integrate::Integrator::Rk4,
         EvalIntegrator::Euler => lagvae::model::integrate::Integrator::Euler,
     });
-    let r = lagvae::eval::evaluate_with(&run, a.data.as_deref(), integrator, &a.device.plain()?)?;
+    let opts = lagvae::eval::EvalOptions {
+        data: a.data.clone(),
+        integrator,
+        checkpoint: a.checkpoint.clone(),
+        horizon_steps: a.horizon_steps,
+    };
+    let r = lagvae::eval::evaluate_with(&run, &opts, &a.device.plain()?)?;
     let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));
     let json = serde_json::to_string_pretty(&r)?;
     lagvae::files::write_atomically(&path, |f| f.write_all(json.as_bytes()))?;

@@ -16,30 +16,48 @@ pub use report::*;
 
 use crate::error::Result;
 use crate::model::integrate::Integrator;
-use crate::run::{eval_device, load_model, load_split_or_generate, RunDir};
+use crate::run::{eval_device, load_model_at, load_split_or_generate, RunDir};
 use crate::sim::truth::TrueModel;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// What an evaluation may change from the run's config; None keeps it.
+#[derive(Debug, Clone, Default)]
+pub struct EvalOptions {
+    /// The data folder (default: the config's `data`).
+    pub data: Option<PathBuf>,
+    /// The rollouts' integrator (default: `eval.integrator`).
+    pub integrator: Option<Integrator>,
+    /// Which checkpoint of RUN/checkpoints (default: `best`, else `latest`).
+    pub checkpoint: Option<String>,
+    /// Steps of the long rollouts (default: `eval.horizon.steps`; 0: none).
+    pub horizon_steps: Option<usize>,
+}
 
 /// Evaluates a run (on the data folder of its config, or `data`).
 pub fn evaluate(run: &RunDir, data: Option<&Path>) -> Result<EvalReport> {
-    evaluate_with(run, data, None, &eval_device())
+    let opts = EvalOptions {
+        data: data.map(Path::to_path_buf),
+        ..EvalOptions::default()
+    };
+    evaluate_with(run, &opts, &eval_device())
 }
 
-/// [`evaluate`] on `device`, with the rollouts' integrator chosen (default:
-/// the config's `eval.integrator`).
+/// [`evaluate`] on `device`, with what `opts` changes.
 pub fn evaluate_with(
     run: &RunDir,
-    data: Option<&Path>,
-    integrator: Option<Integrator>,
+    opts: &EvalOptions,
     device: &burn::tensor::Device,
 ) -> Result<EvalReport> {
     let device = device.clone();
-    let (mut cfg, model, ckpt) = load_model(run, &device)?;
-    if let Some(d) = data {
-        cfg.data = d.to_path_buf();
+    let (mut cfg, model, ckpt) = load_model_at(run, opts.checkpoint.as_deref(), &device)?;
+    if let Some(d) = &opts.data {
+        cfg.data = d.clone();
     }
-    if let Some(m) = integrator {
+    if let Some(m) = opts.integrator {
         cfg.eval.integrator = m;
+    }
+    if let Some(s) = opts.horizon_steps {
+        cfg.eval.horizon.steps = s;
     }
     let train = load_split_or_generate(&cfg, "train")?;
     let test = load_split_or_generate(&cfg, "test")?;

@@ -390,7 +390,14 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         let (main, reused) = main_run(opts, &budget, system, &data)?;
         stages.push(("train".to_string(), t.elapsed().as_secs_f64()));
         let t = Instant::now();
-        let eval = evaluate_with(&main, Some(&data), None, &device)?;
+        let eval = evaluate_with(
+            &main,
+            &crate::eval::EvalOptions {
+                data: Some(data.clone()),
+                ..Default::default()
+            },
+            &device,
+        )?;
         let dir = opts.out.join(system.name());
         write_text(
             &dir.join("eval.json"),

@@ -162,6 +162,13 @@ pub struct TrainConfig {
     /// uninterrupted one.
     #[serde(default = "default_checkpoint_minutes")]
     pub checkpoint_minutes: Option<f64>,
+    /// Also keep the weights of every k-th epoch's end in
+    /// `checkpoints/epoch-N` (null: none), for choosing a checkpoint on
+    /// something other than the training loss afterwards (`lagvae eval
+    /// --checkpoint epoch-N`). Like `checkpoint_minutes`, it may change on
+    /// resume.
+    #[serde(default)]
+    pub keep_every: Option<u64>,
     /// Where the training computes: `cpu` (the default) or `gpu` (a binary
     /// built with `--features gpu`); `--device` overrides it, and a resumed
     /// run may change it (the checkpoint holds no device).
@@ -344,6 +351,11 @@ impl Config {
                     .is_none_or(|m| m >= 0.0 && m.is_finite()),
                 "train.checkpoint_minutes",
                 "must be >= 0 minutes, or null for epoch ends only",
+            ),
+            (
+                t.keep_every.is_none_or(|k| k >= 1),
+                "train.keep_every",
+                "must be at least 1 epoch, or null to keep none",
             ),
             (
                 self.model.encoder_hidden >= 1,

@@ -28,6 +28,11 @@ impl RunDir {
     pub fn latest(&self) -> PathBuf {
         self.root.join("checkpoints").join("latest")
     }
+    /// The weights kept at the end of epoch `epoch` (`train.keep_every`),
+    /// counted from 1 like the epochs a run reports.
+    pub fn kept(&self, epoch: u64) -> PathBuf {
+        self.root.join("checkpoints").join(format!("epoch-{epoch}"))
+    }
     /// Best checkpoint by the epoch-mean training loss.
     pub fn best(&self) -> PathBuf {
         self.root.join("checkpoints").join("best")

@@ -81,11 +81,30 @@ pub fn new_model(cfg: &Config, device: &Device) -> Result<CaVae> {
 
 /// Loads the run's best checkpoint (or its latest) on `device`.
 pub fn load_model(run: &RunDir, device: &Device) -> Result<(Config, CaVae, String)> {
+    load_model_at(run, None, device)
+}
+
+/// Loads the checkpoint `name` of the run (a folder of RUN/checkpoints:
+/// `best`, `latest`, `epoch-N`), or with None its best (else its latest).
+pub fn load_model_at(
+    run: &RunDir,
+    name: Option<&str>,
+    device: &Device,
+) -> Result<(Config, CaVae, String)> {
     let cfg = run.load_config()?;
-    let dir = if checkpoint::exists(&run.best()) {
-        run.best()
-    } else {
-        run.latest()
+    let dir = match name {
+        Some(n) => {
+            let dir = run.root.join("checkpoints").join(n);
+            if !checkpoint::exists(&dir) {
+                return Err(Error::invalid(
+                    "--checkpoint",
+                    format!("{}: no checkpoint here", dir.display()),
+                ));
+            }
+            dir
+        }
+        None if checkpoint::exists(&run.best()) => run.best(),
+        None => run.latest(),
     };
     if !checkpoint::exists(&dir) {
         return Err(Error::invalid(

@@ -10,4 +10,4 @@ pub mod load;
 pub use config::Config;
 pub use device::{eval_device, training_device, DeviceChoice};
 pub use dir::{RunDir, StepLog};
-pub use load::{load_model, load_split, load_split_or_generate, new_model};
+pub use load::{load_model, load_model_at, load_split, load_split_or_generate, new_model};

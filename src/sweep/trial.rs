@@ -78,7 +78,7 @@ pub fn run_trial(
             log.finish()?;
         }
         let device = cfg.train.device.plain()?;
-        let report = crate::eval::evaluate_with(&run, None, None, &device)?;
+        let report = crate::eval::evaluate_with(&run, &Default::default(), &device)?;
         let json = serde_json::to_string_pretty(&report).expect("report serialises");
         crate::files::write_atomically(&t.dir.join("eval.json"), |f| f.write_all(json.as_bytes()))?;
         records::write(sweep, i, &report)?;

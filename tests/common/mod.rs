@@ -255,3 +255,11 @@ pub fn gradient_gaps(a: &[Vec<f64>], b: &[Vec<f64>]) -> (Vec<f64>, (usize, f64))
         .fold((0, 0.0), |w, (i, g)| if g > w.1 { (i, g) } else { w });
     (gaps, worst)
 }
+
+/// Evaluation options that only change the data folder.
+pub fn eval_on(data: &std::path::Path) -> lagvae::eval::EvalOptions {
+    lagvae::eval::EvalOptions {
+        data: Some(data.to_path_buf()),
+        ..Default::default()
+    }
+}
