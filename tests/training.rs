@@ -314,8 +314,9 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
         assert_eq!(p.input_kind(), InputMatrix::Constant);
         p.input_matrix(e).into_data().try_to_vec::<f32>().unwrap()
     };
-    // It starts at zero: no orientation of the input response is favoured.
-    assert_eq!(g(&fresh, [0.3, 1.0, 0.0]), vec![0.0; 4]);
+    // The g net at one fixed input: what the learned g(q) gives there.
+    let start = g(&fresh, [0.3, 1.0, 0.0]);
+    assert_eq!(start, g(&fresh, [-0.8, -0.6, 0.8]));
     let run = RunDir::new(dir.path().join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
     let log = read_log(&run);
@@ -323,11 +324,11 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
     let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
     let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
     assert!(last < first, "epoch losses {first} -> {last}");
-    // The trained checkpoint: one g, moved off zero, the same at any q.
+    // The trained checkpoint: one g, trained, the same at any q.
     let (_, model, _) = lagvae::run::load_model(&run, &dev).unwrap();
     let (a, b) = (g(&model, [0.3, 1.0, 0.0]), g(&model, [-0.8, -0.6, 0.8]));
     assert_eq!(a, b);
-    assert!(a.iter().any(|&x| x != 0.0), "{a:?}");
+    assert_ne!(a, start);
     // Evaluated like any Lagrangian model, its forced response included.
     let report = lagvae::eval::evaluate(&run, None).unwrap();
     assert!(report.input_response.is_some());

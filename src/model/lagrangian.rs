@@ -10,7 +10,7 @@
 use crate::model::init::InitRng;
 use crate::model::nets::{Act, Init, MassNet, Mlp};
 use crate::system::CoordKind;
-use burn::module::{Module, Param};
+use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
 /// How the coordinates are embedded: one (cos, sin) pair per angle, the value
@@ -156,16 +156,14 @@ pub trait LagrangianParts {
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3>;
 }
 
-/// The learned parts: the reference's nets for M, V and g, or (with
-/// [`InputMatrix::Constant`]) one learned matrix for g.
+/// The learned parts: the reference's nets for M, V and g.
 #[derive(Module, Debug)]
 pub struct LearnedParts {
     mass: MassNet,
     potential: Mlp,
     input: Mlp,
-    /// g [n, m] when it does not depend on q; the net `input` is then
-    /// unused (kept so that every checkpoint has one layout).
-    input_constant: Option<Param<Tensor<2>>>,
+    #[module(skip)]
+    input_kind: InputMatrix,
     #[module(skip)]
     n: usize,
     #[module(skip)]
@@ -181,8 +179,10 @@ pub enum InputMatrix {
     Learned,
     /// One learned n x m matrix, the same at every q: the truth for motors on
     /// the joints (MuJoCo's joint transmission: g is the gear), as on every
-    /// system shipped here. It starts at zero, so neither orientation of
-    /// the input response is favoured at the start.
+    /// system shipped here. It is the g net at one fixed input (all ones),
+    /// so it learns at the net's pace and the weights keep their layout (a
+    /// bare n x m parameter moves by at most the learning rate a step under
+    /// Adam, far too slowly for a gear of tens: measured on the cartpole).
     Constant,
 }
 
@@ -222,15 +222,11 @@ impl LearnedParts {
         let mass = MassNet::new(d_in, hidden.mass, n, rng, device);
         let potential = mlp(hidden.potential, 1, rng);
         let input = mlp(hidden.input, n * m, rng);
-        // Drawn after the nets and without the RNG: a model with g(q) starts
-        // as it did before this choice existed.
-        let input_constant = (input_matrix == InputMatrix::Constant)
-            .then(|| Param::from_tensor(Tensor::<2>::zeros([n, m], device)));
         Self {
             mass,
             potential,
             input,
-            input_constant,
+            input_kind: input_matrix,
             n,
             m,
         }
@@ -238,10 +234,7 @@ impl LearnedParts {
 
     /// How g depends on q in this model.
     pub fn input_kind(&self) -> InputMatrix {
-        match self.input_constant {
-            Some(_) => InputMatrix::Constant,
-            None => InputMatrix::Learned,
-        }
+        self.input_kind
     }
 
     /// V(e) [B, 1] alone.
@@ -261,12 +254,16 @@ impl LagrangianParts for LearnedParts {
 
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
         let [b, _] = e.dims();
-        match &self.input_constant {
-            Some(g) => g
-                .val()
-                .unsqueeze::<3>()
-                .expand([b as i64, self.n as i64, self.m as i64]),
-            None => self.input.forward(e).reshape([b, self.n, self.m]),
+        match self.input_kind {
+            InputMatrix::Constant => {
+                let [_, d] = e.dims();
+                let one = Tensor::<2>::ones([1, d], &e.device());
+                self.input
+                    .forward(one)
+                    .reshape([1, self.n, self.m])
+                    .expand([b as i64, self.n as i64, self.m as i64])
+            }
+            InputMatrix::Learned => self.input.forward(e).reshape([b, self.n, self.m]),
         }
     }
 }
