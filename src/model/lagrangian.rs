@@ -181,8 +181,9 @@ pub enum InputMatrix {
     /// the joints (MuJoCo's joint transmission: g is the gear), as on every
     /// system shipped here. It is the g net at one fixed input (all ones),
     /// so it learns at the net's pace and the weights keep their layout (a
-    /// bare n x m parameter moves by at most the learning rate a step under
-    /// Adam, far too slowly for a gear of tens: measured on the cartpole).
+    /// bare n x m parameter, which Adam moves by about the learning rate a
+    /// step at most, was still near its zero start after 830 steps on the
+    /// cartpole: results/cartpole_input_matrix.md).
     Constant,
 }
 
