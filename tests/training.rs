@@ -40,6 +40,13 @@ fn read_log(run: &RunDir) -> Vec<StepLog> {
         .collect()
 }
 
+/// The mean loss of the first and of the last of `epochs` equal epochs.
+fn first_and_last_epoch_losses(log: &[StepLog], epochs: usize) -> (f64, f64) {
+    let per_epoch = log.len() / epochs;
+    let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
+    (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]))
+}
+
 /// Two training logs step for step, to the last bit.
 fn assert_same_losses(a: &[StepLog], b: &[StepLog], what: &str) {
     assert_eq!(a.len(), b.len(), "{what}: steps");
@@ -78,9 +85,7 @@ fn short_trainings_learn_and_a_fine_tuned_run_starts_where_its_source_ended() {
         let state = train(&cfg, &run, false, &mut |_| {}).unwrap();
         assert_eq!(state.epoch, 25);
         let log = read_log(&run);
-        let per_epoch = log.len() / 25;
-        let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
-        let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+        let (first, last) = first_and_last_epoch_losses(&log, 25);
         assert!(
             last < 0.5 * first,
             "seed {seed}: loss {first:.2} -> {last:.2}"
@@ -274,9 +279,7 @@ fn a_short_hgn_training_lowers_the_loss() {
     let run = RunDir::new(dir.path().join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
     let log = read_log(&run);
-    let per_epoch = log.len() / 4;
-    let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
-    let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+    let (first, last) = first_and_last_epoch_losses(&log, 4);
     assert!(last < first, "epoch losses {first} -> {last}");
     // No Lagrangian, no coordinates: eval scores it on the same windows.
     let report = lagvae::eval::evaluate(&run, None).unwrap();
@@ -320,9 +323,7 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
     let run = RunDir::new(dir.path().join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
     let log = read_log(&run);
-    let per_epoch = log.len() / 3;
-    let mean = |e: &[StepLog]| e.iter().map(|s| s.loss).sum::<f64>() / e.len() as f64;
-    let (first, last) = (mean(&log[..per_epoch]), mean(&log[log.len() - per_epoch..]));
+    let (first, last) = first_and_last_epoch_losses(&log, 3);
     assert!(last < first, "epoch losses {first} -> {last}");
     // The trained checkpoint: one g, trained, the same at any q.
     let (_, model, _) = lagvae::run::load_model(&run, &dev).unwrap();

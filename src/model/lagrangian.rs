@@ -254,10 +254,9 @@ impl LagrangianParts for LearnedParts {
     }
 
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
-        let [b, _] = e.dims();
+        let [b, d] = e.dims();
         match self.input_kind {
             InputMatrix::Constant => {
-                let [_, d] = e.dims();
                 let one = Tensor::<2>::ones([1, d], &e.device());
                 self.input
                     .forward(one)

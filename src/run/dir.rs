@@ -24,18 +24,22 @@ impl RunDir {
     pub fn metrics(&self) -> PathBuf {
         self.root.join("metrics.jsonl")
     }
+    /// The checkpoint folder `name` (`latest`, `best`, `epoch-N`).
+    pub fn checkpoint(&self, name: &str) -> PathBuf {
+        self.root.join("checkpoints").join(name)
+    }
     /// Latest checkpoint.
     pub fn latest(&self) -> PathBuf {
-        self.root.join("checkpoints").join("latest")
+        self.checkpoint("latest")
     }
     /// The weights kept at the end of epoch `epoch` (`train.keep_every`),
     /// counted from 1 like the epochs a run reports.
     pub fn kept(&self, epoch: u64) -> PathBuf {
-        self.root.join("checkpoints").join(format!("epoch-{epoch}"))
+        self.checkpoint(&format!("epoch-{epoch}"))
     }
     /// Best checkpoint by the epoch-mean training loss.
     pub fn best(&self) -> PathBuf {
-        self.root.join("checkpoints").join("best")
+        self.checkpoint("best")
     }
     /// Loads the run's config.
     pub fn load_config(&self) -> Result<Config> {

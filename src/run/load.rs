@@ -93,24 +93,21 @@ pub fn load_model_at(
 ) -> Result<(Config, CaVae, String)> {
     let cfg = run.load_config()?;
     let dir = match name {
-        Some(n) => {
-            let dir = run.root.join("checkpoints").join(n);
-            if !checkpoint::exists(&dir) {
-                return Err(Error::invalid(
-                    "--checkpoint",
-                    format!("{}: no checkpoint here", dir.display()),
-                ));
-            }
-            dir
-        }
+        Some(n) => run.checkpoint(n),
         None if checkpoint::exists(&run.best()) => run.best(),
         None => run.latest(),
     };
     if !checkpoint::exists(&dir) {
-        return Err(Error::invalid(
-            run.root.display().to_string(),
-            "no checkpoint in this run folder (train it first)",
-        ));
+        return Err(match name {
+            Some(_) => Error::invalid(
+                "--checkpoint",
+                format!("{}: no checkpoint here", dir.display()),
+            ),
+            None => Error::invalid(
+                run.root.display().to_string(),
+                "no checkpoint in this run folder (train it first)",
+            ),
+        });
     }
     let model = new_model(&cfg, device)?;
     let (model, _, _) = checkpoint::load(&dir, model, None)?;
