@@ -266,8 +266,26 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
         assert!(v.get(key).is_some(), "summary.json lacks {key}");
     }
     assert!(v["results"][0]["final_error"].is_array());
+    assert!(a.checkpoint.ends_with("best"), "{}", a.checkpoint);
+    // Another checkpoint by name: its own folder, named in the summary.
+    let (l, _) = control_run(
+        &run,
+        &ControlRequest {
+            steps: Some(2),
+            checkpoint: Some("latest".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(l.checkpoint.ends_with("latest"), "{}", l.checkpoint);
+    assert!(run.root.join("control-latest/summary.json").is_file());
     // Bad tasks: wrong lengths and non-finite values name the flag.
     let bad = |req: ControlRequest| control_run(&run, &req).unwrap_err().to_string();
+    let e = bad(ControlRequest {
+        checkpoint: Some("epoch-99".into()),
+        ..Default::default()
+    });
+    assert!(e.contains("--checkpoint") && e.contains("epoch-99"), "{e}");
     let e = bad(ControlRequest {
         start: Some(vec![0.0, 1.0, 2.0]),
         ..Default::default()
@@ -491,6 +509,7 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
                 truth: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
                 det_learned: Some(det_learned),
                 det_true: Some(1.0),
+                alignment: None,
             }),
             reference: None,
             horizon: None,
@@ -546,4 +565,35 @@ fn the_truth_read_off_mujoco_controls_like_the_closed_form_one() {
         let ep = auto_swing_up(kind, &mujoco);
         assert!(ep.success, "{kind}: final error {:?}", ep.final_error);
     }
+}
+
+#[test]
+fn the_alignment_of_a_learned_response_is_one_up_to_scale_and_not_positive_when_a_command_is_lost()
+{
+    use lagvae::eval::physics::alignment;
+    use nalgebra::DMatrix;
+    let truth = DMatrix::from_row_slice(2, 2, &[3.077, -1.154, -3.297, 2.308]);
+    // Any common factor of M and g cancels: the truth times 0.4 is aligned.
+    let a = alignment(&(&truth * 0.4), &truth).unwrap();
+    assert!((a - 1.0).abs() < 1e-12, "{a}");
+    // One input's effect reversed: some command is realised backwards.
+    let mut flipped = truth.clone();
+    flipped.column_mut(1).neg_mut();
+    assert!(alignment(&flipped, &truth).unwrap() < 0.0);
+    // The controllable cartpole-epoch27 and the constant-g fine-tune at
+    // epoch 29 (results/cartpole_input_matrix.md): the second has the
+    // truth's sign of det, and still loses a command.
+    let e27 = DMatrix::from_row_slice(2, 2, &[4.045, -1.478, -3.351, 2.680]);
+    let a27 = alignment(&e27, &truth).unwrap();
+    assert!(a27 > 0.6 && a27 < 1.0, "{a27}");
+    let gconst = DMatrix::from_row_slice(2, 2, &[2.92, -2.41, -0.19, 3.46]);
+    assert!(gconst.determinant() > 0.0);
+    assert!(alignment(&gconst, &truth).unwrap() < 0.0);
+    // Not square, or singular: no alignment.
+    assert!(alignment(
+        &DMatrix::from_element(2, 1, 1.0),
+        &DMatrix::from_element(2, 1, 1.0)
+    )
+    .is_none());
+    assert!(alignment(&DMatrix::zeros(2, 2), &truth).is_none());
 }

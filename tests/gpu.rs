@@ -517,7 +517,7 @@ fn the_ops_of_the_two_dof_lagrangian_match_flex() {
             &format!("{name} derivative"),
             op_gaps(&[b * n, b * n, b * n], |x| {
                 let dev = x[0].device();
-                let parts = small_parts(d, n, &dev);
+                let parts = small_parts(&emb, &dev);
                 let q = x[0].clone().reshape([b, n]);
                 let z = Tensor::cat(vec![emb.embed(q), x[1].clone().reshape([b, n])], 1);
                 derivative(&parts, &emb, z, x[2].clone().reshape([b, n])).reshape([b * (d + n)])
@@ -655,7 +655,7 @@ fn the_two_dof_dynamics_parameters_gradients_match_flex() {
         let u: Vec<f32> = (0..b * n).map(|_| r.random_range(-1.0..1.0)).collect();
         for steps in [0usize, 1, 4] {
             let run = |dev: &Device| {
-                let parts = small_parts(d, n, dev);
+                let parts = small_parts(&emb, dev);
                 let t =
                     |v: &Vec<f32>| Tensor::<2>::from_data(TensorData::new(v.clone(), [b, n]), dev);
                 let z = Tensor::cat(vec![emb.embed(t(&q)), t(&qd)], 1);
@@ -688,8 +688,11 @@ const TWO_DOF: [(&str, [lagvae::system::CoordKind; 2]); 2] = {
     [("cartpole", [Position, Angle]), ("acrobot", [Angle, Angle])]
 };
 
-/// Small learned M, V and g nets of an n-DOF system on an embedding of size d.
-fn small_parts(d: usize, n: usize, device: &Device) -> lagvae::model::lagrangian::LearnedParts {
+/// Small learned M, V and g nets of a fully actuated system of embedding `emb`.
+fn small_parts(
+    emb: &lagvae::model::lagrangian::Embedding,
+    device: &Device,
+) -> lagvae::model::lagrangian::LearnedParts {
     use lagvae::model::init::InitRng;
     use lagvae::model::lagrangian::{InputMatrix, LearnedParts, PartsHidden};
     let hidden = PartsHidden {
@@ -698,8 +701,8 @@ fn small_parts(d: usize, n: usize, device: &Device) -> lagvae::model::lagrangian
         input: 16,
     };
     LearnedParts::new(
-        d,
-        (n, n),
+        emb,
+        emb.n(),
         hidden,
         InputMatrix::Learned,
         &mut InitRng::seeded(3),

@@ -155,8 +155,8 @@ fn nets() -> (LearnedParts, Embedding) {
     };
     (
         LearnedParts::new(
-            emb.dim(),
-            (2, 2),
+            &emb,
+            2,
             hidden,
             InputMatrix::Learned,
             &mut lagvae::model::init::InitRng::seeded(0),

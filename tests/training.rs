@@ -317,9 +317,20 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
         assert_eq!(p.input_kind(), InputMatrix::Constant);
         p.input_matrix(e).into_data().try_to_vec::<f32>().unwrap()
     };
-    // The g net at one fixed input: what the learned g(q) gives there.
+    // The g net at the origin: what the learned g(q) of the same weights
+    // gives at q = 0, e = (r, cos phi, sin phi) = (0, 1, 0).
     let start = g(&fresh, [0.3, 1.0, 0.0]);
     assert_eq!(start, g(&fresh, [-0.8, -0.6, 0.8]));
+    let mut learned_sets = sets.clone();
+    learned_sets.push("model.input_matrix=learned".into());
+    let learned = new_model(&Config::load_layers(&layers, &learned_sets).unwrap(), &dev).unwrap();
+    let at = |e: [f32; 3]| {
+        let e = Tensor::<2>::from_data(burn::tensor::TensorData::new(e.to_vec(), [1, 3]), &dev);
+        let p = learned.parts().expect("Lagrangian");
+        p.input_matrix(e).into_data().try_to_vec::<f32>().unwrap()
+    };
+    assert_eq!(start, at([0.0, 1.0, 0.0]));
+    assert_ne!(start, at([1.0, 1.0, 1.0]));
     let run = RunDir::new(dir.path().join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
     let log = read_log(&run);

@@ -31,6 +31,11 @@ enum GainSet {
 pub struct ControlArgs {
     /// A run folder (or a pretrained model folder).
     run: PathBuf,
+    /// Which checkpoint of RUN/checkpoints: best, latest or epoch-N (kept
+    /// with train.keep_every); default best, else latest. The episodes go
+    /// to RUN/control-NAME.
+    #[arg(long, value_name = "NAME")]
+    checkpoint: Option<String>,
     /// Start state, comma-separated [q, qdot] (or q alone, at rest);
     /// default: the config's control.start.
     #[arg(long, value_name = "STATE", allow_hyphen_values = true)]
@@ -100,6 +105,7 @@ pub fn control(a: ControlArgs) -> Result<()> {
         starts: a.starts,
         seed: a.seed,
         dir: None,
+        checkpoint: a.checkpoint.clone(),
         kp: vector("--kp", &a.kp)?,
         kd: vector("--kd", &a.kd)?,
         gains: match a.gains {
@@ -127,7 +133,8 @@ pub fn control(a: ControlArgs) -> Result<()> {
         device: a.device,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
-    let log = RunLog::open(&mode, &run.root.join("control").join("run.rrd"))?;
+    let dir = lagvae::control::default_dir(&run, a.checkpoint.as_deref());
+    let log = RunLog::open(&mode, &dir.join("run.rrd"))?;
     if let Some(n) = &log.note {
         eprintln!("{n}");
     }
@@ -157,8 +164,11 @@ pub fn control(a: ControlArgs) -> Result<()> {
     if summary.results.len() > 5 {
         say!("... {} more", summary.results.len() - 5);
     }
-    if let Some(w) = lagvae::eval::orientation_warning(&run.root, &summary.goal) {
-        eprintln!("warning: {w}");
+    // RUN/eval.json speaks of the run's default checkpoint only.
+    if a.checkpoint.is_none() {
+        if let Some(w) = lagvae::eval::orientation_warning(&run.root, &summary.goal) {
+            eprintln!("warning: {w}");
+        }
     }
     let fmt = |v: &[f64]| {
         v.iter()
@@ -182,9 +192,6 @@ pub fn control(a: ControlArgs) -> Result<()> {
         },
         summary.criterion
     );
-    say!(
-        "every episode: {}",
-        run.root.join("control").join("summary.json").display()
-    );
+    say!("every episode: {}", dir.join("summary.json").display());
     Ok(())
 }

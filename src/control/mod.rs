@@ -79,8 +79,12 @@ pub struct ControlRequest {
     pub starts: Option<usize>,
     /// Seed of the random starts.
     pub seed: u64,
-    /// Output folder (default: RUN/control).
+    /// Output folder (default: RUN/control, or RUN/control-NAME with a
+    /// `checkpoint`).
     pub dir: Option<std::path::PathBuf>,
+    /// Which checkpoint of RUN/checkpoints (best, latest or epoch-N; default
+    /// best, else latest).
+    pub checkpoint: Option<String>,
     /// Proportional gains (default: those of `gains`).
     pub kp: Option<Vec<f64>>,
     /// Derivative gains (default: those of `gains`).
@@ -120,6 +124,9 @@ pub struct StartResult {
 pub struct ControlSummary {
     /// System.
     pub system: String,
+    /// The checkpoint controlled (its folder).
+    #[serde(default)]
+    pub checkpoint: String,
     /// Goal configuration q*.
     pub goal: Vec<f64>,
     /// Which gains: `paper`, `tuned` or `auto`.
@@ -192,6 +199,15 @@ pub fn check_fully_actuated(spec: &SystemSpec) -> Result<()> {
 /// Episodes kept in full (strip, GIF, JSON) when many starts are run.
 const KEPT_EPISODES: usize = 3;
 
+/// Where `lagvae control` writes when not told: RUN/control, or
+/// RUN/control-NAME for checkpoint NAME.
+pub fn default_dir(run: &crate::run::RunDir, checkpoint: Option<&str>) -> std::path::PathBuf {
+    match checkpoint {
+        Some(name) => run.root.join(format!("control-{name}")),
+        None => run.root.join("control"),
+    }
+}
+
 /// Runs `lagvae control` on a trained run: the goal image encoded, then
 /// one episode from the start (or `starts` random ones), writing
 /// RUN/control/ files. Returns the summary and the episodes.
@@ -200,7 +216,8 @@ pub fn control_run(
     req: &ControlRequest,
 ) -> Result<(ControlSummary, Vec<Episode>)> {
     let device = req.device.plain()?;
-    let (cfg, model, _) = crate::run::load_model(run, &device)?;
+    let (cfg, model, checkpoint) =
+        crate::run::load_model_at(run, req.checkpoint.as_deref(), &device)?;
     let settings = cfg.control_settings()?;
     let spec = cfg.system.spec();
     check_fully_actuated(spec)?;
@@ -274,7 +291,10 @@ pub fn control_run(
         Some(k) => random_starts(spec, k, req.seed),
         None => vec![start],
     };
-    let dir = req.dir.clone().unwrap_or_else(|| run.root.join("control"));
+    let dir = req
+        .dir
+        .clone()
+        .unwrap_or_else(|| default_dir(run, req.checkpoint.as_deref()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let (mut episodes, mut results, mut files) = (Vec::new(), Vec::new(), Vec::new());
     for (i, s) in starts.iter().enumerate() {
@@ -301,6 +321,7 @@ pub fn control_run(
     let successes = results.iter().filter(|r| r.success).count();
     let summary = ControlSummary {
         system: spec.name.to_string(),
+        checkpoint,
         goal,
         gain_set: match req.gains {
             GainChoice::Auto { omega, zeta } => format!("auto (omega {omega}, zeta {zeta})"),

@@ -111,9 +111,26 @@ pub fn input_response(
         at: q.to_vec(),
         det_learned: det(&learned),
         det_true: det(&truth),
+        alignment: alignment(&learned, &truth),
         learned: rows(&learned),
         truth: rows(&truth),
     }
+}
+
+/// min over unit x of x . P x / |P|_2 for P = truth learned^-1: how much of
+/// an acceleration the controller commands through the learned response the
+/// plant realises along it, at worst; 1 when P is a positive multiple of the
+/// identity, <= 0 when some command is not realised or reversed. None where
+/// the response is not square or the learned one is singular.
+pub fn alignment(learned: &DMatrix<f64>, truth: &DMatrix<f64>) -> Option<f64> {
+    if !learned.is_square() {
+        return None;
+    }
+    let p = truth * learned.clone().try_inverse()?;
+    let sym = (&p + p.transpose()) * 0.5;
+    let lowest = sym.symmetric_eigenvalues().min();
+    let norm = p.singular_values().max();
+    (norm > 0.0 && lowest.is_finite()).then(|| lowest / norm)
 }
 
 /// A warning for a controller aimed at `goal`, when the run's saved

@@ -218,6 +218,12 @@ impl EvalReport {
                 };
                 line!(out, "  det learned {a:+.3}, true {b:+.3}: {verdict}");
             }
+            if let Some(a) = ir.alignment {
+                line!(
+                    out,
+                    "  alignment {a:+.3} (min over directions of what a commanded acceleration becomes along itself, per its size; 1 = the true response up to scale, <= 0 = some command lost or reversed)"
+                );
+            }
         }
         out
     }
@@ -242,6 +248,13 @@ pub struct InputResponse {
     pub det_learned: Option<f64>,
     /// det of the true response (square systems).
     pub det_true: Option<f64>,
+    /// How well the learned response stands in for the true one in the
+    /// controller: min over unit x of x . P x / |P| with P = true times
+    /// learned^-1, what a commanded acceleration becomes (1 at best, <= 0
+    /// when some command is lost or reversed; square systems; absent from
+    /// reports written before it).
+    #[serde(default)]
+    pub alignment: Option<f64>,
 }
 
 impl InputResponse {

@@ -301,8 +301,8 @@ impl CaVae {
         // The checkpoints' layout has the Lagrangian nets in every model, so
         // a model with MLP dynamics carries them unused.
         let parts = LearnedParts::new(
-            emb.dim(),
-            (emb.n(), spec.control_dim()),
+            &emb,
+            spec.control_dim(),
             cfg.dynamics_hidden,
             cfg.input_matrix,
             rng,

@@ -49,6 +49,17 @@ impl Embedding {
         &self.kinds
     }
 
+    /// e(0) [d]: (1, 0) per angle, 0 per position.
+    pub fn origin(&self) -> Vec<f32> {
+        self.kinds
+            .iter()
+            .flat_map(|k| match k {
+                CoordKind::Angle => vec![1.0, 0.0],
+                CoordKind::Position => vec![0.0],
+            })
+            .collect()
+    }
+
     /// Offset of coordinate j in e.
     pub fn offset(&self, j: usize) -> usize {
         Embedding::new(&self.kinds[..j]).dim()
@@ -164,6 +175,9 @@ pub struct LearnedParts {
     input: Mlp,
     #[module(skip)]
     input_kind: InputMatrix,
+    /// e(0), where a constant g is read.
+    #[module(skip)]
+    origin: Vec<f32>,
     #[module(skip)]
     n: usize,
     #[module(skip)]
@@ -179,11 +193,12 @@ pub enum InputMatrix {
     Learned,
     /// One learned n x m matrix, the same at every q: the truth for motors on
     /// the joints (MuJoCo's joint transmission: g is the gear), as on every
-    /// system shipped here. It is the g net at one fixed input (all ones),
-    /// so it learns at the net's pace and the weights keep their layout (a
-    /// bare n x m parameter, which Adam moves by about the learning rate a
-    /// step at most, was still near its zero start after 830 steps on the
-    /// cartpole: results/cartpole_input_matrix.md).
+    /// system shipped here. It is the g net at the origin, g(e(q = 0)), so
+    /// it learns at the net's pace, the weights keep their layout, and a run
+    /// started from a g(q) model's weights starts from that model's g at
+    /// q = 0 (a bare n x m parameter, which Adam moves by about the learning
+    /// rate a step at most, was still near its zero start after 830 steps on
+    /// the cartpole: results/cartpole_input_matrix.md).
     Constant,
 }
 
@@ -200,16 +215,17 @@ pub struct PartsHidden {
 }
 
 impl LearnedParts {
-    /// Nets for an n-DOF system with m inputs on an embedding of size
-    /// `d_in`, g as `input` says.
+    /// Nets for the system of embedding `emb` with m inputs, g as
+    /// `input_matrix` says.
     pub fn new(
-        d_in: usize,
-        (n, m): (usize, usize),
+        emb: &Embedding,
+        m: usize,
         hidden: PartsHidden,
         input_matrix: InputMatrix,
         rng: &mut InitRng,
         device: &Device,
     ) -> Self {
+        let (d_in, n) = (emb.dim(), emb.n());
         let mlp = |h: usize, out: usize, rng: &mut InitRng| {
             Mlp::new(
                 &[d_in, h, h, out],
@@ -228,6 +244,7 @@ impl LearnedParts {
             potential,
             input,
             input_kind: input_matrix,
+            origin: emb.origin(),
             n,
             m,
         }
@@ -257,9 +274,9 @@ impl LagrangianParts for LearnedParts {
         let [b, d] = e.dims();
         match self.input_kind {
             InputMatrix::Constant => {
-                let one = Tensor::<2>::ones([1, d], &e.device());
+                let origin = Tensor::<1>::from_floats(self.origin.as_slice(), &e.device());
                 self.input
-                    .forward(one)
+                    .forward(origin.reshape([1, d]))
                     .reshape([1, self.n, self.m])
                     .expand([b as i64, self.n as i64, self.m as i64])
             }
