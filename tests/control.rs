@@ -388,6 +388,50 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
     std::fs::write(run.config(), wrong.to_yaml()).unwrap();
     let e = bad(tuned(None));
     assert!(e.contains("control.tuned.kd"), "{e}");
+    // Auto gains: the defaults until the config chooses omega, zeta and a
+    // filter for the model (control.auto); the flags still override them.
+    let auto = |omega: Option<f64>| ControlRequest {
+        steps: Some(2),
+        gains: lagvae::control::GainChoice::Auto { omega, zeta: None },
+        ..Default::default()
+    };
+    std::fs::write(run.config(), with.to_yaml()).unwrap();
+    let (s, _) = control_run(&run, &auto(None)).unwrap();
+    assert_eq!(s.gain_set, "auto (omega 5, zeta 0.7)");
+    assert_eq!(s.velocity_filter, None);
+    let filter = lagvae::run::config::FilterConfig {
+        alpha: 0.3,
+        beta: 0.1,
+        predict: Prediction::Learned,
+    };
+    let mut chosen = with.clone();
+    chosen.control.as_mut().unwrap().auto = Some(lagvae::run::config::AutoSettings {
+        omega: 6.0,
+        zeta: 1.0,
+        filter: Some(filter),
+        note: "test".into(),
+    });
+    std::fs::write(run.config(), chosen.to_yaml()).unwrap();
+    let (s, _) = control_run(&run, &auto(None)).unwrap();
+    assert_eq!(s.gain_set, "auto (omega 6, zeta 1)");
+    assert_eq!(s.gains.kp, vec![36.0, 36.0]);
+    assert_eq!(
+        s.velocity_filter,
+        Some(lagvae::control::VelocityFilter(filter))
+    );
+    let (s, _) = control_run(&run, &auto(Some(4.0))).unwrap();
+    assert_eq!(s.gain_set, "auto (omega 4, zeta 1)");
+    chosen
+        .control
+        .as_mut()
+        .unwrap()
+        .auto
+        .as_mut()
+        .unwrap()
+        .omega = -1.0;
+    std::fs::write(run.config(), chosen.to_yaml()).unwrap();
+    let e = bad(auto(None));
+    assert!(e.contains("control.auto"), "{e}");
 }
 
 #[test]

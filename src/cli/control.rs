@@ -65,14 +65,17 @@ pub struct ControlArgs {
     /// model at the goal (auto).
     #[arg(long, value_enum, default_value = "paper")]
     gains: GainSet,
-    /// Closed-loop natural frequency of --gains auto, rad/s.
-    #[arg(long, default_value_t = lagvae::control::AUTO_OMEGA)]
-    omega: f64,
-    /// Closed-loop damping ratio of --gains auto.
-    #[arg(long, default_value_t = lagvae::control::AUTO_ZETA)]
-    zeta: f64,
+    /// Closed-loop natural frequency of --gains auto, rad/s (default: the
+    /// config's control.auto.omega, else 5).
+    #[arg(long)]
+    omega: Option<f64>,
+    /// Closed-loop damping ratio of --gains auto (default: the config's
+    /// control.auto.zeta, else 0.7).
+    #[arg(long)]
+    zeta: Option<f64>,
     /// Velocities from an alpha-beta filter of the encodings (the paper's:
-    /// their plain difference; default: control.tuned.filter with --gains tuned).
+    /// their plain difference; default: control.tuned.filter with --gains
+    /// tuned, control.auto.filter with --gains auto).
     #[arg(long, value_name = "ALPHA,BETA")]
     filter: Option<String>,
     /// How --filter predicts the track one step: at constant velocity, or by

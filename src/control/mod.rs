@@ -38,12 +38,13 @@ pub enum GainChoice {
     /// The config's control.tuned gains and filter, tuned for one model.
     Tuned,
     /// Derived from the learned M at the encoded goal ([`Gains::auto`]):
-    /// closed-loop natural frequency omega (rad/s) and damping ratio zeta.
+    /// closed-loop natural frequency omega (rad/s) and damping ratio zeta;
+    /// None: the config's `control.auto`, else [`AUTO_OMEGA`], [`AUTO_ZETA`].
     Auto {
         /// Natural frequency, rad/s.
-        omega: f64,
+        omega: Option<f64>,
         /// Damping ratio.
-        zeta: f64,
+        zeta: Option<f64>,
     },
 }
 
@@ -57,11 +58,11 @@ impl GainChoice {
         }
     }
 
-    /// Auto gains with the default frequency and damping.
+    /// Auto gains as the run's config chooses them, else the defaults.
     pub fn auto() -> Self {
         Self::Auto {
-            omega: AUTO_OMEGA,
-            zeta: AUTO_ZETA,
+            omega: None,
+            zeta: None,
         }
     }
 }
@@ -247,6 +248,7 @@ pub fn control_run(
     let learned = LearnedControl::new(&model, &device)?;
     let mut sim = Simulator::new(spec)?;
     let mut observer = ImageObserver::new(&model, &sim, &device, None)?;
+    let mut auto_used = None;
     let (mut gains, filter) = match req.gains {
         GainChoice::Paper => (Gains::diagonal(settings.kp, settings.kd), None),
         GainChoice::Tuned => {
@@ -262,15 +264,22 @@ pub fn control_run(
             (Gains::diagonal(t.kp, t.kd), t.filter)
         }
         GainChoice::Auto { omega, zeta } => {
+            let chosen = settings.auto.as_ref();
+            let omega = omega.or(chosen.map(|a| a.omega)).unwrap_or(AUTO_OMEGA);
+            let zeta = zeta.or(chosen.map(|a| a.zeta)).unwrap_or(AUTO_ZETA);
             if !(omega.is_finite() && omega > 0.0 && zeta.is_finite() && zeta >= 0.0) {
                 return Err(Error::invalid(
                     "--omega",
                     format!("auto gains need omega > 0 and zeta >= 0, got {omega} and {zeta}"),
                 ));
             }
+            auto_used = Some((omega, zeta));
             // M at the goal as the controller sees it: the encoded goal image.
             let q_goal = observer.goal(&mut sim, &goal)?;
-            (Gains::auto(&learned, &q_goal, omega, zeta), None)
+            (
+                Gains::auto(&learned, &q_goal, omega, zeta),
+                chosen.and_then(|a| a.filter),
+            )
         }
     };
     if let Some(kp) = &req.kp {
@@ -324,8 +333,10 @@ pub fn control_run(
         checkpoint,
         goal,
         gain_set: match req.gains {
-            GainChoice::Auto { omega, zeta } => format!("auto (omega {omega}, zeta {zeta})"),
-            g => g.name().to_string(),
+            g => match auto_used {
+                Some((omega, zeta)) => format!("auto (omega {omega}, zeta {zeta})"),
+                None => g.name().to_string(),
+            },
         },
         gains,
         velocity_filter: filter,

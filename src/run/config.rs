@@ -46,6 +46,27 @@ pub struct ControlConfig {
     /// paper's gains, so a model may need its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tuned: Option<TunedGains>,
+    /// The closed-loop frequency, damping and filter of `--gains auto`
+    /// chosen for one trained model (absent: the defaults, for every
+    /// system the same, and no filter).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto: Option<AutoSettings>,
+}
+
+/// The settings of `--gains auto` chosen for one trained model, and how.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutoSettings {
+    /// Closed-loop natural frequency, rad/s.
+    pub omega: f64,
+    /// Closed-loop damping ratio.
+    pub zeta: f64,
+    /// Velocities from an alpha-beta filter of the encodings (absent: their
+    /// plain difference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<FilterConfig>,
+    /// How they were chosen (the command, the starts they were chosen on).
+    pub note: String,
 }
 
 /// Gains chosen for one trained model, and how they were chosen.
@@ -116,6 +137,7 @@ impl ControlConfig {
             kd: d.kd.to_vec(),
             steps: 100,
             tuned: None,
+            auto: None,
         }
     }
 }
@@ -391,6 +413,20 @@ impl Config {
                 spec.check_per_coordinate("control.tuned.kd", &t.kd, "values")?;
                 if let Some(f) = &t.filter {
                     f.check("control.tuned.filter")?;
+                }
+            }
+            if let Some(a) = &c.auto {
+                if !(a.omega.is_finite() && a.omega > 0.0 && a.zeta.is_finite() && a.zeta >= 0.0) {
+                    return Err(Error::invalid(
+                        "control.auto",
+                        format!(
+                            "need omega > 0 and zeta >= 0, got {} and {}",
+                            a.omega, a.zeta
+                        ),
+                    ));
+                }
+                if let Some(f) = &a.filter {
+                    f.check("control.auto.filter")?;
                 }
             }
         }
