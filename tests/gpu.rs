@@ -648,7 +648,6 @@ fn the_two_dof_dynamics_parameters_gradients_match_flex() {
     let (b, n) = (8usize, 2usize);
     for (name, kinds) in TWO_DOF {
         let emb = Embedding::new(&kinds);
-        let d = emb.dim();
         let mut r = common::rng(9);
         let q: Vec<f32> = (0..b * n).map(|_| r.random_range(-1.0..1.0)).collect();
         let qd: Vec<f32> = (0..b * n).map(|_| r.random_range(-1.0..1.0)).collect();

@@ -332,11 +332,9 @@ pub fn control_run(
         system: spec.name.to_string(),
         checkpoint,
         goal,
-        gain_set: match req.gains {
-            g => match auto_used {
-                Some((omega, zeta)) => format!("auto (omega {omega}, zeta {zeta})"),
-                None => g.name().to_string(),
-            },
+        gain_set: match auto_used {
+            Some((omega, zeta)) => format!("auto (omega {omega}, zeta {zeta})"),
+            None => req.gains.name().to_string(),
         },
         gains,
         velocity_filter: filter,
