@@ -230,7 +230,7 @@ impl Report<'_> {
         );
         let _ = writeln!(
         md,
-        "Random starts from the data distribution (seed 0), with the paper's gains, with gains derived from the learned mass matrix at the goal (`--gains auto`, docs/control.md) and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+        "Random starts from the data distribution (seed 0), with the paper's gains, with gains derived from the learned mass matrix at the goal (`--gains auto`, docs/control.md; with the frequency, damping and filter a model's config chose for it in `control.auto`, else the defaults) and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
     );
         let _ = writeln!(md, "| system | gains | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|---|");
         for r in results {
@@ -248,7 +248,7 @@ impl Report<'_> {
                     .join(&row.dir)
                     .join("summary.json");
                 let gains = format!(
-                    "{} (Kp {:?}, Kd {:?}{})",
+                    "{} (Kp {:?}, Kd {:?}{}{})",
                     s.gain_set,
                     s.gains.kp,
                     s.gains.kd,
@@ -256,6 +256,13 @@ impl Report<'_> {
                         ", x M(q*)"
                     } else {
                         ""
+                    },
+                    match &s.velocity_filter {
+                        Some(f) => format!(
+                            "; filter alpha {}, beta {}, {:?}",
+                            f.0.alpha, f.0.beta, f.0.predict
+                        ),
+                        None => String::new(),
                     }
                 );
                 let _ = writeln!(
