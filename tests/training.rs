@@ -380,6 +380,19 @@ fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--checkpoint") && e.contains("epoch-7"), "{e}");
+    // Windows of another length than training's, for the paper's 5 frames.
+    let with_window = |w: usize| lagvae::eval::EvalOptions {
+        window: Some(w),
+        ..opts("latest")
+    };
+    let short = lagvae::eval::evaluate_with(&run, &with_window(2), &eval_device()).unwrap();
+    assert_eq!(short.window, 2);
+    assert_ne!(latest.window, 2);
+    assert_ne!(short.test_mse, latest.test_mse);
+    let e = lagvae::eval::evaluate_with(&run, &with_window(1), &eval_device())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--window"), "{e}");
     // Keeping epochs is no part of what was trained: a resume may change it.
     cfg.train.keep_every = None;
     cfg.train.epochs = 4;

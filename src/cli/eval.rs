@@ -24,6 +24,10 @@ pub struct EvalArgs {
     /// the config's eval.horizon.steps); 0 leaves them out.
     #[arg(long, value_name = "N")]
     horizon_steps: Option<usize>,
+    /// Frames of the MSE windows (default: the config's train.t_pred + 1;
+    /// 5 is the paper's, for a run trained on longer windows).
+    #[arg(long, value_name = "N")]
+    window: Option<usize>,
     /// Where the model computes: cpu or gpu.
     #[arg(long, default_value = "cpu", value_name = "DEVICE")]
     device: lagvae::run::DeviceChoice,
@@ -49,6 +53,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         integrator,
         checkpoint: a.checkpoint.clone(),
         horizon_steps: a.horizon_steps,
+        window: a.window,
     };
     let r = lagvae::eval::evaluate_with(&run, &opts, &a.device.plain()?)?;
     let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));

@@ -14,7 +14,7 @@ pub use mse::*;
 pub use physics::*;
 pub use report::*;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::integrate::Integrator;
 use crate::run::{eval_device, load_model_at, load_split_or_generate, RunDir};
 use crate::sim::truth::TrueModel;
@@ -31,6 +31,9 @@ pub struct EvalOptions {
     pub checkpoint: Option<String>,
     /// Steps of the long rollouts (default: `eval.horizon.steps`; 0: none).
     pub horizon_steps: Option<usize>,
+    /// Frames of the MSE windows (default: `train.t_pred` + 1; the paper's
+    /// 5 makes a run trained on longer windows comparable).
+    pub window: Option<usize>,
 }
 
 /// Evaluates a run (on the data folder of its config, or `data`).
@@ -59,9 +62,18 @@ pub fn evaluate_with(
     if let Some(s) = opts.horizon_steps {
         cfg.eval.horizon.steps = s;
     }
+    let len = match opts.window {
+        Some(w) if w < 2 => {
+            return Err(Error::invalid(
+                "--window",
+                format!("needs at least 2 frames (one rolled out), got {w}"),
+            ))
+        }
+        Some(w) => w,
+        None => cfg.train.t_pred + 1,
+    };
     let train = load_split_or_generate(&cfg, "train")?;
     let test = load_split_or_generate(&cfg, "test")?;
-    let len = cfg.train.t_pred + 1;
     let method = cfg.eval.integrator;
     let on_train = mse_breakdown(&model, &train, len, method, &device);
     let on_test = mse_breakdown(&model, &test, len, method, &device);
