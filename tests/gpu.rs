@@ -703,7 +703,7 @@ fn small_parts(
         emb,
         emb.n(),
         hidden,
-        InputMatrix::Learned,
+        (InputMatrix::Learned, &[]),
         &mut InitRng::seeded(3),
         device,
     )

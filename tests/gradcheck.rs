@@ -158,7 +158,7 @@ fn nets() -> (LearnedParts, Embedding) {
             &emb,
             2,
             hidden,
-            InputMatrix::Learned,
+            (InputMatrix::Learned, &[]),
             &mut lagvae::model::init::InitRng::seeded(0),
             &device(),
         ),

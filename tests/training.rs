@@ -351,6 +351,80 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
     assert!(e.contains("model.input_matrix"), "{e}");
 }
 
+fn floats(d: burn::tensor::TensorData) -> Vec<f32> {
+    d.try_to_vec::<f32>().unwrap()
+}
+
+#[test]
+fn an_ignorable_coordinate_is_hidden_from_m_and_v() {
+    // model.ignorable: [r] (a flat track): M, V and g do not depend on r,
+    // and their derivatives along r are zero.
+    use lagvae::model::lagrangian::LagrangianParts;
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
+    let layers = Config::variant_layers(Path::new("configs"), "cartpole", "cavae").unwrap();
+    let mut sets = common::tiny_model_sets(&data);
+    sets.push("model.ignorable=[r]".into());
+    let cfg = Config::load_layers(&layers, &sets).unwrap();
+    let dev = eval_device();
+    let model = new_model(&cfg, &dev).unwrap();
+    let emb = model.embedding();
+    let p = model.parts().expect("Lagrangian");
+    let at = |r: f32| {
+        let q = Tensor::<2>::from_data(burn::tensor::TensorData::new(vec![r, 0.7], [1, 2]), &dev);
+        let e = emb.embed(q);
+        let t = emb.tangents(e.clone());
+        let (m, dm) = p.mass_jvp(e.clone(), t.clone());
+        let (v, dv) = p.potential_jvp(e.clone(), t);
+        let g = p.input_matrix(e);
+        (
+            floats(m.into_data()),
+            floats(dm.into_data()),
+            floats(v.into_data()),
+            floats(dv.into_data()),
+            floats(g.into_data()),
+        )
+    };
+    let (a, b) = (at(-1.5), at(0.9));
+    assert_eq!(a, b, "nothing depends on r");
+    // dM/dr and dV/dr (the first tangent) are zero; along phi they are not.
+    let (_, dm, _, dv, _) = a;
+    let half = dm.len() / 2;
+    assert!(dm[..half].iter().all(|&x| x == 0.0), "{dm:?}");
+    assert!(dm[half..].iter().any(|&x| x != 0.0));
+    assert_eq!(dv[0], 0.0);
+    assert_ne!(dv[1], 0.0);
+    // Without it, M and V see r.
+    let plain = new_model(
+        &Config::load_layers(&layers, &common::tiny_model_sets(&data)).unwrap(),
+        &dev,
+    )
+    .unwrap();
+    let q = |r: f32| {
+        let q = Tensor::<2>::from_data(burn::tensor::TensorData::new(vec![r, 0.7], [1, 2]), &dev);
+        floats(
+            plain
+                .parts()
+                .unwrap()
+                .potential(plain.embedding().embed(q))
+                .into_data(),
+        )
+    };
+    assert_ne!(q(-1.5), q(0.9));
+    // A name the system lacks, and a model without M and V, are refused.
+    let mut bad = common::tiny_model_sets(&data);
+    bad.push("model.ignorable=[x]".into());
+    let e = Config::load_layers(&layers, &bad).unwrap_err().to_string();
+    assert!(
+        e.contains("model.ignorable") && e.contains("no coordinate x"),
+        "{e}"
+    );
+    let mut mlp = sets.clone();
+    mlp.push("model.dynamics=mlp".into());
+    let e = Config::load_layers(&layers, &mlp).unwrap_err().to_string();
+    assert!(e.contains("model.ignorable"), "{e}");
+}
+
 #[test]
 fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
     let dir = tempfile::tempdir().unwrap();

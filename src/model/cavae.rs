@@ -300,11 +300,20 @@ impl CaVae {
         });
         // The checkpoints' layout has the Lagrangian nets in every model, so
         // a model with MLP dynamics carries them unused.
+        let ignorable: Vec<usize> = cfg
+            .ignorable
+            .iter()
+            .filter_map(|name| {
+                spec.coordinates
+                    .iter()
+                    .position(|c| c.name == name.as_str())
+            })
+            .collect();
         let parts = LearnedParts::new(
             &emb,
             spec.control_dim(),
             cfg.dynamics_hidden,
-            cfg.input_matrix,
+            (cfg.input_matrix, &ignorable),
             rng,
             device,
         );

@@ -178,6 +178,10 @@ pub struct LearnedParts {
     /// e(0), where a constant g is read.
     #[module(skip)]
     origin: Vec<f32>,
+    /// 0 on the embedding entries of ignorable coordinates, 1 elsewhere;
+    /// None when there are none.
+    #[module(skip)]
+    seen: Option<Vec<f32>>,
     #[module(skip)]
     n: usize,
     #[module(skip)]
@@ -216,12 +220,12 @@ pub struct PartsHidden {
 
 impl LearnedParts {
     /// Nets for the system of embedding `emb` with m inputs, g as
-    /// `input_matrix` says.
+    /// `input_matrix` says, blind to the coordinates `ignorable` (indices).
     pub fn new(
         emb: &Embedding,
         m: usize,
         hidden: PartsHidden,
-        input_matrix: InputMatrix,
+        (input_matrix, ignorable): (InputMatrix, &[usize]),
         rng: &mut InitRng,
         device: &Device,
     ) -> Self {
@@ -245,6 +249,15 @@ impl LearnedParts {
             input,
             input_kind: input_matrix,
             origin: emb.origin(),
+            seen: (!ignorable.is_empty()).then(|| {
+                let mut seen = vec![1.0; d_in];
+                for &j in ignorable {
+                    let width = Embedding::new(&emb.kinds()[j..=j]).dim();
+                    let at = emb.offset(j);
+                    seen[at..at + width].fill(0.0);
+                }
+                seen
+            }),
             n,
             m,
         }
@@ -257,17 +270,41 @@ impl LearnedParts {
 
     /// V(e) [B, 1] alone.
     pub fn potential(&self, e: Tensor<2>) -> Tensor<2> {
-        self.potential.forward(e)
+        self.potential.forward(self.hide(e))
+    }
+
+    /// e with the ignorable coordinates' entries zeroed.
+    fn hide(&self, e: Tensor<2>) -> Tensor<2> {
+        match &self.seen {
+            Some(seen) => {
+                let mask = Tensor::<1>::from_floats(seen.as_slice(), &e.device());
+                e.mul(mask.reshape([1, seen.len()]))
+            }
+            None => e,
+        }
+    }
+
+    /// Tangents [k, B, d] with the ignorable coordinates' entries zeroed:
+    /// d/dq of a net of the hidden e.
+    fn hide_tangents(&self, t: Tensor<3>) -> Tensor<3> {
+        match &self.seen {
+            Some(seen) => {
+                let mask = Tensor::<1>::from_floats(seen.as_slice(), &t.device());
+                t.mul(mask.reshape([1, 1, seen.len()]))
+            }
+            None => t,
+        }
     }
 }
 
 impl LagrangianParts for LearnedParts {
     fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
-        self.mass.forward_jvp(e, t)
+        self.mass.forward_jvp(self.hide(e), self.hide_tangents(t))
     }
 
     fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
-        self.potential.forward_jvp(e, t)
+        self.potential
+            .forward_jvp(self.hide(e), self.hide_tangents(t))
     }
 
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {
@@ -280,7 +317,10 @@ impl LagrangianParts for LearnedParts {
                     .reshape([1, self.n, self.m])
                     .expand([b as i64, self.n as i64, self.m as i64])
             }
-            InputMatrix::Learned => self.input.forward(e).reshape([b, self.n, self.m]),
+            InputMatrix::Learned => self
+                .input
+                .forward(self.hide(e))
+                .reshape([b, self.n, self.m]),
         }
     }
 }

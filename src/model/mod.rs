@@ -112,6 +112,11 @@ pub struct ModelConfig {
     /// MLP: the paper's) or `constant` (one learned matrix: joint motors).
     #[serde(default)]
     pub input_matrix: InputMatrix,
+    /// Ignorable coordinates, by name: the learned M and V (and a learned
+    /// g) do not see them, as the cartpole's Lagrangian does not depend on
+    /// where the cart stands on a flat track (only with the Lagrangian).
+    #[serde(default)]
+    pub ignorable: Vec<String>,
     /// Width of each of HGN's abstract q and p (only with `encoder: hgn`);
     /// its Hamiltonian net's hidden width is `dynamics_hidden.mass`.
     #[serde(default = "default_hgn_latent")]
@@ -216,6 +221,12 @@ impl ModelConfig {
             return Some((
                 "model.input_matrix",
                 "only the Lagrangian dynamics has an input matrix g (use learned, the default)",
+            ));
+        }
+        if !self.ignorable.is_empty() && self.dynamics != DynamicsKind::Lagrangian {
+            return Some((
+                "model.ignorable",
+                "only the Lagrangian dynamics has an M and V to hide coordinates from (leave it empty)",
             ));
         }
         if hgn && self.hgn_latent == 0 {

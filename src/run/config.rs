@@ -395,8 +395,21 @@ impl Config {
                 return Err(Error::invalid(key, why));
             }
         }
+        let spec = self.system.spec();
+        for name in &self.model.ignorable {
+            if !spec.coordinates.iter().any(|c| c.name == name.as_str()) {
+                let names: Vec<&str> = spec.coordinates.iter().map(|c| c.name).collect();
+                return Err(Error::invalid(
+                    "model.ignorable",
+                    format!(
+                        "{}: no coordinate {name} (it has {})",
+                        spec.name,
+                        names.join(", ")
+                    ),
+                ));
+            }
+        }
         if let Some(c) = &self.control {
-            let spec = self.system.spec();
             spec.check_state("control.start", &c.start)?;
             for (key, v) in [
                 ("control.goal", &c.goal),
