@@ -262,14 +262,26 @@ fn a_diverging_run_stops_and_its_last_checkpoint_loads() {
     assert!(st.epoch >= 1);
 }
 
+/// A tiny data set of `system` in `dir`/data (`(trajectories, frames,
+/// seed)`), the config layers of `variant` and the tiny model's overrides
+/// on that data.
+fn tiny_variant(
+    dir: &Path,
+    system: SystemKind,
+    variant: &str,
+    (trajectories, frames, seed): (usize, usize, u64),
+) -> (Vec<std::path::PathBuf>, Vec<String>) {
+    let data = common::tiny_dataset(&dir.join("data"), system, trajectories, frames, seed);
+    let layers = Config::variant_layers(Path::new("configs"), system.name(), variant).unwrap();
+    (layers, common::tiny_model_sets(&data))
+}
+
 #[test]
 fn a_short_hgn_training_lowers_the_loss() {
     // The HGN baseline (configs/variants/hgn.yaml): frame-pair encoder,
     // learned Hamiltonian under leapfrog, whole-image decoder.
     let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 8, 8, 4);
-    let layers = Config::variant_layers(Path::new("configs"), "pendulum", "hgn").unwrap();
-    let mut sets = common::tiny_model_sets(&data);
+    let (layers, mut sets) = tiny_variant(dir.path(), SystemKind::Pendulum, "hgn", (8, 8, 4));
     sets.extend(["train.epochs=4".into(), "train.batch=16".into()]);
     let cfg = Config::load_layers(&layers, &sets).unwrap();
     assert_eq!(
@@ -300,9 +312,7 @@ fn a_constant_input_matrix_is_one_matrix_it_trains_and_its_checkpoint_loads() {
     // model.input_matrix: constant (joint motors: g does not depend on q).
     use lagvae::model::lagrangian::{InputMatrix, LagrangianParts};
     let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 8, 8, 4);
-    let layers = Config::variant_layers(Path::new("configs"), "cartpole", "cavae").unwrap();
-    let mut sets = common::tiny_model_sets(&data);
+    let (layers, mut sets) = tiny_variant(dir.path(), SystemKind::Cartpole, "cavae", (8, 8, 4));
     sets.extend([
         "train.epochs=3".into(),
         "train.batch=16".into(),
@@ -361,9 +371,8 @@ fn an_ignorable_coordinate_is_hidden_from_m_and_v() {
     // and their derivatives along r are zero.
     use lagvae::model::lagrangian::LagrangianParts;
     let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
-    let layers = Config::variant_layers(Path::new("configs"), "cartpole", "cavae").unwrap();
-    let mut sets = common::tiny_model_sets(&data);
+    let (layers, plain_sets) = tiny_variant(dir.path(), SystemKind::Cartpole, "cavae", (4, 6, 3));
+    let mut sets = plain_sets.clone();
     sets.push("model.ignorable=[r]".into());
     let cfg = Config::load_layers(&layers, &sets).unwrap();
     let dev = eval_device();
@@ -395,11 +404,7 @@ fn an_ignorable_coordinate_is_hidden_from_m_and_v() {
     assert_eq!(dv[0], 0.0);
     assert_ne!(dv[1], 0.0);
     // Without it, M and V see r.
-    let plain = new_model(
-        &Config::load_layers(&layers, &common::tiny_model_sets(&data)).unwrap(),
-        &dev,
-    )
-    .unwrap();
+    let plain = new_model(&Config::load_layers(&layers, &plain_sets).unwrap(), &dev).unwrap();
     let q = |r: f32| {
         let q = Tensor::<2>::from_data(burn::tensor::TensorData::new(vec![r, 0.7], [1, 2]), &dev);
         floats(
@@ -412,7 +417,7 @@ fn an_ignorable_coordinate_is_hidden_from_m_and_v() {
     };
     assert_ne!(q(-1.5), q(0.9));
     // A name the system lacks, and a model without M and V, are refused.
-    let mut bad = common::tiny_model_sets(&data);
+    let mut bad = plain_sets.clone();
     bad.push("model.ignorable=[x]".into());
     let e = Config::load_layers(&layers, &bad).unwrap_err().to_string();
     assert!(

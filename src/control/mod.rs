@@ -267,12 +267,7 @@ pub fn control_run(
             let chosen = settings.auto.as_ref();
             let omega = omega.or(chosen.map(|a| a.omega)).unwrap_or(AUTO_OMEGA);
             let zeta = zeta.or(chosen.map(|a| a.zeta)).unwrap_or(AUTO_ZETA);
-            if !(omega.is_finite() && omega > 0.0 && zeta.is_finite() && zeta >= 0.0) {
-                return Err(Error::invalid(
-                    "--omega",
-                    format!("auto gains need omega > 0 and zeta >= 0, got {omega} and {zeta}"),
-                ));
-            }
+            crate::run::config::check_auto_gains("--omega", omega, zeta)?;
             auto_used = Some((omega, zeta));
             // M at the goal as the controller sees it: the encoded goal image.
             let q_goal = observer.goal(&mut sim, &goal)?;

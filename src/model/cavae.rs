@@ -303,11 +303,7 @@ impl CaVae {
         let ignorable: Vec<usize> = cfg
             .ignorable
             .iter()
-            .filter_map(|name| {
-                spec.coordinates
-                    .iter()
-                    .position(|c| c.name == name.as_str())
-            })
+            .filter_map(|name| spec.coordinate_index(name))
             .collect();
         let parts = LearnedParts::new(
             &emb,

@@ -273,38 +273,28 @@ impl LearnedParts {
         self.potential.forward(self.hide(e))
     }
 
-    /// e with the ignorable coordinates' entries zeroed.
-    fn hide(&self, e: Tensor<2>) -> Tensor<2> {
+    /// e [B, d] or tangents [k, B, d] with the ignorable coordinates'
+    /// entries zeroed (a net of the hidden e has zero derivative along them).
+    fn hide<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
         match &self.seen {
             Some(seen) => {
-                let mask = Tensor::<1>::from_floats(seen.as_slice(), &e.device());
-                e.mul(mask.reshape([1, seen.len()]))
+                let mut shape = [1; D];
+                shape[D - 1] = seen.len();
+                let mask = Tensor::<1>::from_floats(seen.as_slice(), &x.device());
+                x.mul(mask.reshape(shape))
             }
-            None => e,
-        }
-    }
-
-    /// Tangents [k, B, d] with the ignorable coordinates' entries zeroed:
-    /// d/dq of a net of the hidden e.
-    fn hide_tangents(&self, t: Tensor<3>) -> Tensor<3> {
-        match &self.seen {
-            Some(seen) => {
-                let mask = Tensor::<1>::from_floats(seen.as_slice(), &t.device());
-                t.mul(mask.reshape([1, 1, seen.len()]))
-            }
-            None => t,
+            None => x,
         }
     }
 }
 
 impl LagrangianParts for LearnedParts {
     fn mass_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
-        self.mass.forward_jvp(self.hide(e), self.hide_tangents(t))
+        self.mass.forward_jvp(self.hide(e), self.hide(t))
     }
 
     fn potential_jvp(&self, e: Tensor<2>, t: Tensor<3>) -> (Tensor<2>, Tensor<3>) {
-        self.potential
-            .forward_jvp(self.hide(e), self.hide_tangents(t))
+        self.potential.forward_jvp(self.hide(e), self.hide(t))
     }
 
     fn input_matrix(&self, e: Tensor<2>) -> Tensor<3> {

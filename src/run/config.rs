@@ -69,6 +69,18 @@ pub struct AutoSettings {
     pub note: String,
 }
 
+/// Refuses a frequency and damping that auto gains cannot use (omega > 0
+/// and zeta >= 0, both finite), naming `key`.
+pub fn check_auto_gains(key: &str, omega: f64, zeta: f64) -> Result<()> {
+    if omega.is_finite() && omega > 0.0 && zeta.is_finite() && zeta >= 0.0 {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        key,
+        format!("auto gains need omega > 0 and zeta >= 0, got {omega} and {zeta}"),
+    ))
+}
+
 /// Gains chosen for one trained model, and how they were chosen.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -397,7 +409,7 @@ impl Config {
         }
         let spec = self.system.spec();
         for name in &self.model.ignorable {
-            if !spec.coordinates.iter().any(|c| c.name == name.as_str()) {
+            if spec.coordinate_index(name).is_none() {
                 let names: Vec<&str> = spec.coordinates.iter().map(|c| c.name).collect();
                 return Err(Error::invalid(
                     "model.ignorable",
@@ -429,15 +441,7 @@ impl Config {
                 }
             }
             if let Some(a) = &c.auto {
-                if !(a.omega.is_finite() && a.omega > 0.0 && a.zeta.is_finite() && a.zeta >= 0.0) {
-                    return Err(Error::invalid(
-                        "control.auto",
-                        format!(
-                            "need omega > 0 and zeta >= 0, got {} and {}",
-                            a.omega, a.zeta
-                        ),
-                    ));
-                }
+                check_auto_gains("control.auto", a.omega, a.zeta)?;
                 if let Some(f) = &a.filter {
                     f.check("control.auto.filter")?;
                 }

@@ -372,6 +372,11 @@ impl SystemSpec {
         self.coordinates.iter().map(|c| c.kind).collect()
     }
 
+    /// The index of the coordinate called `name`.
+    pub fn coordinate_index(&self, name: &str) -> Option<usize> {
+        self.coordinates.iter().position(|c| c.name == name)
+    }
+
     /// Length of the state [q, qdot].
     pub fn state_dim(&self) -> usize {
         2 * self.nq()
