@@ -95,8 +95,11 @@ fn the_cartpoles_loss_and_every_gradient_match_flex() {
 
 #[test]
 fn the_acrobots_loss_and_every_gradient_match_flex() {
-    // Measured on lavapipe: 8.0e-3.
-    matches_flex(SystemKind::Acrobot, "cavae", 1e-2);
+    // Measured on lavapipe: 8.0e-3 on a 2-core AMD EPYC, 1.5e-2 on CI's
+    // machine (both links' encoders; every other parameter under 3.3e-3).
+    // These gradients are ill-conditioned in f32 on the CPU as well: flex's
+    // fused and generic paths, both f32, differ on them by up to 8.8e-3.
+    matches_flex(SystemKind::Acrobot, "cavae", 3e-2);
 }
 
 #[test]
