@@ -557,6 +557,7 @@ fn a_saved_eval_with_the_forced_response_turned_round_warns_the_controller() {
             }),
             reference: None,
             horizon: None,
+            horizon_true_start: None,
         };
         std::fs::write(
             dir.path().join("eval.json"),

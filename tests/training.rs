@@ -477,3 +477,69 @@ fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
     cfg.train.epochs = 4;
     train(&cfg, &run, true, &mut |_| {}).unwrap();
 }
+
+#[test]
+fn the_pretrained_pendulums_true_start_is_its_encoders_to_its_coordinate_error() {
+    use lagvae::eval::{evaluate_with, true_start_state, EvalOptions, StartKind};
+    use lagvae::run::load_model_at;
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 20, 9);
+    let run = RunDir::new("pretrained/pendulum");
+    let dev = eval_device();
+    let opts = EvalOptions {
+        horizon_steps: Some(20),
+        true_start: true,
+        ..common::eval_on(&data)
+    };
+    let r = evaluate_with(&run, &opts, &dev).unwrap();
+    let (frames, truth) = (r.horizon.unwrap(), r.horizon_true_start.unwrap());
+    assert_eq!(frames.start, StartKind::Frames);
+    assert_eq!(truth.start, StartKind::TrueCoordinates);
+    assert_eq!(frames.all.rollouts, truth.all.rollouts);
+    assert_eq!(truth.steps, 20);
+    // The state it starts from is the encoder's, up to the encoder's error
+    // (median 0.005 rad on this model): a wrong sign, offset or velocity
+    // convention would be far off.
+    let (mut cfg, model, _) = load_model_at(&run, None, &dev).unwrap();
+    cfg.data = data.clone();
+    let test = load_split(&cfg, "test").unwrap();
+    let spec = test.spec();
+    let (mut gap, mut speed) = ([0f64; 3], 0f64);
+    for n in 0..test.n_traj {
+        let frame = |t: usize| {
+            let v: Vec<f32> = test
+                .image(0, n, t)
+                .iter()
+                .map(|&x| x as f32 / 255.0)
+                .collect();
+            let px = v.len();
+            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
+        };
+        // Mid-swing frames, where the pendulum moves.
+        let (z, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(10), frame(11), None);
+        let z: Vec<f32> = z.try_into_vec_as::<f32>().unwrap();
+        let state =
+            |t: usize| -> Vec<f64> { test.state(0, n, t).iter().map(|&x| x as f64).collect() };
+        let zt = true_start_state(spec, &r.coordinates, &state(10), &state(11));
+        assert_eq!(z.len(), zt.len());
+        for k in 0..3 {
+            gap[k] = gap[k].max((z[k] - zt[k]).abs() as f64);
+        }
+        speed += zt[2].abs() as f64 / test.n_traj as f64;
+    }
+    // (cos, sin) to 0.03; the angular velocity (a difference over 0.05 s)
+    // to a fifth of its mean size, which is well away from zero.
+    assert!(speed > 1.0, "mean |phidot| {speed}");
+    assert!(
+        gap[0] < 0.03 && gap[1] < 0.03 && gap[2] < 0.2 * speed,
+        "gaps {gap:?}, mean |phidot| {speed}"
+    );
+    // Without the long rollouts there is nothing to start: refused, naming
+    // the flag.
+    let none = EvalOptions {
+        horizon_steps: Some(0),
+        ..opts
+    };
+    let e = evaluate_with(&run, &none, &dev).unwrap_err().to_string();
+    assert!(e.contains("--true-start"), "{e}");
+}

@@ -28,6 +28,12 @@ pub struct EvalArgs {
     /// 5 is the paper's, for a run trained on longer windows).
     #[arg(long, value_name = "N")]
     window: Option<usize>,
+    /// Also run the long rollouts from the true coordinates of the first
+    /// two frames (through the coordinate fits) instead of the encoder's:
+    /// the VPT of the learned dynamics alone, in eval.json
+    /// `horizon_true_start`.
+    #[arg(long)]
+    true_start: bool,
     /// Where the model computes: cpu or gpu.
     #[arg(long, default_value = "cpu", value_name = "DEVICE")]
     device: lagvae::run::DeviceChoice,
@@ -54,6 +60,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         checkpoint: a.checkpoint.clone(),
         horizon_steps: a.horizon_steps,
         window: a.window,
+        true_start: a.true_start,
     };
     let r = lagvae::eval::evaluate_with(&run, &opts, &a.device.plain()?)?;
     let path = a.out.clone().unwrap_or_else(|| a.run.join("eval.json"));

@@ -9,12 +9,15 @@
 //! rollout is judged only while its true frame shows something: once the
 //! truth is blank (a cart driven out of the view) an empty prediction would
 //! score zero without predicting anything, so the rollout ends there.
+use super::fits::object_truth;
+use super::report::CoordFit;
 use crate::data::{true_frames, DataSet};
 use crate::error::Result;
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::run::config::HorizonConfig;
 use crate::sim::{FrameRenderer, Simulator};
+use crate::system::{CoordKind, SystemSpec, DT};
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// The per-pixel MSE steps at which [`HorizonStats::mse_at`] is reported.
@@ -44,9 +47,36 @@ pub struct HorizonStats {
     pub mse_at: Vec<(usize, f64)>,
 }
 
+/// Where the long rollouts start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartKind {
+    /// The encoder's state of the first two frames: the VPT's definition.
+    #[default]
+    Frames,
+    /// The true coordinates of the first two frames, mapped through the
+    /// coordinate fits, in place of the encoder's (the velocity the same
+    /// two-frame difference): how far the learned dynamics alone predict.
+    TrueCoordinates,
+}
+
+/// Where the rollouts of [`horizon`] start: [`StartKind`] with the fits
+/// the true start needs.
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// See [`StartKind::Frames`].
+    Frames,
+    /// See [`StartKind::TrueCoordinates`]; one fit per coordinate.
+    TrueCoordinates(&'a [CoordFit]),
+}
+
 /// What `eval` reports about long rollouts (RUN/eval.json `horizon`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HorizonReport {
+    /// Where the rollouts start (`frames` in an eval.json from before this
+    /// field).
+    #[serde(default)]
+    pub start: StartKind,
     /// Steps of every rollout.
     pub steps: usize,
     /// Seconds a step.
@@ -86,8 +116,12 @@ impl HorizonReport {
                 at.join(", ")
             )
         };
+        let from = match self.start {
+            StartKind::Frames => "",
+            StartKind::TrueCoordinates => " from the true coordinates of the first two frames",
+        };
         let mut out = vec![format!(
-            "valid prediction time ({:?}, {} s a step; steps before a frame's per-pixel MSE first exceeds the mean training frame's, {:.3}e-3): {}",
+            "valid prediction time{from} ({:?}, {} s a step; steps before a frame's per-pixel MSE first exceeds the mean training frame's, {:.3}e-3): {}",
             self.integrator,
             self.dt,
             self.epsilon * 1e3,
@@ -157,6 +191,32 @@ pub fn horizon_stats(
     }
 }
 
+/// The latent state [e(q0), qdot0] the encoder would give for true states
+/// `s0` and `s1` (frames 0 and 1) if it were exact: each coordinate mapped
+/// through its fit, the velocity by the encoder's two-frame difference
+/// (sin of the angle step over dt for an angle, the step over dt for a
+/// position).
+pub fn true_start_state(spec: &SystemSpec, fits: &[CoordFit], s0: &[f64], s1: &[f64]) -> Vec<f32> {
+    let learned = |s: &[f64], j: usize| fits[j].invert(object_truth(spec, j, &s[..spec.nq()]));
+    let mut e = Vec::new();
+    let mut qdot = Vec::with_capacity(fits.len());
+    for (j, f) in fits.iter().enumerate() {
+        let (a, b) = (learned(s0, j), learned(s1, j));
+        match f.kind {
+            CoordKind::Angle => {
+                e.extend([a.cos(), a.sin()]);
+                qdot.push((b - a).sin() / DT);
+            }
+            CoordKind::Position => {
+                e.push(a);
+                qdot.push((b - a) / DT);
+            }
+        }
+    }
+    e.extend(qdot);
+    e.into_iter().map(|x| x as f32).collect()
+}
+
 /// Rollouts decoded at once (each is steps + 1 frames).
 const CHUNK: usize = 32;
 
@@ -168,7 +228,7 @@ fn rollout_errors(
     method: Integrator,
     test: &DataSet,
     (control, trajs): (usize, &[usize]),
-    steps: usize,
+    (steps, start): (usize, Start),
     (sim, renderer): (&mut Simulator, &mut FrameRenderer),
     device: &Device,
 ) -> Result<Vec<Vec<f64>>> {
@@ -178,10 +238,12 @@ fn rollout_errors(
     let mut out = Vec::with_capacity(trajs.len());
     for chunk in trajs.chunks(CHUNK) {
         let b = chunk.len();
-        let truth: Vec<Vec<Vec<u8>>> = chunk
+        let (states, truth): (Vec<Vec<Vec<f64>>>, Vec<Vec<Vec<u8>>>) = chunk
             .iter()
-            .map(|&n| Ok(true_frames(test, (n, control), steps, (sim, renderer))?.1))
-            .collect::<Result<_>>()?;
+            .map(|&n| true_frames(test, (n, control), steps, (sim, renderer)))
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .unzip();
         let first = |t: usize| {
             let v: Vec<f32> = truth
                 .iter()
@@ -193,7 +255,21 @@ fn rollout_errors(
             .flat_map(|_| test.control(control).to_vec())
             .collect();
         let ut = Tensor::<2>::from_data(TensorData::new(u, [b, spec.control_dim()]), device);
-        let (z0, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(first(0), first(1), None);
+        let z0 = match start {
+            Start::Frames => {
+                model
+                    .initial_state::<rand_chacha::ChaCha8Rng>(first(0), first(1), None)
+                    .0
+            }
+            Start::TrueCoordinates(fits) => {
+                let z: Vec<f32> = states
+                    .iter()
+                    .flat_map(|s| true_start_state(spec, fits, &s[0], &s[1]))
+                    .collect();
+                let width = z.len() / b;
+                Tensor::<2>::from_data(TensorData::new(z, [b, width]), device)
+            }
+        };
         // [(steps + 1) * b, px], step-major.
         let pred: Vec<f32> = model
             .decode(Tensor::cat(model.rollout(z0, ut, steps, method), 0))
@@ -223,10 +299,10 @@ fn rollout_errors(
 
 /// The [`HorizonReport`] of a model on the first `cfg.trajectories` test
 /// trajectories under every control of the test split, with threshold
-/// `epsilon` (see the module doc).
+/// `epsilon` (see the module doc), the rollouts starting as `start` says.
 pub fn horizon(
     model: &CaVae,
-    method: Integrator,
+    (method, start): (Integrator, Start),
     test: &DataSet,
     (cfg, epsilon): (HorizonConfig, f64),
     device: &Device,
@@ -247,7 +323,7 @@ pub fn horizon(
             method,
             test,
             (c, &trajs),
-            cfg.steps,
+            (cfg.steps, start),
             (&mut sim, &mut renderer),
             device,
         )?;
@@ -256,6 +332,10 @@ pub fn horizon(
         all.extend(errors);
     }
     Ok(HorizonReport {
+        start: match start {
+            Start::Frames => StartKind::Frames,
+            Start::TrueCoordinates(_) => StartKind::TrueCoordinates,
+        },
         steps: cfg.steps,
         dt: test.meta.dt,
         epsilon,
@@ -268,6 +348,36 @@ pub fn horizon(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_true_start_is_the_exact_encoders_state_in_learned_coordinates() {
+        // The cartpole: learned r = (r - 0.1) / 2, learned phi = -(phi - 0.5).
+        let spec = crate::system::SystemKind::Cartpole.spec();
+        let fit = |name: &str, kind, scale, offset| CoordFit {
+            name: name.into(),
+            kind,
+            scale,
+            offset,
+            median_error: 0.0,
+            p90_error: 0.0,
+            by_range: Vec::new(),
+        };
+        let fits = [
+            fit("r", CoordKind::Position, 2.0, 0.1),
+            fit("phi", CoordKind::Angle, -1.0, 0.5),
+        ];
+        // States (r, phi, rdot, phidot); the velocities are not read.
+        let s0 = [0.3, 0.2, 9.0, 9.0];
+        let s1 = [0.4, 0.1, 9.0, 9.0];
+        let z = true_start_state(spec, &fits, &s0, &s1);
+        let (r0, r1) = (0.1, 0.15);
+        let (p0, p1) = (0.3f64, 0.4f64);
+        let want = [r0, p0.cos(), p0.sin(), (r1 - r0) / DT, (p1 - p0).sin() / DT];
+        assert_eq!(z.len(), want.len());
+        for (g, w) in z.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-6, "{z:?} vs {want:?}");
+        }
+    }
 
     #[test]
     fn the_valid_steps_end_at_the_first_error_over_epsilon() {

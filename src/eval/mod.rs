@@ -34,6 +34,10 @@ pub struct EvalOptions {
     /// Frames of the MSE windows (default: `train.t_pred` + 1; the paper's
     /// 5 makes a run trained on longer windows comparable).
     pub window: Option<usize>,
+    /// Also roll out from the true coordinates of the first two frames
+    /// (`horizon_true_start`): how far the learned dynamics predict
+    /// without the encoder's error in the start.
+    pub true_start: bool,
 }
 
 /// Evaluates a run (on the data folder of its config, or `data`).
@@ -77,17 +81,29 @@ pub fn evaluate_with(
     let method = cfg.eval.integrator;
     let on_train = mse_breakdown(&model, &train, len, method, &device);
     let on_test = mse_breakdown(&model, &test, len, method, &device);
-    // eval.horizon.steps = 0 turns the long rollouts off.
-    let horizon = match cfg.eval.horizon.steps {
-        0 => None,
-        _ => {
-            // The mean training frame against every training frame (windows of one).
-            let epsilon = reference_mse(&train, &train, 1).mean_frame.0;
-            let h = (cfg.eval.horizon, epsilon);
-            Some(horizon(&model, method, &test, h, &device)?)
-        }
-    };
     let spec = train.spec();
+    if opts.true_start && (model.cartesian() || model.abstract_latent()) {
+        return Err(Error::invalid(
+            "--true-start",
+            "needs a latent of the system's own coordinates (not PAIG's or HGN's)",
+        ));
+    }
+    if opts.true_start && cfg.eval.horizon.steps == 0 {
+        return Err(Error::invalid(
+            "--true-start",
+            "needs the long rollouts (eval.horizon.steps or --horizon-steps above 0)",
+        ));
+    }
+    // eval.horizon.steps = 0 turns the long rollouts off.
+    let long = (cfg.eval.horizon.steps > 0).then(|| {
+        // The mean training frame against every training frame (windows of one).
+        let epsilon = reference_mse(&train, &train, 1).mean_frame.0;
+        (cfg.eval.horizon, epsilon)
+    });
+    let horizon = match long {
+        Some(h) => Some(horizon(&model, (method, Start::Frames), &test, h, &device)?),
+        None => None,
+    };
     let truth = TrueModel::new(spec.kind)?;
     // Cartesian object positions (PAIG) are no fit of the system's
     // coordinates one by one: they are fitted to where each object is
@@ -103,6 +119,19 @@ pub fn evaluate_with(
         let coordinates = fit_coordinates(spec, &fit, &held);
         let potential = potential_fit(&model, &truth, &coordinates, &test, &device);
         (coordinates, potential)
+    };
+    let horizon_true_start = match long {
+        Some(h) if opts.true_start => {
+            let start = Start::TrueCoordinates(&coordinates);
+            Some(self::horizon::horizon(
+                &model,
+                (method, start),
+                &test,
+                h,
+                &device,
+            )?)
+        }
+        _ => None,
     };
     let input_response = match (model.parts(), potential) {
         (Some(parts), Some(_)) => {
@@ -143,6 +172,7 @@ pub fn evaluate_with(
         input_response,
         reference: Some(reference_mse(&train, &test, len)),
         horizon,
+        horizon_true_start,
     })
 }
 

@@ -59,6 +59,10 @@ pub struct EvalReport {
     /// eval.json from before this field).
     #[serde(default)]
     pub horizon: Option<super::horizon::HorizonReport>,
+    /// The same rollouts started from the true coordinates of the first two
+    /// frames (`lagvae eval --true-start`); None without the flag.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_true_start: Option<super::horizon::HorizonReport>,
 }
 
 /// Per-pixel MSE, over the same windows and with the same normalisation as
@@ -143,7 +147,7 @@ impl EvalReport {
                 fmt(&b.by_channel)
             );
         }
-        if let Some(h) = &self.horizon {
+        for h in self.horizon.iter().chain(&self.horizon_true_start) {
             for line in h.to_markdown_lines() {
                 line!(out, "{line}");
             }
