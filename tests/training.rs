@@ -478,33 +478,21 @@ fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
     train(&cfg, &run, true, &mut |_| {}).unwrap();
 }
 
-#[test]
-fn the_pretrained_pendulums_true_start_is_its_encoders_to_its_coordinate_error() {
-    use lagvae::eval::{evaluate_with, true_start_state, EvalOptions, StartKind};
-    use lagvae::run::load_model_at;
-    let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 20, 9);
-    let run = RunDir::new("pretrained/pendulum");
+/// Per entry of z = [e(q), qdot] over the test trajectories of `data`
+/// (frames 10 and 11): the largest gap between the encoder's start and the
+/// true start of `eval` report `r`, and the mean size of the true entry.
+fn true_start_gaps(
+    run: &RunDir,
+    r: &lagvae::eval::EvalReport,
+    data: &Path,
+) -> (Vec<f64>, Vec<f64>) {
+    use lagvae::eval::true_start_state;
     let dev = eval_device();
-    let opts = EvalOptions {
-        horizon_steps: Some(20),
-        true_start: true,
-        ..common::eval_on(&data)
-    };
-    let r = evaluate_with(&run, &opts, &dev).unwrap();
-    let (frames, truth) = (r.horizon.unwrap(), r.horizon_true_start.unwrap());
-    assert_eq!(frames.start, StartKind::Frames);
-    assert_eq!(truth.start, StartKind::TrueCoordinates);
-    assert_eq!(frames.all.rollouts, truth.all.rollouts);
-    assert_eq!(truth.steps, 20);
-    // The state it starts from is the encoder's, up to the encoder's error
-    // (median 0.005 rad on this model): a wrong sign, offset or velocity
-    // convention would be far off.
-    let (mut cfg, model, _) = load_model_at(&run, None, &dev).unwrap();
-    cfg.data = data.clone();
+    let (mut cfg, model, _) = lagvae::run::load_model_at(run, None, &dev).unwrap();
+    cfg.data = data.to_path_buf();
     let test = load_split(&cfg, "test").unwrap();
     let spec = test.spec();
-    let (mut gap, mut speed) = ([0f64; 3], 0f64);
+    let (mut gap, mut size) = (Vec::new(), Vec::new());
     for n in 0..test.n_traj {
         let frame = |t: usize| {
             let v: Vec<f32> = test
@@ -515,24 +503,54 @@ fn the_pretrained_pendulums_true_start_is_its_encoders_to_its_coordinate_error()
             let px = v.len();
             Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
         };
-        // Mid-swing frames, where the pendulum moves.
+        // Mid-trajectory frames, where things move.
         let (z, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(10), frame(11), None);
         let z: Vec<f32> = z.try_into_vec_as::<f32>().unwrap();
         let state =
             |t: usize| -> Vec<f64> { test.state(0, n, t).iter().map(|&x| x as f64).collect() };
         let zt = true_start_state(spec, &r.coordinates, &state(10), &state(11));
         assert_eq!(z.len(), zt.len());
-        for k in 0..3 {
-            gap[k] = gap[k].max((z[k] - zt[k]).abs() as f64);
+        gap.resize(z.len(), 0.0);
+        size.resize(z.len(), 0.0);
+        for k in 0..z.len() {
+            gap[k] = f64::max(gap[k], (z[k] - zt[k]).abs() as f64);
+            size[k] += zt[k].abs() as f64 / test.n_traj as f64;
         }
-        speed += zt[2].abs() as f64 / test.n_traj as f64;
     }
+    (gap, size)
+}
+
+#[test]
+fn the_pretrained_pendulums_true_start_is_its_encoders_to_its_coordinate_error() {
+    use lagvae::eval::{evaluate_with, EvalOptions, StartKind};
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 6, 20, 9);
+    let run = RunDir::new("pretrained/pendulum");
+    let dev = eval_device();
+    let opts = EvalOptions {
+        horizon_steps: Some(20),
+        true_start: true,
+        ..common::eval_on(&data)
+    };
+    let r = evaluate_with(&run, &opts, &dev).unwrap();
+    let (frames, truth) = (
+        r.horizon.clone().unwrap(),
+        r.horizon_true_start.clone().unwrap(),
+    );
+    assert_eq!(frames.start, StartKind::Frames);
+    assert_eq!(truth.start, StartKind::TrueCoordinates);
+    assert_eq!(frames.all.rollouts, truth.all.rollouts);
+    assert_eq!(truth.steps, 20);
+    // The state it starts from is the encoder's, up to the encoder's error
+    // (median 0.0024 rad on this model): a wrong sign, offset or velocity
+    // convention would be far off.
+    let (gap, size) = true_start_gaps(&run, &r, &data);
     // (cos, sin) to 0.03; the angular velocity (a difference over 0.05 s)
     // to a fifth of its mean size, which is well away from zero.
-    assert!(speed > 1.0, "mean |phidot| {speed}");
+    assert!(size[2] > 1.0, "mean |phidot| {}", size[2]);
     assert!(
-        gap[0] < 0.03 && gap[1] < 0.03 && gap[2] < 0.2 * speed,
-        "gaps {gap:?}, mean |phidot| {speed}"
+        gap[0] < 0.03 && gap[1] < 0.03 && gap[2] < 0.2 * size[2],
+        "gaps {gap:?}, mean sizes {size:?}"
     );
     // Without the long rollouts there is nothing to start: refused, naming
     // the flag.
@@ -542,4 +560,29 @@ fn the_pretrained_pendulums_true_start_is_its_encoders_to_its_coordinate_error()
     };
     let e = evaluate_with(&run, &none, &dev).unwrap_err().to_string();
     assert!(e.contains("--true-start"), "{e}");
+}
+
+#[test]
+fn the_two_dof_pretrained_models_true_starts_are_their_encoders_to_their_coordinate_error() {
+    // Measured: embeddings within 0.022, velocities within 23 % of their
+    // mean size (the cart's, from a position error of 0.019 m over 0.05 s).
+    for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
+        let dir = tempfile::tempdir().unwrap();
+        let data = common::tiny_dataset(&dir.path().join("data"), kind, 6, 20, 9);
+        let run = RunDir::new(format!("pretrained/{kind}"));
+        let opts = lagvae::eval::EvalOptions {
+            horizon_steps: Some(0),
+            ..common::eval_on(&data)
+        };
+        let r = lagvae::eval::evaluate_with(&run, &opts, &eval_device()).unwrap();
+        let (gap, size) = true_start_gaps(&run, &r, &data);
+        let d = gap.len() - kind.spec().nq();
+        for k in 0..gap.len() {
+            let tol = if k < d { 0.05 } else { 0.35 * size[k] };
+            assert!(
+                size[k] > 0.3 && gap[k] < tol,
+                "{kind}: entry {k}: gaps {gap:?}, mean sizes {size:?}"
+            );
+        }
+    }
 }
