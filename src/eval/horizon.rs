@@ -238,7 +238,8 @@ fn rollout_errors(
     let mut out = Vec::with_capacity(trajs.len());
     for chunk in trajs.chunks(CHUNK) {
         let b = chunk.len();
-        let (states, truth): (Vec<Vec<Vec<f64>>>, Vec<Vec<Vec<u8>>>) = chunk
+        // Per trajectory: its true states and frames.
+        let (states, truth): (Vec<_>, Vec<_>) = chunk
             .iter()
             .map(|&n| true_frames(test, (n, control), steps, (sim, renderer)))
             .collect::<Result<Vec<_>>>()?
