@@ -425,15 +425,7 @@ fn the_forced_response_check_maps_learned_rows_to_true_coordinates() {
     let kinds = [CoordKind::Position, CoordKind::Angle];
     let emb = lagvae::model::lagrangian::Embedding::new(&kinds);
     let truth = TrueModel::new(kind).unwrap();
-    let fit = |name: &str, kind: CoordKind, scale: f64, offset: f64| CoordFit {
-        name: name.into(),
-        kind,
-        scale,
-        offset,
-        median_error: 0.0,
-        p90_error: 0.0,
-        by_range: Vec::new(),
-    };
+    let fit = CoordFit::exact;
     let close = |a: &[Vec<f64>], b: &[Vec<f64>]| {
         a.iter()
             .flatten()

@@ -3,7 +3,7 @@
 use super::report::{CoordFit, ErrorBin};
 use crate::data::DataSet;
 use crate::model::CaVae;
-use crate::system::{Anchor, CoordKind};
+use crate::system::{Anchor, CoordKind, SystemSpec, DT};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::f64::consts::PI;
 
@@ -295,4 +295,56 @@ pub fn fit_coordinates(
             f
         })
         .collect()
+}
+
+/// The latent state [e(q0), qdot0] the encoder would give for true states
+/// `s0` and `s1` (frames 0 and 1) if it were exact: each coordinate mapped
+/// through its fit, the velocity by the encoder's two-frame difference
+/// (sin of the angle step over dt for an angle, the step over dt for a
+/// position).
+pub fn true_start_state(spec: &SystemSpec, fits: &[CoordFit], s0: &[f64], s1: &[f64]) -> Vec<f32> {
+    let learned = |s: &[f64], j: usize| fits[j].invert(object_truth(spec, j, &s[..spec.nq()]));
+    let mut e = Vec::new();
+    let mut qdot = Vec::with_capacity(fits.len());
+    for (j, f) in fits.iter().enumerate() {
+        let (a, b) = (learned(s0, j), learned(s1, j));
+        match f.kind {
+            CoordKind::Angle => {
+                e.extend([a.cos(), a.sin()]);
+                qdot.push((b - a).sin() / DT);
+            }
+            CoordKind::Position => {
+                e.push(a);
+                qdot.push((b - a) / DT);
+            }
+        }
+    }
+    e.extend(qdot);
+    e.into_iter().map(|x| x as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_true_start_is_the_exact_encoders_state_in_learned_coordinates() {
+        // The cartpole: learned r = (r - 0.1) / 2, learned phi = -(phi - 0.5).
+        let spec = crate::system::SystemKind::Cartpole.spec();
+        let fits = [
+            CoordFit::exact("r", CoordKind::Position, 2.0, 0.1),
+            CoordFit::exact("phi", CoordKind::Angle, -1.0, 0.5),
+        ];
+        // States (r, phi, rdot, phidot); the velocities are not read.
+        let s0 = [0.3, 0.2, 9.0, 9.0];
+        let s1 = [0.4, 0.1, 9.0, 9.0];
+        let z = true_start_state(spec, &fits, &s0, &s1);
+        let (r0, r1) = (0.1, 0.15);
+        let (p0, p1) = (0.3f64, 0.4f64);
+        let want = [r0, p0.cos(), p0.sin(), (r1 - r0) / DT, (p1 - p0).sin() / DT];
+        assert_eq!(z.len(), want.len());
+        for (g, w) in z.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-6, "{z:?} vs {want:?}");
+        }
+    }
 }

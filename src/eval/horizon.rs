@@ -9,15 +9,12 @@
 //! rollout is judged only while its true frame shows something: once the
 //! truth is blank (a cart driven out of the view) an empty prediction would
 //! score zero without predicting anything, so the rollout ends there.
-use super::fits::object_truth;
-use super::report::CoordFit;
 use crate::data::{true_frames, DataSet};
 use crate::error::Result;
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::run::config::HorizonConfig;
 use crate::sim::{FrameRenderer, Simulator};
-use crate::system::{CoordKind, SystemSpec, DT};
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// The per-pixel MSE steps at which [`HorizonStats::mse_at`] is reported.
@@ -60,14 +57,19 @@ pub enum StartKind {
     TrueCoordinates,
 }
 
-/// Where the rollouts of [`horizon`] start: [`StartKind`] with the fits
+/// The latent state [e(q0), qdot0] of a rollout from the true states of
+/// its first two frames.
+pub type StartMap<'a> = &'a dyn Fn(&[f64], &[f64]) -> Vec<f32>;
+
+/// Where the rollouts of [`horizon`] start: [`StartKind`] with the map
 /// the true start needs.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub enum Start<'a> {
     /// See [`StartKind::Frames`].
     Frames,
-    /// See [`StartKind::TrueCoordinates`]; one fit per coordinate.
-    TrueCoordinates(&'a [CoordFit]),
+    /// See [`StartKind::TrueCoordinates`]; eval's map is
+    /// [`super::fits::true_start_state`] with the run's fits.
+    TrueCoordinates(StartMap<'a>),
 }
 
 /// What `eval` reports about long rollouts (RUN/eval.json `horizon`).
@@ -191,32 +193,6 @@ pub fn horizon_stats(
     }
 }
 
-/// The latent state [e(q0), qdot0] the encoder would give for true states
-/// `s0` and `s1` (frames 0 and 1) if it were exact: each coordinate mapped
-/// through its fit, the velocity by the encoder's two-frame difference
-/// (sin of the angle step over dt for an angle, the step over dt for a
-/// position).
-pub fn true_start_state(spec: &SystemSpec, fits: &[CoordFit], s0: &[f64], s1: &[f64]) -> Vec<f32> {
-    let learned = |s: &[f64], j: usize| fits[j].invert(object_truth(spec, j, &s[..spec.nq()]));
-    let mut e = Vec::new();
-    let mut qdot = Vec::with_capacity(fits.len());
-    for (j, f) in fits.iter().enumerate() {
-        let (a, b) = (learned(s0, j), learned(s1, j));
-        match f.kind {
-            CoordKind::Angle => {
-                e.extend([a.cos(), a.sin()]);
-                qdot.push((b - a).sin() / DT);
-            }
-            CoordKind::Position => {
-                e.push(a);
-                qdot.push((b - a) / DT);
-            }
-        }
-    }
-    e.extend(qdot);
-    e.into_iter().map(|x| x as f32).collect()
-}
-
 /// Rollouts decoded at once (each is steps + 1 frames).
 const CHUNK: usize = 32;
 
@@ -262,11 +238,8 @@ fn rollout_errors(
                     .initial_state::<rand_chacha::ChaCha8Rng>(first(0), first(1), None)
                     .0
             }
-            Start::TrueCoordinates(fits) => {
-                let z: Vec<f32> = states
-                    .iter()
-                    .flat_map(|s| true_start_state(spec, fits, &s[0], &s[1]))
-                    .collect();
+            Start::TrueCoordinates(map) => {
+                let z: Vec<f32> = states.iter().flat_map(|s| map(&s[0], &s[1])).collect();
                 let width = z.len() / b;
                 Tensor::<2>::from_data(TensorData::new(z, [b, width]), device)
             }
@@ -349,36 +322,6 @@ pub fn horizon(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_true_start_is_the_exact_encoders_state_in_learned_coordinates() {
-        // The cartpole: learned r = (r - 0.1) / 2, learned phi = -(phi - 0.5).
-        let spec = crate::system::SystemKind::Cartpole.spec();
-        let fit = |name: &str, kind, scale, offset| CoordFit {
-            name: name.into(),
-            kind,
-            scale,
-            offset,
-            median_error: 0.0,
-            p90_error: 0.0,
-            by_range: Vec::new(),
-        };
-        let fits = [
-            fit("r", CoordKind::Position, 2.0, 0.1),
-            fit("phi", CoordKind::Angle, -1.0, 0.5),
-        ];
-        // States (r, phi, rdot, phidot); the velocities are not read.
-        let s0 = [0.3, 0.2, 9.0, 9.0];
-        let s1 = [0.4, 0.1, 9.0, 9.0];
-        let z = true_start_state(spec, &fits, &s0, &s1);
-        let (r0, r1) = (0.1, 0.15);
-        let (p0, p1) = (0.3f64, 0.4f64);
-        let want = [r0, p0.cos(), p0.sin(), (r1 - r0) / DT, (p1 - p0).sin() / DT];
-        assert_eq!(z.len(), want.len());
-        for (g, w) in z.iter().zip(want) {
-            assert!((*g as f64 - w).abs() < 1e-6, "{z:?} vs {want:?}");
-        }
-    }
 
     #[test]
     fn the_valid_steps_end_at_the_first_error_over_epsilon() {

@@ -122,7 +122,8 @@ pub fn evaluate_with(
     };
     let horizon_true_start = match long {
         Some(h) if opts.true_start => {
-            let start = Start::TrueCoordinates(&coordinates);
+            let map = |s0: &[f64], s1: &[f64]| true_start_state(spec, &coordinates, s0, s1);
+            let start = Start::TrueCoordinates(&map);
             Some(self::horizon::horizon(
                 &model,
                 (method, start),

@@ -341,6 +341,20 @@ pub struct ErrorBin {
 }
 
 impl CoordFit {
+    /// The map true = scale * learned + offset alone, no errors measured (a
+    /// map known in advance, as in tests).
+    pub fn exact(name: &str, kind: CoordKind, scale: f64, offset: f64) -> Self {
+        Self {
+            name: name.into(),
+            kind,
+            scale,
+            offset,
+            median_error: 0.0,
+            p90_error: 0.0,
+            by_range: Vec::new(),
+        }
+    }
+
     /// The true coordinate predicted from a learned one.
     pub fn apply(&self, learned: f64) -> f64 {
         self.scale * learned + self.offset
