@@ -297,17 +297,30 @@ pub fn fit_coordinates(
         .collect()
 }
 
+/// The learned coordinates that the fits map to the true configuration
+/// `q` (each object's true coordinate through [`CoordFit::invert`]).
+pub fn learned_coordinates<T: Copy + Into<f64>>(
+    spec: &SystemSpec,
+    fits: &[CoordFit],
+    q: &[T],
+) -> Vec<f64> {
+    fits.iter()
+        .enumerate()
+        .map(|(j, f)| f.invert(object_truth(spec, j, q)))
+        .collect()
+}
+
 /// The latent state [e(q0), qdot0] the encoder would give for true states
 /// `s0` and `s1` (frames 0 and 1) if it were exact: each coordinate mapped
 /// through its fit, the velocity by the encoder's two-frame difference
 /// (sin of the angle step over dt for an angle, the step over dt for a
 /// position).
 pub fn true_start_state(spec: &SystemSpec, fits: &[CoordFit], s0: &[f64], s1: &[f64]) -> Vec<f32> {
-    let learned = |s: &[f64], j: usize| fits[j].invert(object_truth(spec, j, &s[..spec.nq()]));
+    let learned = |s: &[f64]| learned_coordinates(spec, fits, &s[..spec.nq()]);
+    let (q0, q1) = (learned(s0), learned(s1));
     let mut e = Vec::new();
     let mut qdot = Vec::with_capacity(fits.len());
-    for (j, f) in fits.iter().enumerate() {
-        let (a, b) = (learned(s0, j), learned(s1, j));
+    for ((f, &a), &b) in fits.iter().zip(&q0).zip(&q1) {
         match f.kind {
             CoordKind::Angle => {
                 e.extend([a.cos(), a.sin()]);

@@ -76,12 +76,7 @@ pub fn evaluate_with(
         Some(w) => w,
         None => cfg.train.t_pred + 1,
     };
-    let train = load_split_or_generate(&cfg, "train")?;
-    let test = load_split_or_generate(&cfg, "test")?;
-    let method = cfg.eval.integrator;
-    let on_train = mse_breakdown(&model, &train, len, method, &device);
-    let on_test = mse_breakdown(&model, &test, len, method, &device);
-    let spec = train.spec();
+    // Refused before any data is read or any rollout run.
     if opts.true_start && (model.cartesian() || model.abstract_latent()) {
         return Err(Error::invalid(
             "--true-start",
@@ -94,6 +89,12 @@ pub fn evaluate_with(
             "needs the long rollouts (eval.horizon.steps or --horizon-steps above 0)",
         ));
     }
+    let train = load_split_or_generate(&cfg, "train")?;
+    let test = load_split_or_generate(&cfg, "test")?;
+    let method = cfg.eval.integrator;
+    let on_train = mse_breakdown(&model, &train, len, method, &device);
+    let on_test = mse_breakdown(&model, &test, len, method, &device);
+    let spec = train.spec();
     // eval.horizon.steps = 0 turns the long rollouts off.
     let long = (cfg.eval.horizon.steps > 0).then(|| {
         // The mean training frame against every training frame (windows of one).

@@ -1,6 +1,6 @@
 //! The learned physics against the true: V, the input response M^-1 g, and
 //! the control warning it gives.
-use super::fits::{affine_fit, object_truth};
+use super::fits::{affine_fit, learned_coordinates, object_truth};
 use super::report::{CoordFit, EvalReport, InputResponse};
 use crate::data::DataSet;
 use crate::model::lagrangian::{Embedding, LagrangianParts};
@@ -32,9 +32,7 @@ pub fn potential_fit(
     let mut true_v = Vec::with_capacity(picked.len());
     for &i in &picked {
         let q = &ds.states[i * s..i * s + n];
-        for (j, f) in fits.iter().enumerate() {
-            learned.push(f.invert(object_truth(spec, j, q)) as f32);
-        }
+        learned.extend(learned_coordinates(spec, fits, q).iter().map(|&x| x as f32));
         let qf: Vec<f64> = q.iter().map(|&v| v as f64).collect();
         true_v.push(truth.potential(&qf));
     }
@@ -62,8 +60,9 @@ pub fn input_response(
 ) -> InputResponse {
     let spec = truth.kind().spec();
     let n = fits.len();
-    let learned_q: Vec<f32> = (0..n)
-        .map(|j| fits[j].invert(object_truth(spec, j, q)) as f32)
+    let learned_q: Vec<f32> = learned_coordinates(spec, fits, q)
+        .iter()
+        .map(|&x| x as f32)
         .collect();
     let e = emb.embed(Tensor::<2>::from_data(
         TensorData::new(learned_q, [1, n]),

@@ -5,7 +5,7 @@
 use crate::control::Episode;
 use crate::data::DataSet;
 use crate::error::{Error, Result};
-use crate::eval::{affine_fit, learned_and_true, object_truth, CoordFit};
+use crate::eval::{affine_fit, learned_and_true, learned_coordinates, CoordFit};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
 use crate::predict::{rollout_against_truth, Rollout};
@@ -289,10 +289,9 @@ pub fn potential_chart(
     let learned_q: Vec<f32> = qs
         .iter()
         .flat_map(|q| {
-            fits.iter()
-                .enumerate()
-                .map(|(j, f)| f.invert(object_truth(spec, j, q)) as f32)
-                .collect::<Vec<_>>()
+            learned_coordinates(spec, fits, q)
+                .into_iter()
+                .map(|x| x as f32)
         })
         .collect();
     let qt = Tensor::<2>::from_data(TensorData::new(learned_q, [g, n]), device);
