@@ -129,6 +129,7 @@ pub fn train_step(
         ),
         &device,
     );
+    let weights = cfg.train.frame_weights();
     let mut times = Vec::with_capacity(steps);
     let mut flops = Flops::default();
     let ((), peak_gflops) = with_peak(|| {
@@ -138,7 +139,13 @@ pub fn train_step(
             // Every step does the same work; the first one is counted (outside
             // the timing of the warm-up, if there is one).
             let counting = (i == 0).then(Counting::start);
-            let out = model.forward(x.clone(), u.clone(), cfg.train.integrator, &mut r);
+            let out = model.forward_weighted(
+                x.clone(),
+                u.clone(),
+                cfg.train.integrator,
+                &mut r,
+                weights.as_deref(),
+            );
             if let Some(c) = counting {
                 flops = c.finish();
             }

@@ -166,6 +166,9 @@ fn train_here(
 
     let t = &cfg.train;
     let len = t.t_pred + 1;
+    let weights = t.frame_weights();
+    // Ids survive the optimiser's steps: one list serves the whole run.
+    let trainable = (!t.freeze.is_empty()).then(|| model.trainable_ids(&t.freeze));
     let start = Instant::now();
     let base_elapsed = state.elapsed_s;
     if state.epoch < t.epochs as u64 {
@@ -189,7 +192,7 @@ fn train_here(
         for (bi, windows) in batches.iter().enumerate().skip(skip) {
             let (x, u) = batch_tensors(&data, windows, len, &device);
             let mut rng = step_rng(t.seed, state.step);
-            let out = model.forward(x, u, t.integrator, &mut rng);
+            let out = model.forward_weighted(x, u, t.integrator, &mut rng, weights.as_deref());
             let loss =
                 out.recon.clone() + out.kl.clone() + out.norm_penalty.clone().mul_scalar(lambda);
             let value = |x: &burn::tensor::Tensor<1>| x.clone().into_scalar::<f32>() as f64;
@@ -216,7 +219,10 @@ fn train_here(
                     ));
                 }
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            let grads = match &trainable {
+                Some(ids) => GradientsParams::from_params(&mut loss.backward(), &model, ids),
+                None => GradientsParams::from_grads(loss.backward(), &model),
+            };
             let lr = cfg.lr_at(epoch);
             model = optim.step(lr, model, grads);
             let entry = StepLog {

@@ -324,6 +324,26 @@ fn bad_configs_are_one_line_and_exit_code_2() {
     );
     fails_with(&["train", cfg, "--set", "train.lr=fast"], "train.lr");
     fails_with(&["train", cfg, "--set", "lr"], "not key=value");
+    fails_with(
+        &[
+            "train",
+            cfg,
+            "--set",
+            "train.late_frames={after: 4, weight: 0.5}",
+        ],
+        "train.late_frames.after: must be below train.t_pred",
+    );
+    fails_with(
+        &[
+            "train",
+            cfg,
+            "--set",
+            "train.t_pred=8",
+            "--set",
+            "train.late_frames={after: 4, weight: 2}",
+        ],
+        "train.late_frames.weight: must be in [0, 1]",
+    );
     fails_with(&["train", "/nonexistent/config.yaml"], "config.yaml");
 }
 

@@ -570,3 +570,53 @@ fn leapfrog_keeps_a_known_hamiltonians_energy_where_euler_drifts() {
     // Explicit Euler's grows without bound.
     assert!(worst(Integrator::Euler, 2000, 4001) > 0.5);
 }
+
+#[test]
+fn late_frame_weights_scale_each_frames_error_and_nothing_else() {
+    use lagvae::data::windows::{batch_tensors, epoch_batches};
+    use lagvae::run::config::{Config, LateFrames};
+    let dev = device();
+    let data = common::rendered_split(SystemKind::Cartpole);
+    let mut sets = common::tiny_model_sets(std::path::Path::new("data/none"));
+    sets.push("train.t_pred=5".into());
+    let mut cfg = Config::load(std::path::Path::new("configs/cartpole/cavae.yaml"), &sets).unwrap();
+    let model = lagvae::run::new_model(&cfg, &dev).unwrap();
+    let batch = &epoch_batches(&data, 6, 4, false, 0, 0)[0];
+    let (x, u) = batch_tensors(&data, batch, 6, &dev);
+    // The same latent sample every call: the error of the first k frames
+    // (k >= 2, the two the encoder reads).
+    let recon = |frames: usize, w: Option<&[f32]>| -> f64 {
+        let out = model.forward_weighted(
+            x.clone().narrow(0, 0, frames),
+            u.clone(),
+            cfg.train.integrator,
+            &mut lagvae::train::step_rng(3, 0),
+            w,
+        );
+        out.recon.into_scalar::<f64>()
+    };
+    let cumulative: Vec<f64> = (2..=6).map(|k| recon(k, None)).collect();
+    // Frames 0 and 1 together, then each later frame alone.
+    let per_frame: Vec<f64> = (0..5)
+        .map(|i| cumulative[i] - if i == 0 { 0.0 } else { cumulative[i - 1] })
+        .collect();
+    assert!(per_frame.iter().all(|&e| e > 0.0), "{per_frame:?}");
+    cfg.train.late_frames = Some(LateFrames {
+        after: 2,
+        weight: 0.25,
+    });
+    let w = cfg.train.frame_weights().unwrap();
+    assert_eq!(w, [1.0, 1.0, 1.0, 0.25, 0.25, 0.25]);
+    let want: f64 = per_frame
+        .iter()
+        .zip(&w[1..])
+        .map(|(e, &w)| e * w as f64)
+        .sum();
+    let got = recon(6, Some(&w));
+    assert!((got - want).abs() <= 1e-4 * want, "{got} against {want}");
+    assert!(got < 0.9 * cumulative[4], "the late frames weigh less");
+    // All ones is the unweighted loss, to the last bit.
+    assert_eq!(recon(6, Some(&[1.0; 6])), cumulative[4]);
+    cfg.train.late_frames = None;
+    assert_eq!(cfg.train.frame_weights(), None);
+}

@@ -586,3 +586,74 @@ fn the_two_dof_pretrained_models_true_starts_are_their_encoders_to_their_coordin
         }
     }
 }
+
+#[test]
+fn a_frozen_part_keeps_its_weights_and_the_others_train() {
+    use lagvae::model::Part;
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 8, 8, 6);
+    let cfg = config(&data, 0, 1);
+    let start = RunDir::new(dir.path().join("start"));
+    train(&cfg, &start, false, &mut |_| {}).unwrap();
+    let load = |run: &RunDir| {
+        let m = new_model(&cfg, &eval_device()).unwrap();
+        lagvae::run::checkpoint::load(&run.latest(), m, None)
+            .unwrap()
+            .0
+    };
+    let bits = |m: &lagvae::model::CaVae, part: Part| {
+        // A part's weights, read through the ids part_ids gives.
+        let ids: std::collections::HashSet<_> = m.part_ids(part).into_iter().collect();
+        struct Of<'a>(
+            &'a std::collections::HashSet<burn::module::ParamId>,
+            Vec<u32>,
+        );
+        impl ModuleVisitor for Of<'_> {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                if self.0.contains(&p.id) {
+                    let v = p.val().into_data().try_to_vec::<f32>().unwrap();
+                    self.1.extend(v.iter().map(|x| x.to_bits()));
+                }
+            }
+        }
+        let mut of = Of(&ids, Vec::new());
+        m.visit(&mut of);
+        of.1
+    };
+    let before = load(&start);
+    // The three parts hold every parameter, once.
+    let mut all = Weights(Vec::new());
+    before.visit(&mut all);
+    let parts: usize = [Part::Encoder, Part::Decoder, Part::Dynamics]
+        .iter()
+        .map(|&p| bits(&before, p).len())
+        .sum();
+    assert_eq!(parts, all.0.len());
+    assert_eq!(before.trainable_ids(&[]).len(), {
+        let mut n = 0;
+        struct Count<'a>(&'a mut usize);
+        impl ModuleVisitor for Count<'_> {
+            fn visit_float<const D: usize>(&mut self, _: &Param<Tensor<D>>) {
+                *self.0 += 1;
+            }
+        }
+        before.visit(&mut Count(&mut n));
+        n
+    });
+    for frozen in [Part::Dynamics, Part::Encoder] {
+        let mut c = cfg.clone();
+        c.train.init_from = Some(start.latest());
+        c.train.freeze = vec![frozen];
+        let run = RunDir::new(dir.path().join(format!("{frozen:?}")));
+        train(&c, &run, false, &mut |_| {}).unwrap();
+        let after = load(&run);
+        for part in [Part::Encoder, Part::Decoder, Part::Dynamics] {
+            let same = bits(&before, part) == bits(&after, part);
+            assert_eq!(same, part == frozen, "{frozen:?} frozen: {part:?}");
+        }
+    }
+    let mut all3 = cfg.clone();
+    all3.train.freeze = vec![Part::Encoder, Part::Dynamics, Part::Decoder];
+    let e = all3.validate().unwrap_err().to_string();
+    assert!(e.contains("train.freeze"), "{e}");
+}

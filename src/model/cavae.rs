@@ -18,10 +18,10 @@ use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
 use crate::model::{
-    DecoderKind, DynamicsKind, Elbow, EncoderKind, Latent, ModelConfig, Pivot, PositionMean,
+    DecoderKind, DynamicsKind, Elbow, EncoderKind, Latent, ModelConfig, Part, Pivot, PositionMean,
 };
 use crate::system::{Anchor, CoordKind, ObjectSpec, Style, SystemKind, SystemSpec, DT};
-use burn::module::{Module, Param};
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::tensor::{Device, Tensor};
 use rand::Rng;
 
@@ -380,6 +380,49 @@ impl CaVae {
             (None, Some(net)) => Dynamics::Hamiltonian(net),
             (None, None) => Dynamics::Lagrangian(&self.parts),
         }
+    }
+
+    /// The ids of `part`'s parameters (its fields of every kind, used or
+    /// not: a field of another kind holds none).
+    pub fn part_ids(&self, part: Part) -> Vec<ParamId> {
+        struct Ids(Vec<ParamId>);
+        impl ModuleVisitor for Ids {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.push(param.id);
+            }
+        }
+        let mut ids = Ids(Vec::new());
+        match part {
+            Part::Encoder => {
+                self.encoders.visit(&mut ids);
+                self.image_encoder.visit(&mut ids);
+                self.mask_encoder.visit(&mut ids);
+                self.pair_encoder.visit(&mut ids);
+            }
+            Part::Decoder => {
+                self.contents.visit(&mut ids);
+                self.image_decoder.visit(&mut ids);
+                self.translation_decoder.visit(&mut ids);
+                self.link.visit(&mut ids);
+            }
+            Part::Dynamics => {
+                self.parts.visit(&mut ids);
+                self.mlp_dynamics.visit(&mut ids);
+                self.hamiltonian.visit(&mut ids);
+            }
+        }
+        ids.0
+    }
+
+    /// The ids of every parameter outside the `frozen` parts.
+    pub fn trainable_ids(&self, frozen: &[Part]) -> Vec<ParamId> {
+        let frozen: std::collections::HashSet<ParamId> =
+            frozen.iter().flat_map(|&p| self.part_ids(p)).collect();
+        [Part::Encoder, Part::Decoder, Part::Dynamics]
+            .into_iter()
+            .flat_map(|p| self.part_ids(p))
+            .filter(|id| !frozen.contains(id))
+            .collect()
     }
 
     fn spec(&self) -> &'static SystemSpec {
@@ -750,6 +793,19 @@ impl CaVae {
         method: Integrator,
         rng: &mut R,
     ) -> Forward {
+        self.forward_weighted(x, u, method, rng, None)
+    }
+
+    /// [`Self::forward`] with frame `t`'s squared error weighted by
+    /// `weights[t]` (one per frame of the window; None: every frame 1).
+    pub fn forward_weighted<R: Rng>(
+        &self,
+        x: Tensor<3>,
+        u: Tensor<2>,
+        method: Integrator,
+        rng: &mut R,
+        weights: Option<&[f32]>,
+    ) -> Forward {
         let spec = self.spec();
         let (h, w) = (spec.image.height, spec.image.width);
         let hw = h * w;
@@ -780,7 +836,16 @@ impl CaVae {
                 .reduce(|a, b| a.add(b))
                 .expect("a system has objects")
         };
-        let recon = per_frame.reshape([t1, b]).sum_dim(0).mean();
+        let per_frame = per_frame.reshape([t1, b]);
+        let per_frame = match weights {
+            Some(w) => {
+                assert_eq!(w.len(), t1, "one weight per frame of the window");
+                let w = burn::tensor::TensorData::new(w.to_vec(), [t1, 1]);
+                per_frame.mul(Tensor::<2>::from_data(w, &device))
+            }
+            None => per_frame,
+        };
+        let recon = per_frame.sum_dim(0).mean();
         let kl = if self.variational {
             let total = code0
                 .iter()

@@ -358,3 +358,17 @@ pub enum Latent {
     /// The encoders' means, no KL: the coordinate-aware autoencoder.
     Deterministic,
 }
+
+/// One of a model's three parts, for training some of them alone
+/// (`train.freeze`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Part {
+    /// Images to coordinates: every encoder kind.
+    Encoder,
+    /// Coordinates to images: every decoder kind, with the learned link end
+    /// (it places the objects).
+    Decoder,
+    /// The latent dynamics: M, V and g, the MLP dynamics or HGN's H.
+    Dynamics,
+}

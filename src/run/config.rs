@@ -203,11 +203,43 @@ pub struct TrainConfig {
     /// resume.
     #[serde(default)]
     pub keep_every: Option<u64>,
+    /// Weights of a window's later frames in the reconstruction error
+    /// (null: every frame weighs 1, the paper's loss): long windows that
+    /// train the dynamics far without outweighing the first frames.
+    #[serde(default)]
+    pub late_frames: Option<LateFrames>,
+    /// Parts of the model this run does not train (empty: every part);
+    /// with `init_from`, e.g. to refit the encoder and decoder to fixed
+    /// dynamics.
+    #[serde(default)]
+    pub freeze: Vec<crate::model::Part>,
     /// Where the training computes: `cpu` (the default) or `gpu` (a binary
     /// built with `--features gpu`); `--device` overrides it, and a resumed
     /// run may change it (the checkpoint holds no device).
     #[serde(default)]
     pub device: crate::run::DeviceChoice,
+}
+
+/// Frames after step `after` of a window weigh `weight` in the
+/// reconstruction error; frames 0 to `after` weigh 1.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LateFrames {
+    /// The last step that weighs 1 (below `train.t_pred`).
+    pub after: usize,
+    /// The weight of every later frame, in [0, 1].
+    pub weight: f64,
+}
+
+impl TrainConfig {
+    /// The weight of each frame of a window (None: all 1).
+    pub fn frame_weights(&self) -> Option<Vec<f32>> {
+        self.late_frames.map(|l| {
+            (0..=self.t_pred)
+                .map(|t| if t <= l.after { 1.0 } else { l.weight as f32 })
+                .collect()
+        })
+    }
 }
 
 fn default_checkpoint_minutes() -> Option<f64> {
@@ -390,6 +422,26 @@ impl Config {
                 t.keep_every.is_none_or(|k| k >= 1),
                 "train.keep_every",
                 "must be at least 1 epoch, or null to keep none",
+            ),
+            (
+                t.late_frames.is_none_or(|l| l.after < t.t_pred),
+                "train.late_frames.after",
+                "must be below train.t_pred (a later frame must exist)",
+            ),
+            (
+                t.late_frames
+                    .is_none_or(|l| (0.0..=1.0).contains(&l.weight)),
+                "train.late_frames.weight",
+                "must be in [0, 1]",
+            ),
+            (
+                t.freeze
+                    .iter()
+                    .collect::<std::collections::HashSet<_>>()
+                    .len()
+                    < 3,
+                "train.freeze",
+                "freezes every part (encoder, decoder, dynamics): nothing would train",
             ),
             (
                 self.model.encoder_hidden >= 1,
