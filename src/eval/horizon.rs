@@ -90,6 +90,13 @@ pub struct HorizonReport {
     pub integrator: Integrator,
     /// Every rollout together.
     pub all: HorizonStats,
+    /// The rollouts whose truth stays in view for every step (None when
+    /// none leaves it, as `all` is then the same). A rollout cut short
+    /// where the truth left the view counts in `all` with the steps it had,
+    /// which caps the VPT of every model alike: this one compares with a
+    /// system whose truth never leaves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub in_view: Option<HorizonStats>,
     /// One entry per constant control of the test split.
     pub by_control: Vec<HorizonStats>,
 }
@@ -129,6 +136,13 @@ impl HorizonReport {
             self.epsilon * 1e3,
             stats(&self.all)
         )];
+        if let Some(s) = &self.in_view {
+            out.push(format!(
+                "  the truth in view for all {} steps: {}",
+                self.steps,
+                stats(s)
+            ));
+        }
         for s in &self.by_control {
             let u: Vec<String> = s.control.iter().map(|x| format!("{x:+}")).collect();
             out.push(format!("  u = [{}]: {}", u.join(", "), stats(s)));
@@ -191,6 +205,12 @@ pub fn horizon_stats(
         left_view: errors.iter().filter(|e| e.len() <= steps).count(),
         mse_at,
     }
+}
+
+/// [`HorizonReport::in_view`] of every rollout's per-step errors.
+fn in_view(errors: &[Vec<f64>], steps: usize, epsilon: f64) -> Option<HorizonStats> {
+    let kept: Vec<Vec<f64>> = errors.iter().filter(|e| e.len() > steps).cloned().collect();
+    (kept.len() < errors.len()).then(|| horizon_stats(Vec::new(), &kept, steps, epsilon))
 }
 
 /// Rollouts decoded at once (each is steps + 1 frames).
@@ -314,6 +334,7 @@ pub fn horizon(
         dt: test.meta.dt,
         epsilon,
         integrator: method,
+        in_view: in_view(&all, cfg.steps, epsilon),
         all: horizon_stats(Vec::new(), &all, cfg.steps, epsilon),
         by_control,
     })
@@ -366,5 +387,9 @@ mod tests {
         assert_eq!(s.vpt_median, 10.0);
         assert!((s.vpt_p90 - 11.6).abs() < 1e-12);
         assert_eq!(s.mse_at, vec![(10, 0.01)]);
+        // In view: the one whole rollout alone; none when all stay.
+        let v = in_view(&e, 12, 0.5).unwrap();
+        assert_eq!((v.rollouts, v.left_view, v.vpt_median), (1, 0, 12.0));
+        assert_eq!(in_view(&e[..1], 12, 0.5), None);
     }
 }

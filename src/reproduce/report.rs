@@ -134,7 +134,7 @@ impl Report<'_> {
             md,
             "\n## How far the main model predicts (valid prediction time, docs/training.md)\n"
         );
-        let _ = writeln!(md, "| system | rollouts | median VPT (steps) | mean | 10-90 % | per-pixel MSE x 1e-3 at steps |\n|---|---|---|---|---|---|");
+        let _ = writeln!(md, "| system | rollouts | median VPT (steps) | mean | 10-90 % | median VPT, the truth in view throughout | per-pixel MSE x 1e-3 at steps |\n|---|---|---|---|---|---|---|");
         for r in results {
             match &r.eval.horizon {
                 Some(h) => {
@@ -144,9 +144,17 @@ impl Report<'_> {
                         .iter()
                         .map(|(k, e)| format!("{k}: {:.2}", e * 1e3))
                         .collect();
+                    // Rollouts cut where the truth left the view cap the
+                    // median alike for every model; the rest compare.
+                    let in_view = h
+                        .in_view
+                        .as_ref()
+                        .map_or("the same (none left the view)".into(), |v| {
+                            format!("{:.1} ({} rollouts)", v.vpt_median, v.rollouts)
+                        });
                     let _ = writeln!(
                         md,
-                        "| {} | {} of {} steps | {:.1} | {:.1} | {:.0}-{:.0} | {} |",
+                        "| {} | {} of {} steps | {:.1} | {:.1} | {:.0}-{:.0} | {in_view} | {} |",
                         r.system,
                         a.rollouts,
                         h.steps,
@@ -158,7 +166,7 @@ impl Report<'_> {
                     );
                 }
                 None => {
-                    let _ = writeln!(md, "| {} | not measured | | | | |", r.system);
+                    let _ = writeln!(md, "| {} | not measured | | | | | |", r.system);
                 }
             }
         }
