@@ -2,8 +2,8 @@
 # track with the long windows"): VPT median 27.5 steps over all rollouts,
 # 51.5 on those whose cart stays in view (the pendulum model: 27.5), 59
 # under zero control; test MSE 3.848e-3 (the paper's 3.593e-3); control
-# 44 % (seed 0) and 42 % (seed 1) with pretrained/cartpole-long's auto
-# setting, so it is not the model to control with. Made from
+# 88 % (seed 0) and 80 % (seed 1) with its own auto setting below (44 and
+# 42 % with pretrained/cartpole-long's), short of the 90 % goal. Made from
 # pretrained/cartpole-long with the flat track (model.ignorable: [r]): 1
 # epoch on 13-frame windows whose frames after step 4 weigh 0.1, then this
 # config's refit of the encoder and decoder under the frozen dynamics; the
@@ -77,3 +77,7 @@ control:
   - 1.0
   - 9.0
   steps: 100
+  auto:                 # --gains auto for this model, chosen on the seed-0 starts (results/horizon.md)
+    omega: 4.0
+    zeta: 1.0
+    note: "chosen with lagvae control RUN --starts 50 --seed 0 --steps 100 --gains auto --omega W --zeta Z [--filter 0.3,0.1 --filter-predict learned] over (W, Z) in {(3, 1), (3.5, 1), (4, 0.7), (4, 0.85), (4, 1), (4, 1.2), (4.5, 1), (5, 0.7), (6, 1), (7, 1)}: (4, 1) without the filter, 88 %; (4.5, 1) gives 0 %, so the margin is narrow; reported on seed 1 (80 %)"
