@@ -629,17 +629,10 @@ fn a_frozen_part_keeps_its_weights_and_the_others_train() {
         .map(|&p| bits(&before, p).len())
         .sum();
     assert_eq!(parts, all.0.len());
-    assert_eq!(before.trainable_ids(&[]).len(), {
-        let mut n = 0;
-        struct Count<'a>(&'a mut usize);
-        impl ModuleVisitor for Count<'_> {
-            fn visit_float<const D: usize>(&mut self, _: &Param<Tensor<D>>) {
-                *self.0 += 1;
-            }
-        }
-        before.visit(&mut Count(&mut n));
-        n
-    });
+    assert_eq!(
+        before.trainable_ids(&[]).len(),
+        common::parameters(&before, None).len()
+    );
     for frozen in [Part::Dynamics, Part::Encoder] {
         let mut c = cfg.clone();
         c.train.init_from = Some(start.latest());

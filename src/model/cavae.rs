@@ -414,14 +414,13 @@ impl CaVae {
         ids.0
     }
 
-    /// The ids of every parameter outside the `frozen` parts.
+    /// The ids of every parameter outside the `frozen` parts (the parts
+    /// share no parameter).
     pub fn trainable_ids(&self, frozen: &[Part]) -> Vec<ParamId> {
-        let frozen: std::collections::HashSet<ParamId> =
-            frozen.iter().flat_map(|&p| self.part_ids(p)).collect();
         [Part::Encoder, Part::Decoder, Part::Dynamics]
             .into_iter()
+            .filter(|p| !frozen.contains(p))
             .flat_map(|p| self.part_ids(p))
-            .filter(|id| !frozen.contains(id))
             .collect()
     }
 
