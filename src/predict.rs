@@ -130,8 +130,12 @@ pub fn rollout_against_truth(
     };
     let uu: Vec<f32> = ds.control(control).to_vec();
     let ut = Tensor::<2>::from_data(TensorData::new(uu, [1, spec.control_dim()]), device);
-    let (z0, _) =
-        model.initial_state::<rand_chacha::ChaCha8Rng>(frame(&truth[0]), frame(&truth[1]), None);
+    let (z0, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(
+        frame(&truth[0]),
+        frame(&truth[1]),
+        &ut,
+        None,
+    );
     let latent = Tensor::cat(model.rollout(z0, ut, steps, method), 0);
     let pred: Vec<f32> = model
         .decode(latent.clone())

@@ -325,6 +325,7 @@ pub fn log_epoch(
     let (z0, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(
         frame(&probe.frames[0]),
         frame(&probe.frames[1]),
+        &u,
         None,
     );
     let zs = model.rollout(z0, u, steps, Integrator::Rk4);

@@ -3,7 +3,7 @@ mod common;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use lagvae::model::distributions::{log_i0_and_ratio_f64, VonMises};
-use lagvae::model::integrate::{rollout, Integrator};
+use lagvae::model::integrate::{rollout, shifted_velocity, Integrator};
 use lagvae::model::lagrangian::{derivative, Embedding, LagrangianParts};
 use lagvae::model::spatial::{
     sample_each, sample_each_generic, sample_shared, sample_shared_generic, Pose,
@@ -125,6 +125,65 @@ fn rk4_with_true_parts_conserves_energy_and_euler_agrees_for_small_steps() {
     for (a, b) in rk.iter().zip(&eu) {
         assert!((a - b).abs() < 2e-3, "Euler {b} vs RK4 {a}");
     }
+}
+
+#[test]
+fn the_corrected_start_velocity_is_an_order_closer_to_the_true_one_than_the_difference() {
+    // From true states (phi0, phidot0), the true phi one frame on; the
+    // two-frame difference lags phidot0 by about dt/2 * phiddot.
+    let emb = Embedding::new(&[CoordKind::Angle]);
+    let mut rng = common::rng(22);
+    let starts: Vec<(f64, f64)> = (0..64)
+        .map(|_| (rng.random_range(-3.1..3.1), rng.random_range(-4.0..4.0)))
+        .collect();
+    let u = t2(vec![0.0; 64], [64, 1]);
+    let f = |z: Tensor<2>| derivative(&TruePendulum, &emb, z, u.clone());
+    let dt = 0.05;
+    let z1 = host(
+        rollout(&f, latent(&starts), dt / 100.0, 100, Integrator::Rk4)
+            .pop()
+            .unwrap(),
+    );
+    let diff: Vec<(f64, f64)> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, &(p0, _))| {
+            let p1 = (z1[3 * i + 1] as f64).atan2(z1[3 * i] as f64);
+            let d = (p1 - p0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            (p0, d / dt)
+        })
+        .collect();
+    let corrected = host(shifted_velocity(&f, latent(&diff), 1, -dt / 2.0));
+    let rms =
+        |err: &dyn Fn(usize) -> f64| ((0..64).map(|i| err(i).powi(2)).sum::<f64>() / 64.0).sqrt();
+    let off_diff = rms(&|i| diff[i].1 - starts[i].1);
+    let off_corrected = rms(&|i| corrected[3 * i + 2] as f64 - starts[i].1);
+    // dt/2 * 15 sin(phi) at its RMS: about 0.27 rad/s.
+    assert!(off_diff > 0.2, "the difference's error {off_diff}");
+    assert!(
+        off_corrected < 0.15 * off_diff,
+        "corrected {off_corrected} against the difference's {off_diff}"
+    );
+    // The embedding is left as it was.
+    let z = host(latent(&diff));
+    for i in 0..64 {
+        assert_eq!(&corrected[3 * i..3 * i + 2], &z[3 * i..3 * i + 2]);
+    }
+    // The same difference, read as the velocity at frame 1 (the
+    // controller's latest frame), moves the other way.
+    let back: Vec<(f64, f64)> = (0..64)
+        .map(|i| ((z1[3 * i + 1] as f64).atan2(z1[3 * i] as f64), diff[i].1))
+        .collect();
+    let ended = host(shifted_velocity(&f, latent(&back), 1, dt / 2.0));
+    let truth_end = |i: usize| z1[3 * i + 2] as f64;
+    let off_back = rms(&|i| back[i].1 - truth_end(i));
+    let off_ended = rms(&|i| ended[3 * i + 2] as f64 - truth_end(i));
+    assert!(off_back > 0.2, "the backward difference's error {off_back}");
+    assert!(
+        off_ended < 0.15 * off_back,
+        "corrected {off_ended} against the backward difference's {off_back}"
+    );
 }
 
 #[test]

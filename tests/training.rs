@@ -431,6 +431,71 @@ fn an_ignorable_coordinate_is_hidden_from_m_and_v() {
 }
 
 #[test]
+fn the_corrected_start_velocity_moves_the_difference_back_half_a_step_of_the_learned_acceleration()
+{
+    use lagvae::model::integrate::Integrator;
+    let dir = tempfile::tempdir().unwrap();
+    let (layers, sets) = tiny_variant(dir.path(), SystemKind::Cartpole, "cavae", (4, 6, 3));
+    let dev = eval_device();
+    let plain = new_model(&Config::load_layers(&layers, &sets).unwrap(), &dev).unwrap();
+    let mut corrected_sets = sets.clone();
+    corrected_sets.push("model.start_velocity=corrected".into());
+    let cfg = Config::load_layers(&layers, &corrected_sets).unwrap();
+    // The same seed: the same weights.
+    let corrected = new_model(&cfg, &dev).unwrap();
+    let test = load_split(&cfg, "test").unwrap();
+    let frame = |t: usize| {
+        let v: Vec<f32> = (test.image(0, 1, t).iter())
+            .map(|&x| x as f32 / 255.0)
+            .collect();
+        let px = v.len();
+        Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
+    };
+    let u = Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(vec![1.0f32, -0.5], [1, 2]),
+        &dev,
+    );
+    let start = |m: &lagvae::model::CaVae| {
+        let (z, _) = m.initial_state::<rand_chacha::ChaCha8Rng>(frame(3), frame(4), &u, None);
+        z
+    };
+    let z = start(&plain);
+    // One Euler step of 0.05 s: its velocity change over dt is the
+    // learned acceleration at z.
+    let z1 = floats(
+        plain
+            .rollout(z.clone(), u.clone(), 1, Integrator::Euler)
+            .pop()
+            .unwrap()
+            .into_data(),
+    );
+    let (z, zc) = (floats(z.into_data()), floats(start(&corrected).into_data()));
+    let de = plain.embedding().dim();
+    assert_eq!(zc[..de], z[..de], "the embedding is the encoder's");
+    for k in de..z.len() {
+        let want = z[k] - (z1[k] - z[k]) / 2.0;
+        assert!(
+            (zc[k] - want).abs() < 1e-4 * (1.0 + want.abs()),
+            "{k}: {} vs {want}",
+            zc[k]
+        );
+        assert_ne!(zc[k], z[k]);
+    }
+    // HGN reads no two-frame velocity.
+    let mut hgn = corrected_sets;
+    hgn.extend(
+        [
+            "model.encoder=hgn",
+            "model.decoder=mlp",
+            "model.dynamics=hamiltonian",
+        ]
+        .map(String::from),
+    );
+    let e = Config::load_layers(&layers, &hgn).unwrap_err().to_string();
+    assert!(e.contains("model.start_velocity"), "{e}");
+}
+
+#[test]
 fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Pendulum, 8, 8, 6);
@@ -504,7 +569,8 @@ fn true_start_gaps(
             Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
         };
         // Mid-trajectory frames, where things move.
-        let (z, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(10), frame(11), None);
+        let u = Tensor::<2>::zeros([1, spec.control_dim()], &dev);
+        let (z, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(10), frame(11), &u, None);
         let z: Vec<f32> = z.try_into_vec_as::<f32>().unwrap();
         let state =
             |t: usize| -> Vec<f64> { test.state(0, n, t).iter().map(|&x| x as f64).collect() };
@@ -645,8 +711,38 @@ fn a_frozen_part_keeps_its_weights_and_the_others_train() {
             assert_eq!(same, part == frozen, "{frozen:?} frozen: {part:?}");
         }
     }
+    // g alone, inside the dynamics: it stays, M and V train.
+    let g: std::collections::HashSet<_> = before.part_ids(Part::InputMatrix).into_iter().collect();
+    let dynamics: std::collections::HashSet<_> =
+        before.part_ids(Part::Dynamics).into_iter().collect();
+    assert!(!g.is_empty() && g.is_subset(&dynamics) && g.len() < dynamics.len());
+    assert_eq!(
+        before.trainable_ids(&[Part::InputMatrix]).len(),
+        all.0.len() - g.len()
+    );
+    let mut c = cfg.clone();
+    c.train.init_from = Some(start.latest());
+    c.train.freeze = vec![Part::InputMatrix];
+    let run = RunDir::new(dir.path().join("input_matrix"));
+    train(&c, &run, false, &mut |_| {}).unwrap();
+    let after = load(&run);
+    assert_eq!(
+        bits(&before, Part::InputMatrix),
+        bits(&after, Part::InputMatrix)
+    );
+    for part in [Part::Encoder, Part::Decoder, Part::Dynamics] {
+        assert_ne!(bits(&before, part), bits(&after, part), "{part:?}");
+    }
     let mut all3 = cfg.clone();
     all3.train.freeze = vec![Part::Encoder, Part::Dynamics, Part::Decoder];
     let e = all3.validate().unwrap_err().to_string();
     assert!(e.contains("train.freeze"), "{e}");
+    let mut mlp = cfg.clone();
+    mlp.model.dynamics = lagvae::model::DynamicsKind::Mlp;
+    mlp.train.freeze = vec![Part::InputMatrix];
+    let e = mlp.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("train.freeze") && e.contains("lagrangian"),
+        "{e}"
+    );
 }

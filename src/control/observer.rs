@@ -158,6 +158,27 @@ impl<'a> ImageObserver<'a> {
         v1
     }
 
+    /// A velocity `v` of this frame's embedding moved `by` seconds under
+    /// the control last applied, as the model's `start_velocity` says
+    /// (unchanged for `difference`).
+    fn shifted(&self, embedding: &[f64], v: Vec<f64>, by: f64) -> Vec<f64> {
+        let mut z = embedding.to_vec();
+        let de = z.len();
+        z.extend(&v);
+        let m = self.model.spec().control_dim();
+        let u = match self.last_u.len() {
+            0 => vec![0.0; m],
+            _ => self.last_u.clone(),
+        };
+        let row = |x: &[f64]| {
+            let x: Vec<f32> = x.iter().map(|&x| x as f32).collect();
+            let n = x.len();
+            Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device)
+        };
+        let z = to_f64(self.model.shift_velocity(row(&z), &row(&u), by));
+        z[de..].to_vec()
+    }
+
     fn encode(&mut self, sim: &mut Simulator, state: &[f64]) -> Result<(Vec<Code>, Vec<u8>)> {
         let frame = self.renderer.render_state(sim, state)?;
         let v: Vec<f32> = frame.iter().map(|&x| x as f32 / 255.0).collect();
@@ -204,6 +225,12 @@ impl Observer for ImageObserver<'_> {
                 .collect(),
             None => vec![0.0; codes.len()],
         };
+        // The difference is the last step's mean velocity; a model that
+        // reads velocities at their instant (start_velocity: corrected)
+        // gets it moved to this frame.
+        if self.previous.is_some() {
+            velocity = self.shifted(&embedding, velocity, DT / 2.0);
+        }
         if let Some(f) = self.filter {
             velocity = self.filtered(f, &codes, velocity);
         }

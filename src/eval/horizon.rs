@@ -255,13 +255,16 @@ fn rollout_errors(
         let z0 = match start {
             Start::Frames => {
                 model
-                    .initial_state::<rand_chacha::ChaCha8Rng>(first(0), first(1), None)
+                    .initial_state::<rand_chacha::ChaCha8Rng>(first(0), first(1), &ut, None)
                     .0
             }
             Start::TrueCoordinates(map) => {
                 let z: Vec<f32> = states.iter().flat_map(|s| map(&s[0], &s[1])).collect();
                 let width = z.len() / b;
-                Tensor::<2>::from_data(TensorData::new(z, [b, width]), device)
+                model.start_state(
+                    Tensor::<2>::from_data(TensorData::new(z, [b, width]), device),
+                    &ut,
+                )
             }
         };
         // [(steps + 1) * b, px], step-major.

@@ -12,13 +12,14 @@ use crate::model::encoder::{code_of, code_width};
 use crate::model::encoder::{velocity, Code, CoordEncoder};
 use crate::model::hgn::hamiltonian_flow;
 use crate::model::init::InitRng;
-use crate::model::integrate::{rollout, Integrator};
+use crate::model::integrate::{rollout, shifted_velocity, Integrator};
 use crate::model::lagrangian::{derivative, Embedding, LagrangianParts, LearnedParts};
 use crate::model::nets::{Act, Init, Mlp};
 use crate::model::paig::{MaskEncoder, TranslationDecoder};
 use crate::model::spatial::{base_grid, sample_each, sample_shared, sq_error_shared, Pose};
 use crate::model::{
     DecoderKind, DynamicsKind, Elbow, EncoderKind, Latent, ModelConfig, Part, Pivot, PositionMean,
+    StartVelocity,
 };
 use crate::system::{Anchor, CoordKind, ObjectSpec, Style, SystemKind, SystemSpec, DT};
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
@@ -76,6 +77,8 @@ pub struct CaVae {
     system: SystemKind,
     #[module(skip)]
     variational: bool,
+    #[module(skip)]
+    start_velocity: StartVelocity,
 }
 
 /// The terms of the loss for one batch.
@@ -350,6 +353,7 @@ impl CaVae {
             emb,
             system,
             variational: cfg.latent == Latent::Stochastic,
+            start_velocity: cfg.start_velocity,
         })
     }
 
@@ -410,21 +414,24 @@ impl CaVae {
                 self.mlp_dynamics.visit(&mut ids);
                 self.hamiltonian.visit(&mut ids);
             }
+            Part::InputMatrix => self.parts.visit_input(&mut ids),
         }
         ids.0
     }
 
-    /// The ids of every parameter outside the `frozen` parts (the parts
-    /// share no parameter).
+    /// The ids of every parameter outside the `frozen` parts.
     pub fn trainable_ids(&self, frozen: &[Part]) -> Vec<ParamId> {
+        let frozen: std::collections::HashSet<ParamId> =
+            frozen.iter().flat_map(|&p| self.part_ids(p)).collect();
         [Part::Encoder, Part::Decoder, Part::Dynamics]
             .into_iter()
-            .filter(|p| !frozen.contains(p))
             .flat_map(|p| self.part_ids(p))
+            .filter(|id| !frozen.contains(id))
             .collect()
     }
 
-    fn spec(&self) -> &'static SystemSpec {
+    /// The description of the system this model was built for.
+    pub fn spec(&self) -> &'static SystemSpec {
         self.system.spec()
     }
 
@@ -656,12 +663,13 @@ impl CaVae {
     }
 
     /// The initial latent state z0 = [e(q0), qdot] from the first two frames
-    /// (q0 sampled for the VAE when `rng` is given, the mean otherwise), and
-    /// the codes of frame 0.
+    /// (q0 sampled for the VAE when `rng` is given, the mean otherwise) under
+    /// controls u [B, m], and the codes of frame 0.
     pub fn initial_state<R: Rng>(
         &self,
         x0: Tensor<2>,
         x1: Tensor<2>,
+        u: &Tensor<2>,
         rng: Option<&mut R>,
     ) -> (Tensor<2>, Vec<Code>) {
         if let Encoder::Hgn(net) = self.encoder() {
@@ -689,7 +697,35 @@ impl CaVae {
             .map(|(a, b)| velocity(a, b, DT))
             .collect();
         let z0 = Tensor::cat(vec![Tensor::cat(e0, 1), Tensor::cat(qdot, 1)], 1);
-        (z0, c0)
+        (self.start_state(z0, u), c0)
+    }
+
+    /// z0 = [e(q0), (q1 - q0) / dt] with its velocity moved from the first
+    /// step's mean to frame 0 under controls u, as `model.start_velocity`
+    /// says (unchanged for `difference`).
+    pub fn start_state(&self, z0: Tensor<2>, u: &Tensor<2>) -> Tensor<2> {
+        self.shift_velocity(z0, u, -DT / 2.0)
+    }
+
+    /// z = [e(q), v] with v, the mean velocity over a step, moved `by`
+    /// seconds under controls u where `model.start_velocity` is `corrected`
+    /// (-dt/2 from the step's start, +dt/2 from its end); unchanged for
+    /// `difference`.
+    pub fn shift_velocity(&self, z: Tensor<2>, u: &Tensor<2>, by: f64) -> Tensor<2> {
+        if self.start_velocity == StartVelocity::Difference {
+            return z;
+        }
+        let f = |z: Tensor<2>| self.flow(z, u.clone());
+        shifted_velocity(&f, z, self.emb.n(), by)
+    }
+
+    /// The latent state's time derivative under controls u [B, m].
+    fn flow(&self, z: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
+        match self.dynamics() {
+            Dynamics::Mlp(net) => self.mlp_derivative(net, z, u),
+            Dynamics::Lagrangian(parts) => derivative(parts, &self.emb, z, u),
+            Dynamics::Hamiltonian(net) => hamiltonian_flow(net, z, u),
+        }
     }
 
     /// Rolls the latent state forward `steps` frames under controls u [B, m].
@@ -700,11 +736,7 @@ impl CaVae {
         steps: usize,
         method: Integrator,
     ) -> Vec<Tensor<2>> {
-        let f = |z: Tensor<2>| match self.dynamics() {
-            Dynamics::Mlp(net) => self.mlp_derivative(net, z, u.clone()),
-            Dynamics::Lagrangian(parts) => derivative(parts, &self.emb, z, u.clone()),
-            Dynamics::Hamiltonian(net) => hamiltonian_flow(net, z, u.clone()),
-        };
+        let f = |z: Tensor<2>| self.flow(z, u.clone());
         rollout(&f, z0, DT, steps, method)
     }
 
@@ -778,7 +810,7 @@ impl CaVae {
         steps: usize,
         method: Integrator,
     ) -> Tensor<2> {
-        let (z0, _) = self.initial_state::<rand_chacha::ChaCha8Rng>(x0, x1, None);
+        let (z0, _) = self.initial_state::<rand_chacha::ChaCha8Rng>(x0, x1, &u, None);
         self.decode(Tensor::cat(self.rollout(z0, u, steps, method), 0))
     }
 
@@ -810,7 +842,7 @@ impl CaVae {
         let hw = h * w;
         let [t1, b, px] = x.dims();
         let frame = |i: usize| x.clone().narrow(0, i, 1).reshape([b, px]);
-        let (z0, code0) = self.initial_state(frame(0), frame(1), Some(rng));
+        let (z0, code0) = self.initial_state(frame(0), frame(1), &u, Some(rng));
         let z = Tensor::cat(self.rollout(z0, u, t1 - 1, method), 0);
         let device = z.device();
         let target = x.reshape([t1 * b, px]);

@@ -71,3 +71,23 @@ pub fn rollout(
     }
     out
 }
+
+/// z = [e, qdot] (qdot its last `n` columns) with qdot, a mean velocity
+/// over a step of dt such as (q1 - q0) / dt, moved `by` seconds along the
+/// acceleration from f: qdot + by * qddot(z). From the step's start
+/// by = -dt/2: for a smooth motion q1 = q0 + dt qdot0 + dt^2/2 qddot0 +
+/// O(dt^3), so the difference is off qdot0 by O(dt) and this by O(dt^2).
+/// From its end, by = +dt/2.
+pub fn shifted_velocity(
+    f: &impl Fn(Tensor<2>) -> Tensor<2>,
+    z: Tensor<2>,
+    n: usize,
+    by: f64,
+) -> Tensor<2> {
+    let [_, width] = z.dims();
+    let de = width - n;
+    let qdd = f(z.clone()).narrow(1, de, n);
+    let e = z.clone().narrow(1, 0, de);
+    let qd = z.narrow(1, de, n).add(qdd.mul_scalar(by));
+    Tensor::cat(vec![e, qd], 1)
+}

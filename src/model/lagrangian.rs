@@ -263,6 +263,11 @@ impl LearnedParts {
         }
     }
 
+    /// Visits the input matrix's parameters alone.
+    pub fn visit_input<V: burn::module::ModuleVisitor>(&self, visitor: &mut V) {
+        self.input.visit(visitor);
+    }
+
     /// How g depends on q in this model.
     pub fn input_kind(&self) -> InputMatrix {
         self.input_kind

@@ -121,6 +121,26 @@ pub struct ModelConfig {
     /// its Hamiltonian net's hidden width is `dynamics_hidden.mass`.
     #[serde(default = "default_hgn_latent")]
     pub hgn_latent: usize,
+    /// How the rollout's starting velocity is read from the first two
+    /// frames: `difference` ((q1 - q0) / dt, the paper's) or `corrected`
+    /// (that, less dt/2 times the learned dynamics' acceleration).
+    #[serde(default)]
+    pub start_velocity: StartVelocity,
+}
+
+/// The starting velocity of a rollout from two frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartVelocity {
+    /// (q1 - q0) / dt, the paper's: the mean velocity over the first step,
+    /// which is off the velocity at frame 0 by about dt/2 times the
+    /// acceleration.
+    #[default]
+    Difference,
+    /// (q1 - q0) / dt - dt/2 * qddot(q0, (q1 - q0) / dt, u), the
+    /// acceleration from the learned dynamics: exact to second order for a
+    /// smooth motion, so the dynamics need not absorb the first one's lag.
+    Corrected,
 }
 
 fn default_hgn_latent() -> usize {
@@ -227,6 +247,12 @@ impl ModelConfig {
             return Some((
                 "model.ignorable",
                 "only the Lagrangian dynamics has an M and V to hide coordinates from (leave it empty)",
+            ));
+        }
+        if hgn && self.start_velocity == StartVelocity::Corrected {
+            return Some((
+                "model.start_velocity",
+                "HGN's encoder gives its (q, p) itself, with no two-frame velocity to correct (use difference)",
             ));
         }
         if hgn && self.hgn_latent == 0 {
@@ -359,8 +385,8 @@ pub enum Latent {
     Deterministic,
 }
 
-/// One of a model's three parts, for training some of them alone
-/// (`train.freeze`).
+/// One of a model's three parts, or the input matrix within the
+/// dynamics, for training some of them alone (`train.freeze`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Part {
@@ -371,4 +397,7 @@ pub enum Part {
     Decoder,
     /// The latent dynamics: M, V and g, the MLP dynamics or HGN's H.
     Dynamics,
+    /// The Lagrangian's input matrix g alone (part of `dynamics`): short
+    /// windows see little of the controls' effect, which grows as t^2.
+    InputMatrix,
 }

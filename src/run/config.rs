@@ -437,11 +437,18 @@ impl Config {
             (
                 t.freeze
                     .iter()
+                    .filter(|&&p| p != crate::model::Part::InputMatrix)
                     .collect::<std::collections::HashSet<_>>()
                     .len()
                     < 3,
                 "train.freeze",
                 "freezes every part (encoder, decoder, dynamics): nothing would train",
+            ),
+            (
+                !t.freeze.contains(&crate::model::Part::InputMatrix)
+                    || self.model.dynamics == crate::model::DynamicsKind::Lagrangian,
+                "train.freeze",
+                "input_matrix is the Lagrangian's g: model.dynamics must be lagrangian",
             ),
             (
                 self.model.encoder_hidden >= 1,
