@@ -574,7 +574,14 @@ fn true_start_gaps(
         let z: Vec<f32> = z.try_into_vec_as::<f32>().unwrap();
         let state =
             |t: usize| -> Vec<f64> { test.state(0, n, t).iter().map(|&x| x as f64).collect() };
+        // The true coordinates' difference, moved as the model moves its
+        // own (start_velocity).
         let zt = true_start_state(spec, &r.coordinates, &state(10), &state(11));
+        let zt = Tensor::<2>::from_data(
+            burn::tensor::TensorData::new(zt.clone(), [1, zt.len()]),
+            &dev,
+        );
+        let zt: Vec<f32> = model.start_state(zt, &u).try_into_vec_as::<f32>().unwrap();
         assert_eq!(z.len(), zt.len());
         gap.resize(z.len(), 0.0);
         size.resize(z.len(), 0.0);
@@ -718,7 +725,7 @@ fn a_frozen_part_keeps_its_weights_and_the_others_train() {
     assert!(!g.is_empty() && g.is_subset(&dynamics) && g.len() < dynamics.len());
     assert_eq!(
         before.trainable_ids(&[Part::InputMatrix]).len(),
-        all.0.len() - g.len()
+        before.trainable_ids(&[]).len() - g.len()
     );
     let mut c = cfg.clone();
     c.train.init_from = Some(start.latest());

@@ -2,7 +2,7 @@
 # steps (27.5 on the rollouts whose cart stays in view, the pendulum
 # model's), test MSE 3.702e-3 (3 % above the paper's 3.593e-3), control
 # 92 % of the seed-0 starts and 86 % of the held-out seed-1 starts with the
-# auto gains below. Made from pretrained/cartpole in three stages: 4 epochs
+# auto gains below. Made from pretrained/cartpole-plain-start in three stages: 4 epochs
 # on 13-frame windows whose frames after step 4 weigh 0.1
 # (train.late_frames), 1 epoch refitting the encoder and decoder to
 # 5-frame windows under the frozen dynamics (train.freeze) at lr 1e-4, and
@@ -76,11 +76,11 @@ control:
   - 1.0
   - 9.0
   steps: 100
-  auto:                 # --gains auto for this model: pretrained/cartpole's setting, not tuned again (results/horizon.md)
+  auto:                 # --gains auto for this model: pretrained/cartpole-plain-start's setting, not tuned again (results/horizon.md)
     omega: 6.0
     zeta: 1.0
     filter:
       alpha: 0.3
       beta: 0.1
       predict: learned
-    note: "pretrained/cartpole's control.auto, taken over untuned; 92 % on the seed-0 starts, 86 % on seed 1"
+    note: "pretrained/cartpole-plain-start's control.auto, taken over untuned; 92 % on the seed-0 starts, 86 % on seed 1"

@@ -1,9 +1,14 @@
-# The cartpole model of the README: test MSE 3.569e-3 (the paper's 3.593e-3),
-# its input response oriented like the truth, 94 % swing-ups with --gains auto
-# on held-out starts (results/control.md). Made from pretrained/cartpole-epoch27
-# in two RK4 epochs with one constant input matrix read at q = 0
-# (results/cartpole_input_matrix.md); the checkpoint is that run's epoch 2,
-# chosen on the seed-0 control starts among its 8 kept epochs.
+# The cartpole model: the one README's numbers come from and `lagvae
+# reproduce` reuses. Trained with the corrected starting velocity
+# (model.start_velocity: corrected) and the flat track (model.ignorable:
+# [r]): one epoch of the paper's 5-frame windows from
+# pretrained/cartpole-plain-start, which was this folder's model before
+# (results/horizon.md, "The starting velocity"). Test MSE 3.493e-3 (the
+# paper's 3.593e-3); VPT median 20 steps over all rollouts, 37 on those
+# whose cart stays in view (the pendulum model: 27.5), 55.5 under zero
+# control; its input response oriented like the truth (alignment +0.544);
+# control 98 % on the seed-0 starts its auto setting below was chosen on,
+# 96 % on the held-out seed 1.
 system: cartpole
 data: data/cartpole
 model:
@@ -28,7 +33,10 @@ model:
   conv: fused
   paig_head: sparse
   input_matrix: constant
+  ignorable:
+  - r
   hgn_latent: 4
+  start_velocity: corrected
 train:
   t_pred: 4
   integrator: rk4
@@ -36,14 +44,17 @@ train:
   lr_steps: []
   adam_epsilon: 1e-8
   batch: 1024
-  epochs: 2
+  epochs: 1
   lambda: 0.01
   lambda_anneal: false
   homogeneous_controls: true
   seed: 0
   threads: 1
-  init_from: pretrained/cartpole-epoch27/checkpoints/best
+  init_from: pretrained/cartpole-plain-start/checkpoints/best
   checkpoint_minutes: 10.0
+  keep_every: 1
+  late_frames: null
+  freeze: []
   device: cpu
 eval:
   integrator: rk4
@@ -66,11 +77,11 @@ control:
   - 1.0
   - 9.0
   steps: 100
-  auto:                 # --gains auto for this model, chosen on the seed-0 starts (results/control.md)
+  auto:                 # --gains auto for this model, chosen on the seed-0 starts (results/horizon.md)
     omega: 6.0
     zeta: 1.0
     filter:
-      alpha: 0.3
-      beta: 0.1
+      alpha: 0.6
+      beta: 0.3
       predict: learned
-    note: "chosen with lagvae control RUN --checkpoint epoch-N --starts 50 --seed 0 --steps 100 --gains auto --omega W --zeta Z [--filter A,B --filter-predict learned] over the 8 kept epochs of the fine-tune, (W, Z) in {(5, 0.7), (6, 1)} with the filter (0.3, 0.1); without the filter this model reaches 10 % (seed 0); reported on seed 1"
+    note: "chosen with lagvae control RUN --starts 50 --seed 0 --steps 100 --gains auto --omega W --zeta Z [--filter A,B --filter-predict learned] over 19 settings: without the filter (W, Z) in {(4, 0.8), (4, 1), (4.5, 0.85), (4.5, 1), (5, 0.85), (5, 1), (5.5, 0.8), (6, 1)} (at best 90 %, (4.5, 1)); with the filter (0.3, 0.1) at (5, 1), (6, 1), (7, 1) (0-8 %); with (0.6, 0.3) and (0.8, 0.5) at W in {4.5, 5.5, 6, 7}, zeta 1: (6, 1) with (0.6, 0.3), 98 %, and 96-98 % for W from 5.5 to 7 with that filter; reported on seed 1 (96 %)"
