@@ -444,13 +444,7 @@ fn the_corrected_start_velocity_moves_the_difference_back_half_a_step_of_the_lea
     // The same seed: the same weights.
     let corrected = new_model(&cfg, &dev).unwrap();
     let test = load_split(&cfg, "test").unwrap();
-    let frame = |t: usize| {
-        let v: Vec<f32> = (test.image(0, 1, t).iter())
-            .map(|&x| x as f32 / 255.0)
-            .collect();
-        let px = v.len();
-        Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
-    };
+    let frame = |t: usize| test_frame(&test, 1, t, &dev);
     let u = Tensor::<2>::from_data(
         burn::tensor::TensorData::new(vec![1.0f32, -0.5], [1, 2]),
         &dev,
@@ -543,6 +537,20 @@ fn every_kth_epoch_is_kept_and_eval_reads_a_checkpoint_by_name() {
     train(&cfg, &run, true, &mut |_| {}).unwrap();
 }
 
+/// Frame t of test trajectory n under control 0, as a row [1, C*H*W].
+fn test_frame(
+    test: &lagvae::data::DataSet,
+    n: usize,
+    t: usize,
+    dev: &burn::tensor::Device,
+) -> Tensor<2> {
+    let v: Vec<f32> = (test.image(0, n, t).iter())
+        .map(|&x| x as f32 / 255.0)
+        .collect();
+    let px = v.len();
+    Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), dev)
+}
+
 /// Per entry of z = [e(q), qdot] over the test trajectories of `data`
 /// (frames 10 and 11): the largest gap between the encoder's start and the
 /// true start of `eval` report `r`, and the mean size of the true entry.
@@ -559,15 +567,7 @@ fn true_start_gaps(
     let spec = test.spec();
     let (mut gap, mut size) = (Vec::new(), Vec::new());
     for n in 0..test.n_traj {
-        let frame = |t: usize| {
-            let v: Vec<f32> = test
-                .image(0, n, t)
-                .iter()
-                .map(|&x| x as f32 / 255.0)
-                .collect();
-            let px = v.len();
-            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [1, px]), &dev)
-        };
+        let frame = |t: usize| test_frame(&test, n, t, &dev);
         // Mid-trajectory frames, where things move.
         let u = Tensor::<2>::zeros([1, spec.control_dim()], &dev);
         let (z, _) = model.initial_state::<rand_chacha::ChaCha8Rng>(frame(10), frame(11), &u, None);

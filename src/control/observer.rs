@@ -4,7 +4,7 @@ use super::filter::VelocityFilter;
 use super::law::{coordinates, embed, Observation};
 use crate::error::Result;
 use crate::model::encoder::{velocity, Code};
-use crate::model::CaVae;
+use crate::model::{CaVae, StartVelocity};
 use crate::run::config::FilterPrediction;
 use crate::sim::{FrameRenderer, Simulator};
 use crate::system::{CoordKind, DT};
@@ -101,6 +101,13 @@ impl<'a> ImageObserver<'a> {
         self.last_u.clear();
     }
 
+    /// One row [1, n] on the model's device.
+    fn row(&self, x: &[f64]) -> Tensor<2> {
+        let x: Vec<f32> = x.iter().map(|&x| x as f32).collect();
+        let n = x.len();
+        Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device)
+    }
+
     /// The track (q, qdot) one frame on under the learned dynamics and the
     /// control applied since (RK4, as the evaluation).
     fn predict_learned(&self, q: &[f64], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
@@ -108,16 +115,11 @@ impl<'a> ImageObserver<'a> {
         let mut z = embed(kinds, q);
         let de = z.len();
         z.extend(v);
-        let row = |x: &[f64]| {
-            let x: Vec<f32> = x.iter().map(|&x| x as f32).collect();
-            let n = x.len();
-            Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device)
-        };
         let z1 = to_f64(
             self.model
                 .rollout(
-                    row(&z),
-                    row(&self.last_u),
+                    self.row(&z),
+                    self.row(&self.last_u),
                     1,
                     crate::model::integrate::Integrator::Rk4,
                 )
@@ -159,8 +161,7 @@ impl<'a> ImageObserver<'a> {
     }
 
     /// A velocity `v` of this frame's embedding moved `by` seconds under
-    /// the control last applied, as the model's `start_velocity` says
-    /// (unchanged for `difference`).
+    /// the control last applied.
     fn shifted(&self, embedding: &[f64], v: Vec<f64>, by: f64) -> Vec<f64> {
         let mut z = embedding.to_vec();
         let de = z.len();
@@ -170,12 +171,7 @@ impl<'a> ImageObserver<'a> {
             0 => vec![0.0; m],
             _ => self.last_u.clone(),
         };
-        let row = |x: &[f64]| {
-            let x: Vec<f32> = x.iter().map(|&x| x as f32).collect();
-            let n = x.len();
-            Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device)
-        };
-        let z = to_f64(self.model.shift_velocity(row(&z), &row(&u), by));
+        let z = to_f64(self.model.shift_velocity(self.row(&z), &self.row(&u), by));
         z[de..].to_vec()
     }
 
@@ -228,7 +224,7 @@ impl Observer for ImageObserver<'_> {
         // The difference is the last step's mean velocity; a model that
         // reads velocities at their instant (start_velocity: corrected)
         // gets it moved to this frame.
-        if self.previous.is_some() {
+        if self.previous.is_some() && self.model.start_velocity() == StartVelocity::Corrected {
             velocity = self.shifted(&embedding, velocity, DT / 2.0);
         }
         if let Some(f) = self.filter {

@@ -719,6 +719,11 @@ impl CaVae {
         shifted_velocity(&f, z, self.emb.n(), by)
     }
 
+    /// How this model reads a starting velocity (`model.start_velocity`).
+    pub fn start_velocity(&self) -> StartVelocity {
+        self.start_velocity
+    }
+
     /// The latent state's time derivative under controls u [B, m].
     fn flow(&self, z: Tensor<2>, u: Tensor<2>) -> Tensor<2> {
         match self.dynamics() {
