@@ -5,7 +5,7 @@ use crate::data::{true_frames, DataSet};
 use crate::error::{Error, Result};
 use crate::model::integrate::Integrator;
 use crate::model::CaVae;
-use crate::run::load_model;
+use crate::run::load_model_at;
 use crate::run::{load_split_or_generate, RunDir};
 use crate::sim::{FrameRenderer, Simulator};
 use crate::viz::frames::{save_gif, save_grid_png, to_u8};
@@ -30,9 +30,12 @@ pub struct Prediction {
 }
 
 /// Predicts `steps` frames of test trajectory `traj` under control index
-/// `control`, writing RUN/predict/*.png and *.gif.
+/// `control` from the run's checkpoint `checkpoint` (None: its best, else its
+/// latest), writing RUN/predict/*.png and *.gif (RUN/predict-NAME/ for a
+/// named checkpoint, so that two checkpoints' strips sit side by side).
 pub fn predict(
     run: &RunDir,
+    checkpoint: Option<&str>,
     steps: usize,
     traj: usize,
     control: usize,
@@ -40,7 +43,7 @@ pub fn predict(
     device: &burn::tensor::Device,
 ) -> Result<Prediction> {
     let device = device.clone();
-    let (cfg, model, _) = load_model(run, &device)?;
+    let (cfg, model, _) = load_model_at(run, checkpoint, &device)?;
     let test = load_split_or_generate(&cfg, "test")?;
     if traj >= test.n_traj {
         return Err(Error::invalid(
@@ -76,7 +79,10 @@ pub fn predict(
         &device,
     )?;
     let (truth, pred, mse_per_step) = (r.truth, r.predicted, r.mse_per_step);
-    let dir = run.root.join("predict");
+    let dir = match checkpoint {
+        Some(name) => run.root.join(format!("predict-{name}")),
+        None => run.root.join("predict"),
+    };
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let name = format!("traj{traj}-u{control}-{steps}steps");
     let pick = |v: &[Vec<u8>]| v.iter().step_by(every).cloned().collect::<Vec<_>>();

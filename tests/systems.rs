@@ -252,7 +252,7 @@ fn every_command_runs_on_a_users_folder() {
         .to_string();
     let (data, run) = (root.path().join("data"), root.path().join("run"));
     let (data, run) = (data.display().to_string(), run.display().to_string());
-    let steps: [&[&str]; 5] = [
+    let steps: [&[&str]; 6] = [
         &[
             "generate",
             "--system",
@@ -280,6 +280,16 @@ fn every_command_runs_on_a_users_folder() {
         ],
         &["eval", &run],
         &["predict", &run, "--steps", "5", "--rerun", "off"],
+        &[
+            "predict",
+            &run,
+            "--steps",
+            "5",
+            "--checkpoint",
+            "latest",
+            "--rerun",
+            "off",
+        ],
         &["control", &run, "--steps", "5", "--rerun", "off"],
     ];
     for args in steps {
@@ -292,6 +302,21 @@ fn every_command_runs_on_a_users_folder() {
     }
     let summary = std::fs::read_to_string(root.path().join("run/control/summary.json")).unwrap();
     assert!(summary.contains("cli_pendulum"), "{summary}");
+    // A named checkpoint's strip goes beside the default one, not over it.
+    for dir in ["predict", "predict-latest"] {
+        let strip = root.path().join("run").join(dir).join("traj0-u0-5steps.png");
+        assert!(strip.is_file(), "{}", strip.display());
+    }
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))
+        .args(["predict", &run, "--checkpoint", "epoch-7", "--rerun", "off"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--checkpoint") && err.contains("epoch-7"),
+        "{err}"
+    );
 }
 
 /// Trains `kind` (an example folder under systems/) two epochs of a small

@@ -8,6 +8,11 @@ use std::path::PathBuf;
 pub struct PredictArgs {
     /// A run folder (or a pretrained model folder).
     run: PathBuf,
+    /// Which checkpoint of RUN/checkpoints: best, latest or epoch-N (kept
+    /// by train.keep_every); default best, else latest. A named one writes
+    /// to RUN/predict-NAME.
+    #[arg(long, value_name = "NAME")]
+    checkpoint: Option<String>,
     /// Frames to predict.
     #[arg(long, default_value_t = 60)]
     steps: usize,
@@ -35,6 +40,7 @@ pub fn predict(a: PredictArgs) -> Result<()> {
     let device = a.device.plain()?;
     let p = lagvae::predict::predict(
         &run,
+        a.checkpoint.as_deref(),
         a.steps,
         a.trajectory,
         a.control_index,

@@ -92,7 +92,8 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                 entry.diverged.0 += r.diverged.1;
                 entry.diverged.1 += r.windows.1;
                 if let Some(h) = &r.horizon {
-                    entry.vpt.push((h.all.vpt_median, h.steps));
+                    let in_view = h.in_view.as_ref().map(|v| v.vpt_median);
+                    entry.vpt.push((h.all.vpt_median, h.steps, in_view));
                 }
                 entry.coords.push(
                     r.coordinates
@@ -115,7 +116,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
         sweep.path.display()
     );
     let mut csv = String::from(
-        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors,test_windows_diverged,vpt_median_mean\n",
+        "variant,system,n,train_mean,train_std,test_mean,test_std,coordinate_median_errors,test_windows_diverged,vpt_median_mean,vpt_in_view_median_mean\n",
     );
     md.push_str(&table_head(&systems));
     let (mut paper_rows, mut coord_rows) = (String::new(), String::new());
@@ -182,8 +183,13 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                             .0
                             .to_string(),
                     };
+                    let in_view: Option<Vec<f64>> = cell.vpt.iter().map(|x| x.2).collect();
+                    let in_view = match in_view {
+                        Some(v) if !v.is_empty() => mean_std(&v).0.to_string(),
+                        _ => String::new(),
+                    };
                     csv.push_str(&format!(
-                        "{label},{s},{n},{a},{b},{c},{d},{},{},{vpt}\n",
+                        "{label},{s},{n},{a},{b},{c},{d},{},{},{vpt},{in_view}\n",
                         errs.join(";"),
                         cell.diverged.0
                     ));
@@ -281,7 +287,7 @@ pub fn report(sweep: &Sweep) -> (String, String) {
     md.push_str("\nLearned coordinates against the truth: median test error after the affine fit (`lagvae eval`), mean over the finished seeds, the worst seed in brackets:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&coord_rows);
-    md.push_str("\nValid prediction time: median steps of an RK4 (HGN: leapfrog) rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/training.md), mean +- std over the seeds whose eval has it:\n\n");
+    md.push_str("\nValid prediction time: median steps of an RK4 (HGN: leapfrog) rollout from two test frames before a frame's per-pixel MSE first exceeds the mean training frame's (`lagvae eval`, docs/training.md), mean +- std over the seeds whose eval has it; where some true rollouts leave the view (a cart driven out by a constant force), which cuts every model's rollout alike, `in view` is the same over the rollouts that stay in it:\n\n");
     md.push_str(&table_head(&systems));
     md.push_str(&vpt_rows);
     (md, csv)
@@ -415,24 +421,34 @@ struct Cell {
     /// the seeds.
     diverged: (usize, usize),
     /// Per seed whose eval.json has it, the median valid prediction time
-    /// in steps, and the rollouts' steps.
-    vpt: Vec<(f64, usize)>,
+    /// in steps, the rollouts' steps, and the median over the rollouts
+    /// whose truth stays in view (None where none leaves it).
+    vpt: Vec<(f64, usize, Option<f64>)>,
 }
 
 /// One cell of the valid-prediction-time table: the median VPT, mean over
-/// the seeds that have it (their count).
+/// the seeds that have it (their count), then the same over the rollouts
+/// that stay in view where every seed has that.
 fn vpt_cell(cell: &Cell) -> String {
+    let spread = |v: &[f64]| {
+        let (m, s) = mean_std(v);
+        if v.len() > 1 {
+            format!("{m:.1} +- {s:.1}")
+        } else {
+            format!("{m:.1}")
+        }
+    };
     match cell.vpt.as_slice() {
         [] if cell.train.is_empty() => "not finished".into(),
         [] => "not evaluated".into(),
         v => {
-            let (m, s) = mean_std(&v.iter().map(|x| x.0).collect::<Vec<_>>());
-            let of = v[0].1;
-            if v.len() > 1 {
-                format!("{m:.1} +- {s:.1} of {of} (n={})", v.len())
-            } else {
-                format!("{m:.1} of {of} (n=1)")
+            let all: Vec<f64> = v.iter().map(|x| x.0).collect();
+            let mut out = format!("{} of {} (n={})", spread(&all), v[0].1, v.len());
+            let in_view: Option<Vec<f64>> = v.iter().map(|x| x.2).collect();
+            if let Some(iv) = in_view {
+                out.push_str(&format!("; in view {}", spread(&iv)));
             }
+            out
         }
     }
 }
@@ -448,4 +464,38 @@ fn reference_from_data(t: &Trial) -> Option<crate::eval::ReferenceMse> {
         &test,
         cfg.train.t_pred + 1,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{vpt_cell, Cell};
+
+    fn cell(vpt: Vec<(f64, usize, Option<f64>)>) -> Cell {
+        Cell {
+            train: vec![1.0; vpt.len().max(1)],
+            vpt,
+            ..Cell::default()
+        }
+    }
+
+    #[test]
+    fn the_vpt_cell_adds_the_in_view_median_only_where_every_seed_has_it() {
+        assert_eq!(
+            vpt_cell(&cell(vec![(14.0, 60, Some(30.0)), (16.0, 60, Some(40.0))])),
+            "15.0 +- 1.4 of 60 (n=2); in view 35.0 +- 7.1"
+        );
+        assert_eq!(
+            vpt_cell(&cell(vec![(20.0, 60, Some(37.0))])),
+            "20.0 of 60 (n=1); in view 37.0"
+        );
+        // The pendulum's truth never leaves the view; one seed without it
+        // (an older eval) makes no in-view mean of the others.
+        assert_eq!(vpt_cell(&cell(vec![(27.5, 60, None)])), "27.5 of 60 (n=1)");
+        assert_eq!(
+            vpt_cell(&cell(vec![(14.0, 60, Some(30.0)), (16.0, 60, None)])),
+            "15.0 +- 1.4 of 60 (n=2)"
+        );
+        assert_eq!(vpt_cell(&cell(vec![])), "not evaluated");
+        assert_eq!(vpt_cell(&Cell::default()), "not finished");
+    }
 }
