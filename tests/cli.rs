@@ -222,6 +222,19 @@ fn bad_input_is_one_line_and_exit_code_2() {
             format!("inspect {ds}/absent.safetensors"),
             "absent.safetensors",
         ),
+        // Tuning reported on the starts it chose on, or a malformed filter.
+        (
+            "tune pretrained/pendulum --report-seed 0".into(),
+            "--report-seed: 0 is the seed the setting is chosen on",
+        ),
+        (
+            "tune pretrained/pendulum --filter 0.3".into(),
+            "--filter: expects none or ALPHA,BETA, got 1 values",
+        ),
+        (
+            "tune pretrained/pendulum --filter 0.9,3".into(),
+            "--filter: alpha 0.9, beta 3",
+        ),
         // --resume of a folder with nothing to resume (a typo) is refused
         // before anything trains, naming the folder.
         (
@@ -469,7 +482,7 @@ fn reproduce_plan_lists_every_trial_with_an_estimate_and_trains_nothing() {
 fn a_gpu_that_is_not_there_is_one_line_and_exit_code_2() {
     // Every command that computes takes --device.
     let run = ["pretrained/pendulum"];
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 6] = [
         &[
             "eval",
             run[0],
@@ -480,6 +493,7 @@ fn a_gpu_that_is_not_there_is_one_line_and_exit_code_2() {
         ],
         &["predict", run[0], "--device", "gpu", "--rerun", "off"],
         &["control", run[0], "--device", "gpu", "--rerun", "off"],
+        &["tune", run[0], "--device", "gpu"],
         &["bench", "train-step", "--device", "gpu", "--steps", "1"],
         &[
             "train",

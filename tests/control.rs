@@ -642,3 +642,131 @@ fn the_alignment_of_a_learned_response_is_one_up_to_scale_and_not_positive_when_
     .is_none());
     assert!(alignment(&DMatrix::zeros(2, 2), &truth).is_none());
 }
+
+#[test]
+fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_config() {
+    use lagvae::control::tune::{tune, write_auto, TuneRequest};
+    use lagvae::control::{GainChoice, VelocityFilter};
+    use lagvae::run::config::FilterConfig;
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
+    let cfg = lagvae::run::config::Config::load(
+        std::path::Path::new("configs/cartpole/cavae.yaml"),
+        &common::tiny_model_sets(&data),
+    )
+    .unwrap();
+    let run = RunDir::new(dir.path().join("run"));
+    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let filter = FilterConfig {
+        alpha: 0.6,
+        beta: 0.3,
+        predict: Prediction::Learned,
+    };
+    let req = TuneRequest {
+        checkpoint: None,
+        omegas: vec![4.0, 6.0],
+        zetas: vec![1.0],
+        filters: vec![None, Some(filter)],
+        starts: 3,
+        steps: Some(5),
+        choose_seed: 0,
+        report_seed: 1,
+        device: Default::default(),
+    };
+    let s = tune(&run, &req).unwrap();
+    // The grid in order: filter, then omega, then zeta.
+    let grid: Vec<(f64, Option<FilterConfig>)> =
+        s.tried.iter().map(|t| (t.omega, t.filter)).collect();
+    assert_eq!(
+        grid,
+        vec![
+            (4.0, None),
+            (6.0, None),
+            (4.0, Some(filter)),
+            (6.0, Some(filter))
+        ]
+    );
+    assert!(s.chosen < 4);
+    assert!(run.root.join("tune/summary.json").is_file());
+    // Each number is what `lagvae control` gets for the same setting and
+    // starts, though tune reuses one observer for all of them.
+    let control = |omega: f64, f: Option<FilterConfig>, seed: u64| {
+        control_run(
+            &run,
+            &ControlRequest {
+                steps: Some(5),
+                starts: Some(3),
+                seed,
+                gains: GainChoice::Auto {
+                    omega: Some(omega),
+                    zeta: Some(1.0),
+                },
+                filter: f.map(VelocityFilter::from),
+                dir: Some(dir.path().join("control")),
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .0
+    };
+    for t in &s.tried {
+        let c = control(t.omega, t.filter, 0);
+        assert_eq!(t.success_rate, c.success_rate);
+        let mut settle: Vec<f64> = c.results.iter().map(|r| r.settle_error).collect();
+        settle.sort_by(f64::total_cmp);
+        assert_eq!(t.median_settle_error, settle[1]);
+    }
+    let b = s.best().clone();
+    let held = control(b.omega, b.filter, 1);
+    assert_eq!(s.held_out_success_rate, held.success_rate);
+    let finals = |r: &[lagvae::control::StartResult]| {
+        r.iter().map(|x| x.final_error.clone()).collect::<Vec<_>>()
+    };
+    assert_eq!(finals(&s.held_out), finals(&held.results));
+    // Kept as control.auto, where --gains auto finds it; a second write
+    // replaces it.
+    let auto = s.auto_settings("lagvae tune RUN");
+    write_auto(&run, &auto).unwrap();
+    let kept = run.load_config().unwrap().control.unwrap().auto.unwrap();
+    assert_eq!(kept, auto);
+    assert!(kept.note.contains("seed 0") && kept.note.contains("held-out"));
+    let mut other = auto.clone();
+    other.omega = 9.0;
+    write_auto(&run, &other).unwrap();
+    assert_eq!(
+        run.load_config().unwrap().control.unwrap().auto,
+        Some(other)
+    );
+    let by_default = control_run(
+        &run,
+        &ControlRequest {
+            steps: Some(2),
+            gains: GainChoice::auto(),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .0;
+    assert_eq!(by_default.gain_set, "auto (omega 9, zeta 1)");
+    // Reporting on the starts it chose on is refused, naming the flag.
+    let e = tune(
+        &run,
+        &TuneRequest {
+            report_seed: 0,
+            ..req.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--report-seed"), "{e}");
+    let e = tune(
+        &run,
+        &TuneRequest {
+            omegas: vec![],
+            ..req
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--omega"), "{e}");
+}

@@ -304,7 +304,11 @@ fn every_command_runs_on_a_users_folder() {
     assert!(summary.contains("cli_pendulum"), "{summary}");
     // A named checkpoint's strip goes beside the default one, not over it.
     for dir in ["predict", "predict-latest"] {
-        let strip = root.path().join("run").join(dir).join("traj0-u0-5steps.png");
+        let strip = root
+            .path()
+            .join("run")
+            .join(dir)
+            .join("traj0-u0-5steps.png");
         assert!(strip.is_file(), "{}", strip.display());
     }
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_lagvae"))

@@ -8,11 +8,21 @@ use std::path::PathBuf;
 
 /// The one-step predictions of `--filter`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum FilterPredict {
+pub(crate) enum FilterPredict {
     /// At constant velocity.
     Constant,
     /// By the learned dynamics under the applied control.
     Learned,
+}
+
+impl FilterPredict {
+    /// The library's name for it.
+    pub(crate) fn prediction(self) -> lagvae::run::config::FilterPrediction {
+        match self {
+            Self::Constant => lagvae::run::config::FilterPrediction::Constant,
+            Self::Learned => lagvae::run::config::FilterPrediction::Learned,
+        }
+    }
 }
 
 /// The gain sets a run's config offers.
@@ -124,10 +134,7 @@ pub fn control(a: ControlArgs) -> Result<()> {
                 lagvae::run::config::FilterConfig {
                     alpha: v[0],
                     beta: v[1],
-                    predict: match a.filter_predict {
-                        FilterPredict::Constant => lagvae::run::config::FilterPrediction::Constant,
-                        FilterPredict::Learned => lagvae::run::config::FilterPrediction::Learned,
-                    },
+                    predict: a.filter_predict.prediction(),
                 },
             )),
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),

@@ -31,6 +31,7 @@ mod reproduce;
 mod simulate;
 mod sweep;
 mod train;
+mod tune;
 
 use bench::{bench, BenchArgs};
 use control::{control, ControlArgs};
@@ -43,6 +44,7 @@ use reproduce::{reproduce, ReproduceArgs};
 use simulate::{simulate, SimulateArgs};
 use sweep::{sweep, SweepArgs};
 use train::{train, TrainArgs};
+use tune::{tune, TuneArgs};
 
 /// Learn interpretable Lagrangian dynamics from images (Zhong & Leonard, 2020).
 #[derive(Debug, Parser)]
@@ -76,6 +78,9 @@ enum Command {
     /// Energy-based swing-up from images with a trained run (one start, or
     /// the success rate over random starts).
     Control(ControlArgs),
+    /// Choose the frequency, damping and filter of `control --gains auto`
+    /// for a trained run on one seed's starts, report them on another's.
+    Tune(TuneArgs),
     /// Run a sweep of trials (systems x variants x grid), or one trial of it.
     Sweep(SweepArgs),
     /// The whole paper: generate, train (or reuse pretrained), eval,
@@ -100,6 +105,7 @@ impl Cli {
             Command::Eval(a) => eval(a),
             Command::Predict(a) => predict(a),
             Command::Control(a) => control(a),
+            Command::Tune(a) => tune(a),
             Command::Reproduce(a) => reproduce(a),
             Command::Sweep(a) => sweep(a),
             Command::Bench(a) => bench(a),

@@ -14,6 +14,7 @@ pub mod episode;
 pub mod filter;
 pub mod law;
 pub mod observer;
+pub mod tune;
 
 pub use episode::{
     goal_error, run_episode, Episode, GOAL_TOLERANCE, SETTLE_STEPS, VELOCITY_TOLERANCE,
@@ -154,6 +155,21 @@ pub struct ControlSummary {
     pub results: Vec<StartResult>,
     /// Files written (strips, GIFs, JSON of the episodes kept in full).
     pub files: Vec<std::path::PathBuf>,
+}
+
+impl StartResult {
+    /// The result of episode `ep` from `start`.
+    pub fn of(start: &[f64], ep: &Episode) -> Self {
+        Self {
+            start: start.to_vec(),
+            final_error: ep.final_error.clone(),
+            settle_error: ep.settle_error,
+            settle_velocity: ep.settle_velocity,
+            clipped_steps: ep.clipped_steps,
+            success: ep.success,
+            diverged_at: ep.diverged_at,
+        }
+    }
 }
 
 fn paper_name() -> String {
@@ -304,15 +320,7 @@ pub fn control_run(
     for (i, s) in starts.iter().enumerate() {
         observer.reset();
         let ep = run_episode(&mut sim, &mut observer, &learned, s, &goal, &gains, steps)?;
-        results.push(StartResult {
-            start: s.clone(),
-            final_error: ep.final_error.clone(),
-            settle_error: ep.settle_error,
-            settle_velocity: ep.settle_velocity,
-            clipped_steps: ep.clipped_steps,
-            success: ep.success,
-            diverged_at: ep.diverged_at,
-        });
+        results.push(StartResult::of(s, &ep));
         if i < KEPT_EPISODES {
             let name = match req.starts {
                 Some(_) => format!("start{i:02}"),

@@ -1,0 +1,141 @@
+//! `lagvae tune`.
+use crate::cli::control::FilterPredict;
+use anyhow::Result;
+use clap::Args;
+use lagvae::run::config::FilterConfig;
+use lagvae::system::parse_vector;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// A run folder (or a pretrained model folder).
+    run: PathBuf,
+    /// Which checkpoint of RUN/checkpoints: best, latest or epoch-N; default
+    /// best, else latest. The summary goes to RUN/tune-NAME.
+    #[arg(long, value_name = "NAME")]
+    checkpoint: Option<String>,
+    /// Closed-loop natural frequencies to try, rad/s.
+    #[arg(long, value_name = "W1,W2", default_value = "4,5,6,7")]
+    omega: String,
+    /// Damping ratios to try.
+    #[arg(long, value_name = "Z1,Z2", default_value = "0.7,1")]
+    zeta: String,
+    /// Velocity filters to try, each `none` (the plain difference of
+    /// encodings) or ALPHA,BETA; repeat the flag for each.
+    #[arg(long, value_name = "none|ALPHA,BETA", default_values = ["none", "0.3,0.1", "0.6,0.3"])]
+    filter: Vec<String>,
+    /// How the filters predict the track one step: at constant velocity, or
+    /// by the learned dynamics under the applied control.
+    #[arg(long, value_enum, default_value = "learned")]
+    filter_predict: FilterPredict,
+    /// Random starts from the data distribution per seed.
+    #[arg(long, value_name = "K", default_value_t = 50)]
+    starts: usize,
+    /// Control steps of 0.05 s (default: the config's control.steps, 100).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Seed of the starts every setting is tried on.
+    #[arg(long, value_name = "SEED", default_value_t = 0)]
+    choose_seed: u64,
+    /// Seed of the starts the chosen setting is reported on (must differ).
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
+    report_seed: u64,
+    /// Keep the chosen setting in RUN/config.yaml as control.auto (its
+    /// comments kept), with a note of how it was chosen.
+    #[arg(long)]
+    write: bool,
+    /// Where the model computes: cpu or gpu.
+    #[arg(long, default_value = "cpu", value_name = "DEVICE")]
+    device: lagvae::run::DeviceChoice,
+}
+
+pub fn tune(a: TuneArgs) -> Result<()> {
+    let run = lagvae::run::RunDir::new(&a.run);
+    let filters = a
+        .filter
+        .iter()
+        .map(|f| -> Result<Option<FilterConfig>> {
+            if f == "none" {
+                return Ok(None);
+            }
+            match parse_vector("--filter", f)?.as_slice() {
+                &[alpha, beta] => Ok(Some(FilterConfig {
+                    alpha,
+                    beta,
+                    predict: a.filter_predict.prediction(),
+                })),
+                v => Err(lagvae::error::Error::invalid(
+                    "--filter",
+                    format!(
+                        "expects none or ALPHA,BETA, got {} values in '{f}'",
+                        v.len()
+                    ),
+                )
+                .into()),
+            }
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let req = lagvae::control::tune::TuneRequest {
+        checkpoint: a.checkpoint.clone(),
+        omegas: parse_vector("--omega", &a.omega)?,
+        zetas: parse_vector("--zeta", &a.zeta)?,
+        filters,
+        starts: a.starts,
+        steps: a.steps,
+        choose_seed: a.choose_seed,
+        report_seed: a.report_seed,
+        device: a.device,
+    };
+    let s = lagvae::control::tune::tune(&run, &req)?;
+    let filter = |f: &Option<FilterConfig>| match f {
+        Some(f) => format!("filter {},{}", f.alpha, f.beta),
+        None => "no filter".into(),
+    };
+    say!(
+        "{}: {} settings on {} starts of seed {} ({} steps), success rate (neighbours' mean):",
+        s.system,
+        s.tried.len(),
+        s.starts,
+        s.choose_seed,
+        s.steps
+    );
+    for (i, t) in s.tried.iter().enumerate() {
+        say!(
+            "{} omega {} zeta {} {}: {:.0} % ({:.0} %)",
+            if i == s.chosen { "*" } else { " " },
+            t.omega,
+            t.zeta,
+            filter(&t.filter),
+            100.0 * t.success_rate,
+            100.0 * t.neighbours
+        );
+    }
+    let b = s.best();
+    say!(
+        "chosen: omega {} zeta {} {}, {:.0} % on seed {}; held out, seed {}: {:.1} % of {} starts",
+        b.omega,
+        b.zeta,
+        filter(&b.filter),
+        100.0 * b.success_rate,
+        s.choose_seed,
+        s.report_seed,
+        100.0 * s.held_out_success_rate,
+        s.starts
+    );
+    let dir = lagvae::control::tune::default_dir(&run, a.checkpoint.as_deref());
+    say!("every setting: {}", dir.join("summary.json").display());
+    if a.write {
+        let command: Vec<String> = std::env::args()
+            .skip(1)
+            .filter(|w| w != "--write")
+            .collect();
+        let command = format!("lagvae {}", command.join(" "));
+        lagvae::control::tune::write_auto(&run, &s.auto_settings(&command))?;
+        say!(
+            "kept as control.auto in {} (lagvae control {} --gains auto uses it)",
+            run.config().display(),
+            a.run.display()
+        );
+    }
+    Ok(())
+}
