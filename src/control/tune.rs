@@ -370,7 +370,14 @@ fn with_auto(text: &str, cfg: &Config, auto: &AutoSettings) -> Result<String> {
         }
     };
     let mut out: Vec<String> = lines[..cut_from].iter().map(|l| l.to_string()).collect();
-    out.extend(block.lines().map(str::to_string));
+    let mut block: Vec<String> = block.lines().map(str::to_string).collect();
+    // The old `auto:` line's own comment stays with the block.
+    if let Some(a) = auto_at {
+        if lines[a]["  auto:".len()..].trim_start().starts_with('#') {
+            block[0] = lines[a].to_string();
+        }
+    }
+    out.extend(block);
     out.extend(lines[cut_to..].iter().map(|l| l.to_string()));
     Ok(out.join("\n") + "\n")
 }
@@ -474,6 +481,10 @@ mod tests {
         // An auto block already there (the cartpole's): replaced, once.
         let new = edit("pretrained/cartpole/config.yaml", 4.5);
         assert_eq!(new.matches("\n  auto:").count(), 1, "{new}");
+        assert!(
+            new.contains("\n  auto:                 # --gains auto for this model"),
+            "the auto line's comment stays: {new}"
+        );
         // None yet (the pendulum's): added to its control section.
         let new = edit("pretrained/pendulum/config.yaml", 3.0);
         assert_eq!(new.matches("\n  auto:").count(), 1, "{new}");
