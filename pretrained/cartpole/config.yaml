@@ -84,4 +84,4 @@ control:
       alpha: 0.6
       beta: 0.3
       predict: learned
-    note: "chosen with lagvae control RUN --starts 50 --seed 0 --steps 100 --gains auto --omega W --zeta Z [--filter A,B --filter-predict learned] over 19 settings: without the filter (W, Z) in {(4, 0.8), (4, 1), (4.5, 0.85), (4.5, 1), (5, 0.85), (5, 1), (5.5, 0.8), (6, 1)} (at best 90 %, (4.5, 1)); with the filter (0.3, 0.1) at (5, 1), (6, 1), (7, 1) (0-8 %); with (0.6, 0.3) and (0.8, 0.5) at W in {4.5, 5.5, 6, 7}, zeta 1: (6, 1) with (0.6, 0.3), 98 %, and 96-98 % for W from 5.5 to 7 with that filter; reported on seed 1 (96 %)"
+    note: 'chosen by `lagvae tune pretrained/cartpole`: 24 settings on 50 starts of seed 0, 100 steps; 98 % there (1 setting(s) at that rate, neighbours 77 %); 96 % on the 50 held-out starts of seed 1'
