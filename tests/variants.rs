@@ -320,11 +320,13 @@ fn configs_saying_model_variant_still_load() {
     std::fs::write(&bad, base.replace("latent: stochastic", "variant: vae")).unwrap();
     let e = Config::load(&bad, &[]).unwrap_err().to_string();
     assert!(e.contains("bad.yaml") && e.contains("model.variant"), "{e}");
-    // The pretrained runs say the old key and load.
+    // The pretrained runs load, whether they say the old key
+    // (pendulum, acrobot-euler) or the new one.
     for run in [
         "pretrained/pendulum",
         "pretrained/cartpole",
         "pretrained/acrobot",
+        "pretrained/acrobot-euler",
     ] {
         RunDir::new(run)
             .load_config()
