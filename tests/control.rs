@@ -671,6 +671,7 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
         steps: Some(5),
         choose_seed: 0,
         report_seed: 1,
+        dir: None,
         device: Default::default(),
     };
     let s = tune(&run, &req).unwrap();

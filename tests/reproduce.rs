@@ -43,6 +43,18 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
     assert_eq!(sys["system"], "pendulum");
     assert!(sys["test_mse"].as_f64().unwrap() > 0.0);
     assert!(sys["horizon"]["all"]["vpt_median"].as_f64().is_some());
+    // Control is reported on starts nothing was chosen on, and so is the
+    // setting `lagvae tune` chose on seed 0.
+    assert!(sys["control"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| c["seed"] == 1));
+    assert_eq!(sys["tune"]["choose_seed"], 0);
+    assert_eq!(sys["tune"]["report_seed"], 1);
+    assert_eq!(sys["tune"]["settings"], 24);
+    assert!(sys["tune"]["held_out_success_rate"].as_f64().is_some());
+    assert!(md.contains("`lagvae tune`"), "{md}");
     assert!(!summary["ablations"]["rows"].as_array().unwrap().is_empty());
     let rows = summary["committed_ablations"][0]["rows"]
         .as_array()
@@ -65,6 +77,7 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
         "pendulum/potential.png",
         "ablations.md",
         "pendulum/control-100/summary.json",
+        "pendulum/tune/summary.json",
         "figures.rrd",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");

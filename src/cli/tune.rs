@@ -14,15 +14,16 @@ pub struct TuneArgs {
     /// best, else latest. The summary goes to RUN/tune-NAME.
     #[arg(long, value_name = "NAME")]
     checkpoint: Option<String>,
-    /// Closed-loop natural frequencies to try, rad/s.
-    #[arg(long, value_name = "W1,W2", default_value = "4,5,6,7")]
-    omega: String,
-    /// Damping ratios to try.
-    #[arg(long, value_name = "Z1,Z2", default_value = "0.7,1")]
-    zeta: String,
+    /// Closed-loop natural frequencies to try, rad/s (default 4,5,6,7).
+    #[arg(long, value_name = "W1,W2")]
+    omega: Option<String>,
+    /// Damping ratios to try (default 0.7,1).
+    #[arg(long, value_name = "Z1,Z2")]
+    zeta: Option<String>,
     /// Velocity filters to try, each `none` (the plain difference of
-    /// encodings) or ALPHA,BETA; repeat the flag for each.
-    #[arg(long, value_name = "none|ALPHA,BETA", default_values = ["none", "0.3,0.1", "0.6,0.3"])]
+    /// encodings) or ALPHA,BETA; repeat the flag for each (default: none,
+    /// 0.3,0.1 and 0.6,0.3).
+    #[arg(long, value_name = "none|ALPHA,BETA")]
     filter: Vec<String>,
     /// How the filters predict the track one step: at constant velocity, or
     /// by the learned dynamics under the applied control.
@@ -51,6 +52,7 @@ pub struct TuneArgs {
 
 pub fn tune(a: TuneArgs) -> Result<()> {
     let run = lagvae::run::RunDir::new(&a.run);
+    let grid = lagvae::control::tune::TuneRequest::default();
     let filters = a
         .filter
         .iter()
@@ -75,15 +77,30 @@ pub fn tune(a: TuneArgs) -> Result<()> {
             }
         })
         .collect::<Result<Vec<_>>>()?;
+    let list = |key: &str, v: &Option<String>, default: &[f64]| -> Result<Vec<f64>> {
+        Ok(match v {
+            Some(t) => parse_vector(key, t)?,
+            None => default.to_vec(),
+        })
+    };
     let req = lagvae::control::tune::TuneRequest {
         checkpoint: a.checkpoint.clone(),
-        omegas: parse_vector("--omega", &a.omega)?,
-        zetas: parse_vector("--zeta", &a.zeta)?,
-        filters,
+        omegas: list("--omega", &a.omega, &grid.omegas)?,
+        zetas: list("--zeta", &a.zeta, &grid.zetas)?,
+        filters: if a.filter.is_empty() {
+            // The default filters predict as --filter-predict says.
+            grid.filters
+                .iter()
+                .map(|f| f.map(|f| FilterConfig { predict: a.filter_predict.prediction(), ..f }))
+                .collect()
+        } else {
+            filters
+        },
         starts: a.starts,
         steps: a.steps,
         choose_seed: a.choose_seed,
         report_seed: a.report_seed,
+        dir: None,
         device: a.device,
     };
     let s = lagvae::control::tune::tune(&run, &req)?;

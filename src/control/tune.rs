@@ -32,8 +32,37 @@ pub struct TuneRequest {
     pub choose_seed: u64,
     /// Seed of the starts the chosen setting is reported on.
     pub report_seed: u64,
+    /// Output folder (None: [`default_dir`]).
+    pub dir: Option<std::path::PathBuf>,
     /// Where the model computes.
     pub device: crate::run::DeviceChoice,
+}
+
+impl Default for TuneRequest {
+    /// The default grid: omega 4, 5, 6, 7; zeta 0.7, 1; no filter or the
+    /// learned-prediction filters (0.3, 0.1) and (0.6, 0.3) (24 settings);
+    /// 50 starts chosen on seed 0, reported on seed 1.
+    fn default() -> Self {
+        let learned = |alpha, beta| {
+            Some(FilterConfig {
+                alpha,
+                beta,
+                predict: crate::run::config::FilterPrediction::Learned,
+            })
+        };
+        Self {
+            checkpoint: None,
+            omegas: vec![4.0, 5.0, 6.0, 7.0],
+            zetas: vec![0.7, 1.0],
+            filters: vec![None, learned(0.3, 0.1), learned(0.6, 0.3)],
+            starts: 50,
+            steps: None,
+            choose_seed: 0,
+            report_seed: 1,
+            dir: None,
+            device: Default::default(),
+        }
+    }
 }
 
 /// One setting of the grid and how it did on the choosing seed's starts.
@@ -127,7 +156,7 @@ pub fn default_dir(run: &RunDir, checkpoint: Option<&str>) -> std::path::PathBuf
 
 /// Runs every setting of the grid on the choosing seed's starts, picks one,
 /// runs it on the report seed's starts, and writes the summary to
-/// [`default_dir`]/summary.json.
+/// DIR/summary.json (DIR: `req.dir`, else [`default_dir`]).
 pub fn tune(run: &RunDir, req: &TuneRequest) -> Result<TuneSummary> {
     check_request(req)?;
     let device = req.device.plain()?;
@@ -190,7 +219,10 @@ pub fn tune(run: &RunDir, req: &TuneRequest) -> Result<TuneSummary> {
         held_out_success_rate: success_rate(&held_out),
         held_out,
     };
-    let dir = default_dir(run, req.checkpoint.as_deref());
+    let dir = req
+        .dir
+        .clone()
+        .unwrap_or_else(|| default_dir(run, req.checkpoint.as_deref()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).expect("a summary serialises");

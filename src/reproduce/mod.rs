@@ -7,6 +7,7 @@
 pub mod plan;
 pub mod report;
 
+use crate::control::tune::TuneRequest;
 use crate::control::{control_run, ControlRequest, GainChoice};
 use crate::data::GenerateOptions;
 use crate::error::{Error, Result};
@@ -413,6 +414,9 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
         if tuned.is_some() {
             sets.push((GainChoice::Tuned, "-tuned"));
         }
+        // The pretrained models' control.auto and tuned gains, and the auto
+        // default, were chosen on seed-0 starts: the report runs others.
+        let grid = TuneRequest::default();
         for &(gains, tag) in &sets {
             for steps in [100, 200] {
                 let (summary, _) = control_run(
@@ -420,7 +424,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
                     &ControlRequest {
                         steps: Some(steps),
                         starts: Some(budget.control_starts),
-                        seed: 0,
+                        seed: grid.report_seed,
                         dir: Some(dir.join(format!("control{tag}-{steps}"))),
                         gains,
                         device: opts.device,
@@ -434,6 +438,18 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
                 });
             }
         }
+        // The protocol in one step: auto settings chosen on seed 0 by
+        // `lagvae tune`, reported on the same held-out starts.
+        let tune = crate::control::tune::tune(
+            &main,
+            &TuneRequest {
+                starts: budget.control_starts,
+                steps: Some(100),
+                dir: Some(dir.join("tune")),
+                device: opts.device,
+                ..grid
+            },
+        )?;
         // The paper's single start, for the control chart.
         let (single_summary, single) = control_run(
             &main,
@@ -463,6 +479,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<PathBuf> {
             eval,
             controls,
             tuned,
+            tune,
             figures,
             stages,
         });

@@ -26,6 +26,9 @@ pub(crate) struct SystemResult {
     pub(crate) controls: Vec<ControlRow>,
     /// The config's tuned gains, if any.
     pub(crate) tuned: Option<crate::run::config::TunedGains>,
+    /// `lagvae tune` on the main model: auto settings chosen on seed 0,
+    /// reported on seed 1.
+    pub(crate) tune: crate::control::tune::TuneSummary,
     pub(crate) figures: Vec<(String, PathBuf)>,
     pub(crate) stages: Vec<(String, f64)>,
 }
@@ -238,7 +241,7 @@ impl Report<'_> {
         );
         let _ = writeln!(
         md,
-        "Random starts from the data distribution (seed 0), with the paper's gains, with gains derived from the learned mass matrix at the goal (`--gains auto`, docs/control.md; with the frequency, damping and filter a model's config chose for it in `control.auto`, else the defaults) and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
+        "Random starts from the data distribution (seed 1: every setting chosen by trying, the default auto setting, each model's `control.auto` and `control.tuned`, was chosen on seed 0's), with the paper's gains, with gains derived from the learned mass matrix at the goal (`--gains auto`, docs/control.md; with the frequency, damping and filter a model's config chose for it in `control.auto`, else the defaults) and, where a model's config has them (`control.tuned`), gains tuned for that model; success: every coordinate within 0.1 (rad or m) of the goal and |velocity| < 0.5 over the last 20 steps. The paper used 100 steps and judged one start by eye.\n"
     );
         let _ = writeln!(md, "| system | gains | steps | starts | success rate | steps clipped (mean) | summary |\n|---|---|---|---|---|---|---|");
         for r in results {
@@ -287,6 +290,31 @@ impl Report<'_> {
             if let Some(t) = &r.tuned {
                 let _ = writeln!(md, "\nTuned gains of the {} model: {}", r.system, t.note);
             }
+        }
+        let _ = writeln!(
+            md,
+            "\n`lagvae tune` (docs/control.md): each of its grid's settings of `--gains auto` (frequency, damping, velocity filter) on the seed-0 starts, the best then on the seed-1 starts above, 100 steps:\n\n| system | settings | at >= 90 % | chosen (omega, zeta, filter) | seed 0 | held out (seed 1) | summary |\n|---|---|---|---|---|---|---|"
+        );
+        for r in results {
+            let t = &r.tune;
+            let b = t.best();
+            let path = opts.out.join(r.system.name()).join("tune").join("summary.json");
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {}, {}, {} | {:.0} % | {:.0} % | [summary.json]({}) |",
+                r.system,
+                t.tried.len(),
+                t.tried.iter().filter(|x| x.success_rate >= 0.9).count(),
+                b.omega,
+                b.zeta,
+                match &b.filter {
+                    Some(f) => format!("({}, {})", f.alpha, f.beta),
+                    None => "none".into(),
+                },
+                100.0 * b.success_rate,
+                100.0 * t.held_out_success_rate,
+                rel(&opts.out, &path)
+            );
         }
         for r in results {
             let _ = writeln!(md, "\n## {}\n", r.system);
@@ -351,7 +379,15 @@ impl Report<'_> {
                         "steps": c.steps,
                         "starts": c.summary.starts,
                         "success_rate": c.summary.success_rate,
+                        "seed": c.summary.seed,
                     })).collect::<Vec<_>>(),
+                    "tune": serde_json::json!({
+                        "chosen": r.tune.best(),
+                        "settings": r.tune.tried.len(),
+                        "choose_seed": r.tune.choose_seed,
+                        "report_seed": r.tune.report_seed,
+                        "held_out_success_rate": r.tune.held_out_success_rate,
+                    }),
                 })
             })
             .collect();
