@@ -208,17 +208,23 @@ fn without_control_nothing_swings_up() {
     assert!(ep.controls.iter().all(|u| u[0] == 0.0));
 }
 
-#[test]
-fn the_image_loop_with_a_small_trained_model_writes_its_files() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
+/// A small cartpole caVAE trained briefly on a tiny data set in `dir`.
+fn tiny_trained_cartpole(dir: &std::path::Path) -> RunDir {
+    let data = common::tiny_dataset(&dir.join("data"), SystemKind::Cartpole, 4, 6, 3);
     let cfg = lagvae::run::config::Config::load(
         std::path::Path::new("configs/cartpole/cavae.yaml"),
         &common::tiny_model_sets(&data),
     )
     .unwrap();
-    let run = RunDir::new(dir.path().join("run"));
+    let run = RunDir::new(dir.join("run"));
     train(&cfg, &run, false, &mut |_| {}).unwrap();
+    run
+}
+
+#[test]
+fn the_image_loop_with_a_small_trained_model_writes_its_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_trained_cartpole(dir.path());
     // One start: the episode's strip, GIF and JSON, and the summary.
     let (summary, episodes) = control_run(
         &run,
@@ -649,14 +655,7 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
     use lagvae::control::{GainChoice, VelocityFilter};
     use lagvae::run::config::FilterConfig;
     let dir = tempfile::tempdir().unwrap();
-    let data = common::tiny_dataset(&dir.path().join("data"), SystemKind::Cartpole, 4, 6, 3);
-    let cfg = lagvae::run::config::Config::load(
-        std::path::Path::new("configs/cartpole/cavae.yaml"),
-        &common::tiny_model_sets(&data),
-    )
-    .unwrap();
-    let run = RunDir::new(dir.path().join("run"));
-    train(&cfg, &run, false, &mut |_| {}).unwrap();
+    let run = tiny_trained_cartpole(dir.path());
     let filter = FilterConfig {
         alpha: 0.6,
         beta: 0.3,

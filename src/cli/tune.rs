@@ -91,7 +91,12 @@ pub fn tune(a: TuneArgs) -> Result<()> {
             // The default filters predict as --filter-predict says.
             grid.filters
                 .iter()
-                .map(|f| f.map(|f| FilterConfig { predict: a.filter_predict.prediction(), ..f }))
+                .map(|f| {
+                    f.map(|f| FilterConfig {
+                        predict: a.filter_predict.prediction(),
+                        ..f
+                    })
+                })
                 .collect()
         } else {
             filters

@@ -27,6 +27,7 @@ pub use law::{
 pub use observer::{ImageObserver, Observer, TrueStates};
 
 use crate::error::{Error, Result};
+use crate::run::config::ControlConfig;
 use crate::sim::Simulator;
 use crate::system::SystemSpec;
 
@@ -225,6 +226,25 @@ pub fn default_dir(run: &crate::run::RunDir, checkpoint: Option<&str>) -> std::p
     }
 }
 
+/// The run's checkpoint `name` (None: best, else latest), its folder, its
+/// control settings and its system, refused unless the system is fully
+/// actuated.
+pub(crate) fn load_for_control(
+    run: &crate::run::RunDir,
+    name: Option<&str>,
+    device: &burn::tensor::Device,
+) -> Result<(
+    crate::model::CaVae,
+    String,
+    ControlConfig,
+    &'static SystemSpec,
+)> {
+    let (cfg, model, checkpoint) = crate::run::load_model_at(run, name, device)?;
+    let spec = cfg.system.spec();
+    check_fully_actuated(spec)?;
+    Ok((model, checkpoint, cfg.control_settings()?, spec))
+}
+
 /// Runs `lagvae control` on a trained run: the goal image encoded, then
 /// one episode from the start (or `starts` random ones), writing
 /// RUN/control/ files. Returns the summary and the episodes.
@@ -233,11 +253,8 @@ pub fn control_run(
     req: &ControlRequest,
 ) -> Result<(ControlSummary, Vec<Episode>)> {
     let device = req.device.plain()?;
-    let (cfg, model, checkpoint) =
-        crate::run::load_model_at(run, req.checkpoint.as_deref(), &device)?;
-    let settings = cfg.control_settings()?;
-    let spec = cfg.system.spec();
-    check_fully_actuated(spec)?;
+    let (model, checkpoint, settings, spec) =
+        load_for_control(run, req.checkpoint.as_deref(), &device)?;
     let n = spec.nq();
     let start = match &req.start {
         Some(s) if s.len() == n => {

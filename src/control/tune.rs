@@ -5,8 +5,7 @@
 //! results/control.md). [`write_auto`] keeps the choice in the run's config
 //! as `control.auto`, where `lagvae control --gains auto` finds it.
 use super::{
-    check_fully_actuated, random_starts, run_episode, Gains, ImageObserver, LearnedControl,
-    StartResult, VelocityFilter,
+    random_starts, run_episode, Gains, ImageObserver, LearnedControl, StartResult, VelocityFilter,
 };
 use crate::error::{Error, Result};
 use crate::run::config::{AutoSettings, FilterConfig};
@@ -160,11 +159,8 @@ pub fn default_dir(run: &RunDir, checkpoint: Option<&str>) -> std::path::PathBuf
 pub fn tune(run: &RunDir, req: &TuneRequest) -> Result<TuneSummary> {
     check_request(req)?;
     let device = req.device.plain()?;
-    let (cfg, model, checkpoint) =
-        crate::run::load_model_at(run, req.checkpoint.as_deref(), &device)?;
-    let settings = cfg.control_settings()?;
-    let spec = cfg.system.spec();
-    check_fully_actuated(spec)?;
+    let (model, checkpoint, settings, spec) =
+        super::load_for_control(run, req.checkpoint.as_deref(), &device)?;
     let steps = req.steps.unwrap_or(settings.steps);
     if steps == 0 {
         return Err(Error::invalid("--steps", "must be at least 1"));

@@ -298,7 +298,11 @@ impl Report<'_> {
         for r in results {
             let t = &r.tune;
             let b = t.best();
-            let path = opts.out.join(r.system.name()).join("tune").join("summary.json");
+            let path = opts
+                .out
+                .join(r.system.name())
+                .join("tune")
+                .join("summary.json");
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {}, {}, {} | {:.0} % | {:.0} % | [summary.json]({}) |",
