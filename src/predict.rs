@@ -79,10 +79,7 @@ pub fn predict(
         &device,
     )?;
     let (truth, pred, mse_per_step) = (r.truth, r.predicted, r.mse_per_step);
-    let dir = match checkpoint {
-        Some(name) => run.root.join(format!("predict-{name}")),
-        None => run.root.join("predict"),
-    };
+    let dir = run.output("predict", checkpoint);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let name = format!("traj{traj}-u{control}-{steps}steps");
     let pick = |v: &[Vec<u8>]| v.iter().step_by(every).cloned().collect::<Vec<_>>();

@@ -220,10 +220,7 @@ const KEPT_EPISODES: usize = 3;
 /// Where `lagvae control` writes when not told: RUN/control, or
 /// RUN/control-NAME for checkpoint NAME.
 pub fn default_dir(run: &crate::run::RunDir, checkpoint: Option<&str>) -> std::path::PathBuf {
-    match checkpoint {
-        Some(name) => run.root.join(format!("control-{name}")),
-        None => run.root.join("control"),
-    }
+    run.output("control", checkpoint)
 }
 
 /// The run's checkpoint `name` (None: best, else latest), its folder, its

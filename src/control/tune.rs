@@ -147,10 +147,7 @@ impl TuneSummary {
 
 /// Where `lagvae tune` writes: RUN/tune, or RUN/tune-NAME for checkpoint NAME.
 pub fn default_dir(run: &RunDir, checkpoint: Option<&str>) -> std::path::PathBuf {
-    match checkpoint {
-        Some(name) => run.root.join(format!("tune-{name}")),
-        None => run.root.join("tune"),
-    }
+    run.output("tune", checkpoint)
 }
 
 /// Runs every setting of the grid on the choosing seed's starts, picks one,

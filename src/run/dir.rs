@@ -41,6 +41,15 @@ impl RunDir {
     pub fn best(&self) -> PathBuf {
         self.checkpoint("best")
     }
+    /// Where a command that reads a checkpoint writes: RUN/`stem` for the
+    /// run's default checkpoint, RUN/`stem`-NAME for checkpoint NAME, so
+    /// that two checkpoints' outputs sit side by side.
+    pub fn output(&self, stem: &str, checkpoint: Option<&str>) -> PathBuf {
+        match checkpoint {
+            Some(name) => self.root.join(format!("{stem}-{name}")),
+            None => self.root.join(stem),
+        }
+    }
     /// Loads the run's config.
     pub fn load_config(&self) -> Result<Config> {
         Config::load(&self.config(), &[])

@@ -183,10 +183,9 @@ pub fn report(sweep: &Sweep) -> (String, String) {
                             .0
                             .to_string(),
                     };
-                    let in_view: Option<Vec<f64>> = cell.vpt.iter().map(|x| x.2).collect();
-                    let in_view = match in_view {
-                        Some(v) if !v.is_empty() => mean_std(&v).0.to_string(),
-                        _ => String::new(),
+                    let in_view = match cell.in_view_vpt() {
+                        Some(v) => mean_std(&v).0.to_string(),
+                        None => String::new(),
                     };
                     csv.push_str(&format!(
                         "{label},{s},{n},{a},{b},{c},{d},{},{},{vpt},{in_view}\n",
@@ -426,6 +425,15 @@ struct Cell {
     vpt: Vec<(f64, usize, Option<f64>)>,
 }
 
+impl Cell {
+    /// Every seed's in-view median VPT, where every seed has one (None
+    /// where some seed's eval lacks it, or none has a VPT).
+    fn in_view_vpt(&self) -> Option<Vec<f64>> {
+        let v: Option<Vec<f64>> = self.vpt.iter().map(|x| x.2).collect();
+        v.filter(|v| !v.is_empty())
+    }
+}
+
 /// One cell of the valid-prediction-time table: the median VPT, mean over
 /// the seeds that have it (their count), then the same over the rollouts
 /// that stay in view where every seed has that.
@@ -444,8 +452,7 @@ fn vpt_cell(cell: &Cell) -> String {
         v => {
             let all: Vec<f64> = v.iter().map(|x| x.0).collect();
             let mut out = format!("{} of {} (n={})", spread(&all), v[0].1, v.len());
-            let in_view: Option<Vec<f64>> = v.iter().map(|x| x.2).collect();
-            if let Some(iv) = in_view {
+            if let Some(iv) = cell.in_view_vpt() {
                 out.push_str(&format!("; in view {}", spread(&iv)));
             }
             out
