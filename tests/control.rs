@@ -4,7 +4,7 @@
 //! named error.
 mod common;
 
-use lagvae::control::{control_run, run_episode, ControlRequest, Gains, TrueStates};
+use lagvae::control::{control_run, run_episode, ControlRequest, Gains, MassAt, TrueStates};
 use lagvae::physics::ClosedForm;
 use lagvae::run::config::ControlConfig;
 use lagvae::run::config::FilterPrediction as Prediction;
@@ -134,6 +134,104 @@ fn auto_gains_give_the_same_controls_at_any_learned_scale() {
         assert!(
             p.iter().zip(&q).any(|(x, y)| (x - y).abs() > 1e-3),
             "{kind}: {p:?} {q:?}"
+        );
+    }
+}
+
+#[test]
+fn auto_gains_with_the_mass_at_the_state_impose_the_rates_there() {
+    // g u = dV/dq - M (kp e + kd qdot): with MassAt::State the M of the
+    // observed state, with the default the goal's; they differ off the
+    // goal, and the state's is as scale-free as the goal's.
+    use lagvae::control::ControlModel;
+    for kind in [SystemKind::Cartpole, SystemKind::Acrobot] {
+        let task = ControlConfig::paper(kind);
+        let closed = ClosedForm::new(kind).unwrap();
+        let n = kind.spec().nq();
+        let q: Vec<f64> = (0..n).map(|i| 2.5 - 0.9 * i as f64).collect();
+        let e = lagvae::control::embed(&closed.kinds(), &q);
+        let obs = lagvae::control::Observation {
+            embedding: e.clone(),
+            velocity: vec![0.3; n],
+        };
+        let imposed = |model: &dyn ControlModel, at: MassAt| {
+            let gains = Gains::auto(model, &task.goal, 4.0, 0.9).with_mass_at(at);
+            let u = lagvae::control::control_law(model, &obs, &task.goal, &gains);
+            let gu = model.input_matrix(&e) * nalgebra::DVector::from_vec(u);
+            let err: Vec<f64> = (0..n)
+                .map(|j| match closed.kinds()[j] {
+                    lagvae::system::CoordKind::Angle => (q[j] - task.goal[j]).sin(),
+                    lagvae::system::CoordKind::Position => q[j] - task.goal[j],
+                })
+                .collect();
+            let rates = nalgebra::DVector::from_iterator(
+                n,
+                (0..n).map(|j| 16.0 * err[j] + 7.2 * obs.velocity[j]),
+            );
+            (gu, model.potential_grad(&e), rates)
+        };
+        let goal_mass = closed.mass_matrix(&lagvae::control::embed(&closed.kinds(), &task.goal));
+        for (at, mass) in [
+            (MassAt::State, closed.mass_matrix(&e)),
+            (MassAt::Goal, goal_mass.clone()),
+        ] {
+            let (gu, dv, rates) = imposed(&closed, at);
+            let want = dv - mass * rates;
+            assert!(
+                (&gu - &want).norm() < 1e-9 * (1.0 + want.norm()),
+                "{kind} {at:?}: {gu} {want}"
+            );
+        }
+        assert!(
+            (closed.mass_matrix(&e) - goal_mass).norm() > 1e-2,
+            "{kind}: M does not vary here, so the check above cannot tell the two apart"
+        );
+        let scaled = |c: f64| {
+            let m = Scaled(TrueModel::new(kind).unwrap(), c);
+            let gains = Gains::auto(&m, &task.goal, 4.0, 0.9).with_mass_at(MassAt::State);
+            lagvae::control::control_law(&m, &obs, &task.goal, &gains)
+        };
+        let (a, b) = (scaled(1.0), scaled(7.5));
+        for (x, y) in a.iter().zip(&b) {
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+                "{kind}: {a:?} {b:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn auto_gains_with_the_mass_at_the_state_swing_every_true_system_up() {
+    for kind in [
+        SystemKind::Pendulum,
+        SystemKind::Cartpole,
+        SystemKind::Acrobot,
+    ] {
+        let task = ControlConfig::paper(kind);
+        let model = TrueModel::new(kind).unwrap();
+        let gains = Gains::auto(
+            &model,
+            &task.goal,
+            lagvae::control::AUTO_OMEGA,
+            lagvae::control::AUTO_ZETA,
+        )
+        .with_mass_at(MassAt::State);
+        let mut sim = Simulator::new(kind.spec()).unwrap();
+        let ep = run_episode(
+            &mut sim,
+            &mut TrueStates,
+            &model,
+            &task.start,
+            &task.goal,
+            &gains,
+            200,
+        )
+        .unwrap();
+        assert!(
+            ep.success,
+            "{kind}: final error {:?}, settle error {}, settle velocity {}",
+            ep.final_error, ep.settle_error, ep.settle_velocity
         );
     }
 }
@@ -415,6 +513,7 @@ fn the_image_loop_with_a_small_trained_model_writes_its_files() {
         omega: 6.0,
         zeta: 1.0,
         filter: Some(filter),
+        mass_at: Default::default(),
         note: "test".into(),
     });
     std::fs::write(run.config(), chosen.to_yaml()).unwrap();
@@ -652,7 +751,7 @@ fn the_alignment_of_a_learned_response_is_one_up_to_scale_and_not_positive_when_
 #[test]
 fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_config() {
     use lagvae::control::tune::{tune, write_auto, TuneRequest};
-    use lagvae::control::{GainChoice, VelocityFilter};
+    use lagvae::control::{GainChoice, MassAt, VelocityFilter};
     use lagvae::run::config::FilterConfig;
     let dir = tempfile::tempdir().unwrap();
     let run = tiny_trained_cartpole(dir.path());
@@ -666,6 +765,7 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
         omegas: vec![4.0, 6.0],
         zetas: vec![1.0],
         filters: vec![None, Some(filter)],
+        mass_ats: vec![MassAt::Goal, MassAt::State],
         starts: 3,
         steps: Some(5),
         choose_seed: 0,
@@ -674,26 +774,31 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
         device: Default::default(),
     };
     let s = tune(&run, &req).unwrap();
-    // The grid in order: filter, then omega, then zeta.
-    let grid: Vec<(f64, Option<FilterConfig>)> =
-        s.tried.iter().map(|t| (t.omega, t.filter)).collect();
-    assert_eq!(
-        grid,
-        vec![
-            (4.0, None),
-            (6.0, None),
-            (4.0, Some(filter)),
-            (6.0, Some(filter))
-        ]
-    );
-    assert!(s.chosen < 4);
+    // The grid in order: mass_at, filter, then omega, then zeta.
+    let grid: Vec<(MassAt, f64, Option<FilterConfig>)> = s
+        .tried
+        .iter()
+        .map(|t| (t.mass_at, t.omega, t.filter))
+        .collect();
+    let mut want = Vec::new();
+    for at in [MassAt::Goal, MassAt::State] {
+        for f in [None, Some(filter)] {
+            for omega in [4.0, 6.0] {
+                want.push((at, omega, f));
+            }
+        }
+    }
+    assert_eq!(grid, want);
+    assert!(s.chosen < 8);
     assert!(run.root.join("tune/summary.json").is_file());
     // Each number is what `lagvae control` gets for the same setting and
     // starts, though tune reuses one observer for all of them.
-    let control = |omega: f64, f: Option<FilterConfig>, seed: u64| {
+    let control = |t: &lagvae::control::tune::Tried, seed: u64| {
+        let (omega, f) = (t.omega, t.filter);
         control_run(
             &run,
             &ControlRequest {
+                mass_at: Some(t.mass_at),
                 steps: Some(5),
                 starts: Some(3),
                 seed,
@@ -710,14 +815,14 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
         .0
     };
     for t in &s.tried {
-        let c = control(t.omega, t.filter, 0);
+        let c = control(t, 0);
         assert_eq!(t.success_rate, c.success_rate);
         let mut settle: Vec<f64> = c.results.iter().map(|r| r.settle_error).collect();
         settle.sort_by(f64::total_cmp);
         assert_eq!(t.median_settle_error, settle[1]);
     }
     let b = s.best().clone();
-    let held = control(b.omega, b.filter, 1);
+    let held = control(&b, 1);
     assert_eq!(s.held_out_success_rate, held.success_rate);
     let finals = |r: &[lagvae::control::StartResult]| {
         r.iter().map(|x| x.final_error.clone()).collect::<Vec<_>>()
@@ -732,6 +837,7 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
     assert!(kept.note.contains("seed 0") && kept.note.contains("held-out"));
     let mut other = auto.clone();
     other.omega = 9.0;
+    other.mass_at = MassAt::State;
     write_auto(&run, &other).unwrap();
     assert_eq!(
         run.load_config().unwrap().control.unwrap().auto,
@@ -748,6 +854,7 @@ fn tuning_tries_the_grid_reports_the_choice_on_other_starts_and_keeps_it_in_the_
     .unwrap()
     .0;
     assert_eq!(by_default.gain_set, "auto (omega 9, zeta 1)");
+    assert_eq!(by_default.gains.mass_at, MassAt::State);
     // Reporting on the starts it chose on is refused, naming the flag.
     let e = tune(
         &run,

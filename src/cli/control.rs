@@ -25,6 +25,25 @@ impl FilterPredict {
     }
 }
 
+/// Where `--gains auto` takes the learned mass matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum MassAtArg {
+    /// M(q*) at the encoded goal.
+    Goal,
+    /// M(q) at every step's encoded state.
+    State,
+}
+
+impl MassAtArg {
+    /// The library's name for it.
+    pub(crate) fn at(self) -> lagvae::control::MassAt {
+        match self {
+            Self::Goal => lagvae::control::MassAt::Goal,
+            Self::State => lagvae::control::MassAt::State,
+        }
+    }
+}
+
 /// The gain sets a run's config offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum GainSet {
@@ -83,6 +102,11 @@ pub struct ControlArgs {
     /// control.auto.zeta, else 0.7).
     #[arg(long)]
     zeta: Option<f64>,
+    /// Where --gains auto takes the learned mass matrix that multiplies its
+    /// rates: at the encoded goal, or at every step's encoded state
+    /// (default: the config's control.auto.mass_at, else goal).
+    #[arg(long, value_enum, value_name = "AT")]
+    mass_at: Option<MassAtArg>,
     /// Velocities from an alpha-beta filter of the encodings (the paper's:
     /// their plain difference; default: control.tuned.filter with --gains
     /// tuned, control.auto.filter with --gains auto).
@@ -140,6 +164,7 @@ pub fn control(a: ControlArgs) -> Result<()> {
             Some(v) => anyhow::bail!("--filter: expects ALPHA,BETA, got {} values", v.len()),
             None => None,
         },
+        mass_at: a.mass_at.map(MassAtArg::at),
         device: a.device,
     };
     let (summary, episodes) = lagvae::control::control_run(&run, &req)?;
@@ -195,10 +220,10 @@ pub fn control(a: ControlArgs) -> Result<()> {
         summary.gain_set,
         fmt(&summary.gains.kp),
         fmt(&summary.gains.kd),
-        if summary.gains.mass.is_some() {
-            ", times the learned M(q*)"
-        } else {
-            ""
+        match (&summary.gains.mass, summary.gains.mass_at) {
+            (None, _) => "",
+            (Some(_), lagvae::control::MassAt::Goal) => ", times the learned M(q*)",
+            (Some(_), lagvae::control::MassAt::State) => ", times the learned M(q) of each step",
         },
         summary.criterion
     );

@@ -1,5 +1,5 @@
 //! `lagvae tune`.
-use crate::cli::control::FilterPredict;
+use crate::cli::control::{FilterPredict, MassAtArg};
 use anyhow::Result;
 use clap::Args;
 use lagvae::run::config::FilterConfig;
@@ -29,6 +29,10 @@ pub struct TuneArgs {
     /// by the learned dynamics under the applied control.
     #[arg(long, value_enum, default_value = "learned")]
     filter_predict: FilterPredict,
+    /// Where the learned mass matrix is taken, each tried: goal, state, or
+    /// both, comma-separated (default goal).
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "AT")]
+    mass_at: Vec<MassAtArg>,
     /// Random starts from the data distribution per seed.
     #[arg(long, value_name = "K", default_value_t = 50)]
     starts: usize,
@@ -101,6 +105,11 @@ pub fn tune(a: TuneArgs) -> Result<()> {
         } else {
             filters
         },
+        mass_ats: if a.mass_at.is_empty() {
+            grid.mass_ats.clone()
+        } else {
+            a.mass_at.iter().map(|m| m.at()).collect()
+        },
         starts: a.starts,
         steps: a.steps,
         choose_seed: a.choose_seed,
@@ -109,9 +118,16 @@ pub fn tune(a: TuneArgs) -> Result<()> {
         device: a.device,
     };
     let s = lagvae::control::tune::tune(&run, &req)?;
-    let filter = |f: &Option<FilterConfig>| match f {
-        Some(f) => format!("filter {},{}", f.alpha, f.beta),
-        None => "no filter".into(),
+    let several_at = s.tried.iter().any(|t| t.mass_at != s.tried[0].mass_at);
+    let filter = |t: &lagvae::control::tune::Tried| {
+        let f = match &t.filter {
+            Some(f) => format!("filter {},{}", f.alpha, f.beta),
+            None => "no filter".into(),
+        };
+        match (several_at, t.mass_at) {
+            (false, lagvae::control::MassAt::Goal) => f,
+            (_, at) => format!("{f}, M at {}", at.name()),
+        }
     };
     say!(
         "{}: {} settings on {} starts of seed {} ({} steps), success rate (neighbours' mean):",
@@ -127,7 +143,7 @@ pub fn tune(a: TuneArgs) -> Result<()> {
             if i == s.chosen { "*" } else { " " },
             t.omega,
             t.zeta,
-            filter(&t.filter),
+            filter(t),
             100.0 * t.success_rate,
             100.0 * t.neighbours
         );
@@ -137,7 +153,7 @@ pub fn tune(a: TuneArgs) -> Result<()> {
         "chosen: omega {} zeta {} {}, {:.0} % on seed {}; held out, seed {}: {:.1} % of {} starts",
         b.omega,
         b.zeta,
-        filter(&b.filter),
+        filter(b),
         100.0 * b.success_rate,
         s.choose_seed,
         s.report_seed,

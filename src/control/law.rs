@@ -23,12 +23,48 @@ pub struct Gains {
     /// scale M, V and g were learned at. None: the plain diagonal gains.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mass: Option<Vec<f64>>,
+    /// Where the mass matrix that shapes the gains is taken (with `mass`).
+    #[serde(default, skip_serializing_if = "MassAt::is_goal")]
+    pub mass_at: MassAt,
+}
+
+/// Where `--gains auto` takes the mass matrix that multiplies its rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MassAt {
+    /// M(q*) at the encoded goal, once per episode: the loop is the damped
+    /// oscillator near the goal only.
+    #[default]
+    Goal,
+    /// M(q) at every step's encoded state: the PD forces are M(q) times the
+    /// rates, so q'' = -w^2 e - 2 z w q' holds along the whole path up to
+    /// the Coriolis terms (a computed-torque law on the learned model).
+    State,
+}
+
+impl MassAt {
+    /// `goal` or `state`, as the CLI and the config name them.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Goal => "goal",
+            Self::State => "state",
+        }
+    }
+
+    fn is_goal(&self) -> bool {
+        *self == Self::Goal
+    }
 }
 
 impl Gains {
     /// Diagonal gains.
     pub fn diagonal(kp: Vec<f64>, kd: Vec<f64>) -> Self {
-        Self { kp, kd, mass: None }
+        Self {
+            kp,
+            kd,
+            mass: None,
+            mass_at: MassAt::Goal,
+        }
     }
 
     /// Gains derived from the model at the goal (`--gains auto`): rates
@@ -42,6 +78,15 @@ impl Gains {
             kp: vec![omega * omega; n],
             kd: vec![2.0 * zeta * omega; n],
             mass: Some(m.transpose().iter().copied().collect()),
+            mass_at: MassAt::Goal,
+        }
+    }
+
+    /// These gains with the mass matrix taken at `at` (auto gains only).
+    pub fn with_mass_at(self, at: MassAt) -> Self {
+        Self {
+            mass_at: at,
+            ..self
         }
     }
 }
@@ -212,7 +257,8 @@ impl ControlModel for LearnedControl<'_> {
 }
 
 /// The control law, unclipped: g^T (g g^T)^-1 (dV/dq - Kp e - Kd qdot)
-/// (with `gains.mass`, dV/dq - M(q*) (kp e + kd qdot)),
+/// (with `gains.mass`, dV/dq - M (kp e + kd qdot), M at the goal or at the
+/// observed state as `gains.mass_at` says),
 /// computed as the pseudo-inverse of g (the same for the fully actuated
 /// systems here, where g has full row rank, and still defined where a
 /// learned g is near singular).
@@ -238,9 +284,10 @@ pub fn control_law(
         n,
         (0..n).map(|j| gains.kp[j] * err[j] + gains.kd[j] * obs.velocity[j]),
     );
-    let pd = match &gains.mass {
-        Some(m) => DMatrix::from_row_slice(n, n, m) * pd,
-        None => pd,
+    let pd = match (&gains.mass, gains.mass_at) {
+        (Some(_), MassAt::State) => model.mass_matrix(&obs.embedding) * pd,
+        (Some(m), MassAt::Goal) => DMatrix::from_row_slice(n, n, m) * pd,
+        (None, _) => pd,
     };
     let tau = dv - pd;
     let g = model.input_matrix(&obs.embedding);

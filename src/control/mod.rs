@@ -21,8 +21,8 @@ pub use episode::{
 };
 pub use filter::VelocityFilter;
 pub use law::{
-    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, Observation, AUTO_OMEGA,
-    AUTO_ZETA,
+    control_law, coordinates, embed, ControlModel, Gains, LearnedControl, MassAt, Observation,
+    AUTO_OMEGA, AUTO_ZETA,
 };
 pub use observer::{ImageObserver, Observer, TrueStates};
 
@@ -98,6 +98,9 @@ pub struct ControlRequest {
     /// Velocities from an alpha-beta filter of the encodings instead of
     /// their plain difference.
     pub filter: Option<VelocityFilter>,
+    /// Where auto gains take the learned M (None: the config's
+    /// control.auto.mass_at, else at the goal).
+    pub mass_at: Option<MassAt>,
     /// Where the model computes (encodings and the learned M, V, g).
     pub device: crate::run::DeviceChoice,
 }
@@ -301,8 +304,12 @@ pub fn control_run(
             auto_used = Some((omega, zeta));
             // M at the goal as the controller sees it: the encoded goal image.
             let q_goal = observer.goal(&mut sim, &goal)?;
+            let at = req
+                .mass_at
+                .or(chosen.map(|a| a.mass_at))
+                .unwrap_or_default();
             (
-                Gains::auto(&learned, &q_goal, omega, zeta),
+                Gains::auto(&learned, &q_goal, omega, zeta).with_mass_at(at),
                 chosen.and_then(|a| a.filter),
             )
         }

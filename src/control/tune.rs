@@ -5,7 +5,8 @@
 //! results/control.md). [`write_auto`] keeps the choice in the run's config
 //! as `control.auto`, where `lagvae control --gains auto` finds it.
 use super::{
-    random_starts, run_episode, Gains, ImageObserver, LearnedControl, StartResult, VelocityFilter,
+    random_starts, run_episode, Gains, ImageObserver, LearnedControl, MassAt, StartResult,
+    VelocityFilter,
 };
 use crate::error::{Error, Result};
 use crate::run::config::{AutoSettings, FilterConfig};
@@ -23,6 +24,8 @@ pub struct TuneRequest {
     pub zetas: Vec<f64>,
     /// Velocity filters tried (None: the plain difference of encodings).
     pub filters: Vec<Option<FilterConfig>>,
+    /// Where the learned M is taken, each tried.
+    pub mass_ats: Vec<MassAt>,
     /// Random starts per seed.
     pub starts: usize,
     /// Control steps (None: the config's control.steps).
@@ -54,6 +57,7 @@ impl Default for TuneRequest {
             omegas: vec![4.0, 5.0, 6.0, 7.0],
             zetas: vec![0.7, 1.0],
             filters: vec![None, learned(0.3, 0.1), learned(0.6, 0.3)],
+            mass_ats: vec![MassAt::Goal],
             starts: 50,
             steps: None,
             choose_seed: 0,
@@ -73,10 +77,13 @@ pub struct Tried {
     pub zeta: f64,
     /// Velocity filter (None: the plain difference).
     pub filter: Option<FilterConfig>,
+    /// Where the learned M was taken.
+    #[serde(default)]
+    pub mass_at: MassAt,
     /// Share of the choosing seed's starts that met the success criterion.
     pub success_rate: f64,
     /// Mean success rate of its neighbours in the grid (the next omega or
-    /// zeta up and down, the same filter): the tie-break, since a setting
+    /// zeta up and down, the same filter and mass_at): the tie-break, since a setting
     /// whose neighbours also work is less likely to have won by chance.
     pub neighbours: f64,
     /// Median over the starts of the largest goal error of the last
@@ -99,7 +106,7 @@ pub struct TuneSummary {
     pub choose_seed: u64,
     /// Seed of the starts it is reported on.
     pub report_seed: u64,
-    /// Every setting, in grid order (filter, omega, zeta).
+    /// Every setting, in grid order (mass_at, filter, omega, zeta).
     pub tried: Vec<Tried>,
     /// Index in `tried` of the chosen setting: the highest success rate,
     /// then the best neighbours, then the lowest median settle error.
@@ -129,6 +136,7 @@ impl TuneSummary {
             omega: b.omega,
             zeta: b.zeta,
             filter: b.filter,
+            mass_at: b.mass_at,
             note: format!(
                 "chosen by `{command}`: {} settings on {} starts of seed {}, {} steps; {:.0} % there ({top} setting(s) at that rate, neighbours {:.0} %); {:.0} % on the {} held-out starts of seed {}",
                 self.tried.len(),
@@ -168,9 +176,9 @@ pub fn tune(run: &RunDir, req: &TuneRequest) -> Result<TuneSummary> {
     let goal = settings.goal.clone();
     // M at the goal as the controller sees it: the encoded goal image.
     let q_goal = super::Observer::goal(&mut observer, &mut sim, &goal)?;
-    let mut episodes = |omega: f64, zeta: f64, filter: Option<FilterConfig>, seed: u64| {
-        let gains = Gains::auto(&learned, &q_goal, omega, zeta);
-        observer.set_filter(filter.map(VelocityFilter::from));
+    let mut episodes = |t: &Tried, seed: u64| {
+        let gains = Gains::auto(&learned, &q_goal, t.omega, t.zeta).with_mass_at(t.mass_at);
+        observer.set_filter(t.filter.map(VelocityFilter::from));
         random_starts(spec, req.starts, seed)
             .iter()
             .map(|s| {
@@ -181,25 +189,30 @@ pub fn tune(run: &RunDir, req: &TuneRequest) -> Result<TuneSummary> {
             .collect::<Result<Vec<_>>>()
     };
     let mut tried = Vec::new();
-    for filter in &req.filters {
-        for &omega in &req.omegas {
-            for &zeta in &req.zetas {
-                let results = episodes(omega, zeta, *filter, req.choose_seed)?;
-                tried.push(Tried {
-                    omega,
-                    zeta,
-                    filter: *filter,
-                    success_rate: success_rate(&results),
-                    neighbours: 0.0,
-                    median_settle_error: median(results.iter().map(|r| r.settle_error)),
-                });
+    for &mass_at in &req.mass_ats {
+        for filter in &req.filters {
+            for &omega in &req.omegas {
+                for &zeta in &req.zetas {
+                    let mut t = Tried {
+                        omega,
+                        zeta,
+                        filter: *filter,
+                        mass_at,
+                        success_rate: 0.0,
+                        neighbours: 0.0,
+                        median_settle_error: 0.0,
+                    };
+                    let results = episodes(&t, req.choose_seed)?;
+                    t.success_rate = success_rate(&results);
+                    t.median_settle_error = median(results.iter().map(|r| r.settle_error));
+                    tried.push(t);
+                }
             }
         }
     }
     fill_neighbours(&mut tried, req.omegas.len(), req.zetas.len());
     let chosen = choose(&tried);
-    let b = tried[chosen].clone();
-    let held_out = episodes(b.omega, b.zeta, b.filter, req.report_seed)?;
+    let held_out = episodes(&tried[chosen], req.report_seed)?;
     let summary = TuneSummary {
         system: spec.name.to_string(),
         checkpoint,
@@ -242,6 +255,7 @@ fn check_request(req: &TuneRequest) -> Result<()> {
         ("--omega", req.omegas.is_empty()),
         ("--zeta", req.zetas.is_empty()),
         ("--filter", req.filters.is_empty()),
+        ("--mass-at", req.mass_ats.is_empty()),
     ] {
         if empty {
             return Err(Error::invalid(key, "needs at least one value"));
@@ -275,8 +289,8 @@ fn median(v: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// Each setting's neighbours' mean success rate; `tried` is in grid order
-/// (filter, then `n_omega` omegas, then `n_zeta` zetas). A setting alone in
-/// its filter's grid counts its own rate.
+/// (mass_at and filter, then `n_omega` omegas, then `n_zeta` zetas). A
+/// setting alone in its block counts its own rate.
 fn fill_neighbours(tried: &mut [Tried], n_omega: usize, n_zeta: usize) {
     let rates: Vec<f64> = tried.iter().map(|t| t.success_rate).collect();
     let block = n_omega * n_zeta;
@@ -429,6 +443,7 @@ mod tests {
             omega: 1.0,
             zeta: 1.0,
             filter: None,
+            mass_at: MassAt::Goal,
             success_rate: rate,
             neighbours: 0.0,
             median_settle_error: settle,
@@ -479,6 +494,7 @@ mod tests {
                 beta: 0.3,
                 predict: crate::run::config::FilterPrediction::Learned,
             }),
+            mass_at: MassAt::State,
             note: "a test: \"quoted\", with: colons".into(),
         }
     }

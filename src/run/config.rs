@@ -65,8 +65,16 @@ pub struct AutoSettings {
     /// plain difference).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter: Option<FilterConfig>,
+    /// Where the learned M that shapes the gains is taken: `goal` (absent)
+    /// or `state`.
+    #[serde(default, skip_serializing_if = "is_goal")]
+    pub mass_at: crate::control::MassAt,
     /// How they were chosen (the command, the starts they were chosen on).
     pub note: String,
+}
+
+fn is_goal(at: &crate::control::MassAt) -> bool {
+    *at == crate::control::MassAt::Goal
 }
 
 /// Refuses a frequency and damping that auto gains cannot use (omega > 0
