@@ -449,6 +449,66 @@ fn a_sweep_over_the_example_systems_runs_unchanged() {
 }
 
 #[test]
+fn the_antialiased_cartpole_sees_the_cart_move_within_a_pixel() {
+    use lagvae::sim::{truth::TrueModel, FrameRenderer, Simulator};
+    let hard = SystemKind::Cartpole;
+    let soft: SystemKind = "cartpole_antialiased".parse().unwrap();
+    let render = |kind: SystemKind, s: &[f64]| {
+        let mut sim = Simulator::new(kind.spec()).unwrap();
+        let mut renderer = FrameRenderer::new(&sim).unwrap();
+        renderer.render_state(&mut sim, s).unwrap()
+    };
+    // The pole upright and the cart at two places 0.03 m apart, within one
+    // pixel of track (0.075 m): the hard-edged frames are the same, the
+    // anti-aliased ones are not.
+    let (a, b) = ([-0.02, 0.0, 0.0, 0.0], [-0.05, 0.0, 0.0, 0.0]);
+    assert!(render(hard, &a) == render(hard, &b), "hard frames moved");
+    let (fa, fb) = (render(soft, &a), render(soft, &b));
+    assert!(fa != fb, "anti-aliased frames did not move");
+    assert!(fa.iter().any(|&v| v > 0 && v < 255), "no grey level");
+    // The same drawing: per channel, the covered area differs from the
+    // hard frame's only on its boundary pixels, each by less than one.
+    let (w, plane) = (64usize, 64 * 64);
+    let fh = render(hard, &a);
+    for c in 0..2 {
+        let on = |p: usize| fh[c * plane + p] > 127;
+        let boundary = (0..plane)
+            .filter(|&p| {
+                let (r, col) = (p / w, p % w);
+                [(0, 1), (2, 1), (1, 0), (1, 2)].iter().any(|&(dr, dc)| {
+                    let (rr, cc) = (r + dr, col + dc);
+                    (1..=w).contains(&rr)
+                        && (1..=w).contains(&cc)
+                        && on((rr - 1) * w + cc - 1) != on(p)
+                })
+            })
+            .count();
+        let area = |f: &[u8]| {
+            f[c * plane..(c + 1) * plane]
+                .iter()
+                .map(|&v| v as f64 / 255.0)
+                .sum::<f64>()
+        };
+        let (hard_area, soft_area) = (area(&fh), area(&fa));
+        assert!(hard_area > 3.0, "channel {c} draws nothing");
+        assert!(
+            (hard_area - soft_area).abs() <= boundary as f64,
+            "channel {c}: {hard_area} against {soft_area}, {boundary} boundary pixels"
+        );
+    }
+    // Scenery only: the physics are the cartpole's.
+    let (th, ts) = (TrueModel::new(hard).unwrap(), TrueModel::new(soft).unwrap());
+    for q in [[0.3, -0.7], [-1.0, 2.5]] {
+        assert_eq!(th.mass(&q), ts.mass(&q));
+        let s = [q[0], q[1], 0.4, -0.2];
+        assert_eq!(
+            th.acceleration(&s, &[1.0, 0.5]),
+            ts.acceleration(&s, &[1.0, 0.5])
+        );
+    }
+}
+
+#[test]
 fn shaded_frames_are_one_lit_rgb_render_over_a_backdrop() {
     use lagvae::sim::{truth::TrueModel, FrameRenderer, Simulator};
     let kind: SystemKind = "double_pendulum_shaded".parse().unwrap();
