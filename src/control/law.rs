@@ -9,6 +9,8 @@ use crate::system::CoordKind;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{DMatrix, DVector};
 
+pub use crate::run::config::MassAt;
+
 /// The controller's gains: diagonal, or diagonal rates shaped by a
 /// mass matrix (`--gains auto`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -26,34 +28,6 @@ pub struct Gains {
     /// Where the mass matrix that shapes the gains is taken (with `mass`).
     #[serde(default, skip_serializing_if = "MassAt::is_goal")]
     pub mass_at: MassAt,
-}
-
-/// Where `--gains auto` takes the mass matrix that multiplies its rates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MassAt {
-    /// M(q*) at the encoded goal, once per episode: the loop is the damped
-    /// oscillator near the goal only.
-    #[default]
-    Goal,
-    /// M(q) at every step's encoded state: the PD forces are M(q) times the
-    /// rates, so q'' = -w^2 e - 2 z w q' holds along the whole path up to
-    /// the Coriolis terms (a computed-torque law on the learned model).
-    State,
-}
-
-impl MassAt {
-    /// `goal` or `state`, as the CLI and the config name them.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Goal => "goal",
-            Self::State => "state",
-        }
-    }
-
-    fn is_goal(&self) -> bool {
-        *self == Self::Goal
-    }
 }
 
 impl Gains {

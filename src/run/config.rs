@@ -67,14 +67,39 @@ pub struct AutoSettings {
     pub filter: Option<FilterConfig>,
     /// Where the learned M that shapes the gains is taken: `goal` (absent)
     /// or `state`.
-    #[serde(default, skip_serializing_if = "is_goal")]
-    pub mass_at: crate::control::MassAt,
+    #[serde(default, skip_serializing_if = "MassAt::is_goal")]
+    pub mass_at: MassAt,
     /// How they were chosen (the command, the starts they were chosen on).
     pub note: String,
 }
 
-fn is_goal(at: &crate::control::MassAt) -> bool {
-    *at == crate::control::MassAt::Goal
+/// Where `--gains auto` takes the mass matrix that multiplies its rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MassAt {
+    /// M(q*) at the encoded goal, once per episode: the loop is the damped
+    /// oscillator near the goal only.
+    #[default]
+    Goal,
+    /// M(q) at every step's encoded state: the PD forces are M(q) times the
+    /// rates, so q'' = -w^2 e - 2 z w q' holds along the whole path up to
+    /// the Coriolis terms (a computed-torque law on the learned model).
+    State,
+}
+
+impl MassAt {
+    /// `goal` or `state`, as the CLI and the config name them.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Goal => "goal",
+            Self::State => "state",
+        }
+    }
+
+    /// The default (`goal`), which configs and summaries leave out.
+    pub fn is_goal(&self) -> bool {
+        *self == Self::Goal
+    }
 }
 
 /// Refuses a frequency and damping that auto gains cannot use (omega > 0
