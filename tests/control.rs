@@ -201,46 +201,12 @@ fn auto_gains_with_the_mass_at_the_state_impose_the_rates_there() {
     }
 }
 
-#[test]
-fn auto_gains_with_the_mass_at_the_state_swing_every_true_system_up() {
-    for kind in [
-        SystemKind::Pendulum,
-        SystemKind::Cartpole,
-        SystemKind::Acrobot,
-    ] {
-        let task = ControlConfig::paper(kind);
-        let model = TrueModel::new(kind).unwrap();
-        let gains = Gains::auto(
-            &model,
-            &task.goal,
-            lagvae::control::AUTO_OMEGA,
-            lagvae::control::AUTO_ZETA,
-        )
-        .with_mass_at(MassAt::State);
-        let mut sim = Simulator::new(kind.spec()).unwrap();
-        let ep = run_episode(
-            &mut sim,
-            &mut TrueStates,
-            &model,
-            &task.start,
-            &task.goal,
-            &gains,
-            200,
-        )
-        .unwrap();
-        assert!(
-            ep.success,
-            "{kind}: final error {:?}, settle error {}, settle velocity {}",
-            ep.final_error, ep.settle_error, ep.settle_velocity
-        );
-    }
-}
-
 /// The paper's swing-up of `kind` on true states, 200 steps, with the
-/// default auto gains derived from `model`.
+/// default auto gains derived from `model`, M taken `at`.
 fn auto_swing_up(
     kind: SystemKind,
     model: &dyn lagvae::control::ControlModel,
+    at: MassAt,
 ) -> lagvae::control::Episode {
     let task = ControlConfig::paper(kind);
     let gains = Gains::auto(
@@ -248,7 +214,8 @@ fn auto_swing_up(
         &task.goal,
         lagvae::control::AUTO_OMEGA,
         lagvae::control::AUTO_ZETA,
-    );
+    )
+    .with_mass_at(at);
     let mut sim = Simulator::new(kind.spec()).unwrap();
     run_episode(
         &mut sim,
@@ -274,12 +241,15 @@ fn auto_gains_swing_every_true_system_up() {
         SystemKind::Acrobot,
         double,
     ] {
-        let ep = auto_swing_up(kind, &TrueModel::new(kind).unwrap());
-        assert!(
-            ep.success,
-            "{kind}: final error {:?}, settle error {}, settle velocity {}, clipped {}",
-            ep.final_error, ep.settle_error, ep.settle_velocity, ep.clipped_steps
-        );
+        // With M at the goal (the default) and M along the path.
+        for at in [MassAt::Goal, MassAt::State] {
+            let ep = auto_swing_up(kind, &TrueModel::new(kind).unwrap(), at);
+            assert!(
+                ep.success,
+                "{kind} {at:?}: final error {:?}, settle error {}, settle velocity {}, clipped {}",
+                ep.final_error, ep.settle_error, ep.settle_velocity, ep.clipped_steps
+            );
+        }
     }
 }
 
@@ -712,7 +682,7 @@ fn the_truth_read_off_mujoco_controls_like_the_closed_form_one() {
                 );
             }
         }
-        let ep = auto_swing_up(kind, &mujoco);
+        let ep = auto_swing_up(kind, &mujoco, MassAt::Goal);
         assert!(ep.success, "{kind}: final error {:?}", ep.final_error);
     }
 }
