@@ -64,6 +64,31 @@ fn quick_reproduction_of_one_system_links_only_existing_files() {
         .find(|r| r["variant"] == "cavae" && r["system"] == "pendulum")
         .expect("the committed caVAE row");
     assert_eq!(cavae["n"], "3");
+    // Every pendulum variant's valid prediction time is among them, PAIG's
+    // from a sweep of its own.
+    let paig = summary["committed_ablations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| {
+            t["sweep"]
+                .as_str()
+                .unwrap()
+                .ends_with("pendulum_paig_vpt.yaml")
+        })
+        .flat_map(|t| t["rows"].as_array().unwrap())
+        .find(|r| r["variant"] == "paig")
+        .expect("the committed PAIG VPT row");
+    assert_eq!(paig["n"], "3");
+    assert!(
+        paig["vpt_median_mean"]
+            .as_str()
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+            > 0.0
+    );
+    assert!(md.contains("`results/sweeps/pendulum_paig_vpt`"), "{md}");
     let mut links = 0;
     for part in md.split("](").skip(1) {
         let target = &part[..part.find(')').unwrap()];

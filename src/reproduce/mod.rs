@@ -56,13 +56,17 @@ impl Mode {
 }
 
 /// The sweeps whose committed records make the report's budget ablation
-/// table: (sweep file stem under `configs/sweeps/`, records folder under
-/// `ReproduceOptions::committed`).
+/// tables: (sweep file stem under `configs/sweeps/`, records folder under
+/// `ReproduceOptions::committed`). The `_vpt` sweeps trained the same
+/// trials again for the valid prediction time, which older records lack.
 pub const COMMITTED: &[(&str, &str)] = &[
     ("pendulum_ablations", "pendulum_ablations"),
     ("pendulum_ablations_vpt", "pendulum_ablations_vpt"),
+    ("pendulum_paig_vpt", "pendulum_paig_vpt"),
     ("two_dof_ablations", "two_dof_ablations"),
-    ("two_dof_paig", "two_dof_paig_burn_ops"),
+    ("two_dof_cavae_vpt", "two_dof_cavae_vpt"),
+    ("two_dof_ablations_vpt", "two_dof_ablations_vpt"),
+    ("two_dof_paig", "two_dof_paig"),
 ];
 
 /// What to reproduce and how much compute to spend.

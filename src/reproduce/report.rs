@@ -176,9 +176,9 @@ impl Report<'_> {
         if !committed.is_empty() {
             let _ = writeln!(
                 md,
-                "\n## The ablation table at a budget, from the committed records (docs/paper.md)\n"
+                "\n## The ablation tables at a budget, from the committed records (docs/paper.md)\n"
             );
-            let _ = writeln!(md, "Every variant, 3 seeds, the same budget of epochs for all, trained on the machines each table names and kept as records (a few kB per trial: config, budget, commit, eval); the paper's numbers, from its full schedules, below each. Regenerate one with `lagvae sweep FILE --report --records DIR`, or train it again with `lagvae reproduce --budget epochs=N` (docs/sweeps.md).\n");
+            let _ = writeln!(md, "Every variant, 3 seeds, the same budget of epochs for all, trained on the machines each table names and kept as records (a few kB per trial: config, budget, commit, eval); the paper's numbers, from its full schedules, below each. The `_vpt` sweeps trained the trials again for the valid prediction time, which the older records lack; their `n` says how many seeds each row has so far. Regenerate one with `lagvae sweep FILE --report --records DIR`, or train it again with `lagvae reproduce --budget epochs=N` (docs/sweeps.md).\n");
             for t in committed {
                 let _ = writeln!(
                     md,
